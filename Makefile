@@ -1,0 +1,35 @@
+# Two commands do all set-up on a fresh machine:
+#   make demo   -- install into .venv, then run the main job on the bundled example
+#   make test   -- install into .venv, then run the test suite (what .ci/run calls)
+PY ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+
+.PHONY: demo test lint bench clean
+
+$(STAMP): pyproject.toml
+	@# open3d links against libusb; install it when missing and we are allowed to.
+	@if ! ldconfig -p 2>/dev/null | grep -q libusb-1.0.so.0; then \
+	  if [ "$$(id -u)" = 0 ]; then (apt-get update -qq && apt-get install -y -qq libusb-1.0-0) >/dev/null; \
+	  else echo "open3d needs libusb-1.0-0: sudo apt-get install libusb-1.0-0" >&2; fi; fi
+	@[ -x $(BIN)/python ] || $(PY) -m venv $(VENV)
+	$(BIN)/python -m pip install -q --upgrade pip
+	@# torch first and pinned: pip takes the machine's CPU build instead of a multi-GB CUDA one.
+	$(BIN)/python -m pip install -q torch==2.13.0
+	$(BIN)/python -m pip install -q -e '.[dev]'
+	@touch $(STAMP)
+
+demo: $(STAMP)
+	$(BIN)/ltmem demo
+
+test: $(STAMP)
+	$(BIN)/ruff check .
+	$(BIN)/mypy --no-error-summary . || (echo "mypy found type errors" >&2; exit 1)
+	$(BIN)/python -m pytest
+
+bench: $(STAMP)
+	$(BIN)/ltmem bench
+
+clean:
+	rm -rf $(VENV) build *.egg-info

@@ -1,0 +1,3 @@
+from ltmem.cli import main
+
+raise SystemExit(main())

@@ -1,0 +1,83 @@
+"""`ltmem` console script: one argparse parser, one module per subcommand in `ltmem.commands`.
+
+Each command module exposes `HELP` (one line), `configure(parser)` and `run(args) -> int`, and keeps
+heavy imports inside `run` so that `ltmem --help` and the MCP server start fast. Known errors
+(LtMemError) become one line on stderr and exit code 1; anything else is a bug and shows a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import logging
+import sys
+from collections.abc import Sequence
+
+from ltmem import __version__
+from ltmem.errors import LtMemError
+
+# Order is the order `ltmem --help` lists them in.
+COMMANDS: tuple[str, ...] = (
+    "demo",
+    "ingest",
+    "export",
+    "reindex",
+    "serve",
+    "tools",
+    "tool",
+    "ask",
+    "simulate",
+    "perceive",
+    "eval",
+    "bench",
+)
+
+
+def _available() -> list[tuple[str, object]]:
+    out = []
+    for name in COMMANDS:
+        try:
+            out.append((name, importlib.import_module(f"ltmem.commands.{name}")))
+        except ModuleNotFoundError as exc:
+            if exc.name != f"ltmem.commands.{name}":
+                raise
+    return out
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="ltmem",
+        description="LT-Mem: a lifelong, object-level memory of the places a robot revisits.",
+    )
+    parser.add_argument("--version", action="version", version=f"ltmem {__version__}")
+    parser.add_argument("-v", "--verbose", action="store_true", help="log debug detail to stderr")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name, module in _available():
+        help_text = getattr(module, "HELP")
+        p = sub.add_parser(name, help=help_text, description=help_text)
+        getattr(module, "configure")(p)
+        p.set_defaults(_run=getattr(module, "run"))
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(
+        level=logging.DEBUG if args.verbose else logging.WARNING,
+        format="%(levelname)s %(name)s: %(message)s",
+        stream=sys.stderr,
+    )
+    if not getattr(args, "_run", None):
+        parser.print_help()
+        return 2
+    try:
+        return int(args._run(args) or 0)
+    except LtMemError as exc:
+        print(f"ltmem {args.command}: error: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print(f"ltmem {args.command}: interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:
+        return 1

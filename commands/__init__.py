@@ -1,0 +1,1 @@
+"""One module per `ltmem` subcommand (see ltmem.cli)."""

@@ -1,0 +1,41 @@
+"""One exception tree: the CLI turns every LtMemError into one clear line and exit code 1."""
+
+from __future__ import annotations
+
+
+class LtMemError(Exception):
+    """Base of every error LT-Mem raises on purpose."""
+
+
+class InputError(LtMemError):
+    """Bad input: names the file and the field so the user can fix it."""
+
+    def __init__(self, message: str, *, file: str | None = None, field: str | None = None) -> None:
+        self.file = file
+        self.field = field
+        self.detail = message
+        where = ""
+        if file:
+            where = f"{file}"
+            if field:
+                where += f": field '{field}'"
+            where += ": "
+        elif field:
+            where = f"field '{field}': "
+        super().__init__(f"{where}{message}")
+
+
+class ConflictError(LtMemError):
+    """The input contradicts what the memory already holds (e.g. a session index reused)."""
+
+
+class NotFoundError(LtMemError):
+    """An object, session or environment the caller named does not exist."""
+
+
+class AmbiguousError(LtMemError):
+    """A description matched several tracks; the message lists the candidates."""
+
+
+class StoreError(LtMemError):
+    """The store cannot be opened or written (read-only, disk full, newer schema)."""

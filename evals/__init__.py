@@ -1,0 +1,1 @@
+"""Benchmark side: scene simulator, evaluation harness, baselines, plots and scaling benchmark."""

@@ -1,0 +1,228 @@
+"""Typed models, in one place: session input, memory records, and the shapes tools return.
+
+Units and frames are in the names where the format allows (`displacement_m`); positions are
+metres in the environment's global frame. Closed vocabularies are enums.
+"""
+
+from __future__ import annotations
+
+from enum import StrEnum
+from typing import Any
+
+from pydantic import BaseModel, ConfigDict, Field
+
+Vec3 = tuple[float, float, float]
+
+
+class EventType(StrEnum):
+    APPEAR = "APPEAR"
+    DISAPPEAR = "DISAPPEAR"
+    MOVE = "MOVE"
+    NONE = "NONE"
+    REAPPEAR = "REAPPEAR"
+    ALIGNMENT_FAILURE = "ALIGNMENT_FAILURE"
+
+
+STATE_CHANGES = (EventType.APPEAR, EventType.DISAPPEAR, EventType.MOVE, EventType.REAPPEAR)
+"""The event types that Event F1 scores (NONE and alignment failures are left out)."""
+
+
+class Status(StrEnum):
+    PRESENT = "present"
+    ABSENT = "absent"
+    UNOBSERVED = "unobserved"
+    """Not seen, but its last known place lay outside the session's coverage."""
+    HELD = "held"
+    """Seen, but the update was held (ambiguous identity or a pending decision)."""
+
+
+class Decision(StrEnum):
+    """The re-identification verdict for one observation."""
+
+    MATCH = "MATCH"
+    NEW_TRACK = "NEW_TRACK"
+    HOLD = "HOLD"
+
+
+class Action(StrEnum):
+    """The update policy's choice for one track in one session."""
+
+    HOLD = "HOLD"
+    OVERWRITE = "OVERWRITE"
+    MULTI_HYPOTHESIS = "MULTI_HYPOTHESIS"
+
+
+class Stability(StrEnum):
+    STATIC = "static"
+    SEMI_STATIC = "semi-static"
+    VOLATILE = "volatile"
+
+
+# ---------------------------------------------------------------------------------------------
+# Session observation format ltmem.session/v1 (validated by schemas/session.v1.json first)
+# ---------------------------------------------------------------------------------------------
+
+SESSION_SCHEMA = "ltmem.session/v1"
+
+
+class _Frozen(BaseModel):
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+
+class Observation(_Frozen):
+    id: str
+    label: str
+    centroid: Vec3
+    volume: float | None = None
+    extent: Vec3 | None = None
+    embedding: tuple[float, ...] | None = None
+    image: str | None = None
+    confidence: float | None = None
+    frames: int | None = None
+
+
+class SessionInfo(_Frozen):
+    index: int = Field(ge=1)
+    id: str | None = None
+    recorded_at: str | None = None
+    metadata: dict[str, Any] = Field(default_factory=dict)
+
+
+class Coverage(_Frozen):
+    boxes: tuple[tuple[float, float, float, float, float, float], ...] = ()
+
+
+class SessionFile(_Frozen):
+    """One environment observed once: the contract between perception and reasoning."""
+
+    model_config = ConfigDict(frozen=True, extra="allow", populate_by_name=True)
+
+    schema_: str = Field(alias="schema", default=SESSION_SCHEMA)
+    environment: str
+    session: SessionInfo
+    coverage: Coverage | None = None
+    observations: tuple[Observation, ...]
+
+    @property
+    def index(self) -> int:
+        return self.session.index
+
+    @property
+    def session_id(self) -> str:
+        return self.session.id or f"S{self.session.index}"
+
+
+# ---------------------------------------------------------------------------------------------
+# Memory records (what the store persists and exports)
+# ---------------------------------------------------------------------------------------------
+
+
+class Hypothesis(BaseModel):
+    position: Vec3
+    confidence: float
+    first_session: int
+    last_support_session: int
+    weight: float = 1.0
+    lead_sessions: int = 0
+    """Consecutive sessions in which this hypothesis beat every other by the promotion margin."""
+
+
+class Event(BaseModel):
+    environment: str
+    session: int
+    track_id: str | None
+    type: EventType
+    observation_id: str | None = None
+    position: Vec3 | None = None
+    previous_position: Vec3 | None = None
+    displacement_m: float | None = None
+    decided_session: int | None = None
+    """The session whose evidence settled this event (later than `session` for a promoted hypothesis)."""
+    details: dict[str, Any] = Field(default_factory=dict)
+
+
+class SessionRecord(BaseModel):
+    environment: str
+    index: int
+    id: str
+    recorded_at: str | None = None
+    metadata: dict[str, Any] = Field(default_factory=dict)
+    held: bool = False
+    anchor_displacement_m: float | None = None
+    anchors: int = 0
+    observations: int = 0
+    matches: int = 0
+    new_tracks: int = 0
+    holds: int = 0
+    judge_calls: int = 0
+    tokens_prompt: int = 0
+    tokens_completion: int = 0
+
+
+class ObservationRecord(BaseModel):
+    """One observation as the memory keeps it: where it went and why."""
+
+    environment: str
+    session: int
+    observation_id: str
+    label: str
+    centroid: Vec3
+    track_id: str | None
+    decision: Decision
+    score: float | None = None
+    evidence: dict[str, Any] = Field(default_factory=dict)
+    volume: float | None = None
+    confidence: float | None = None
+
+
+# ---------------------------------------------------------------------------------------------
+# Export format ltmem.export/v1
+# ---------------------------------------------------------------------------------------------
+
+EXPORT_SCHEMA = "ltmem.export/v1"
+
+
+class ExportSession(BaseModel):
+    environment: str
+    index: int
+    id: str
+    recorded_at: str | None
+    held: bool
+
+
+class TrackState(BaseModel):
+    status: Status
+    position: Vec3 | None
+    last_seen_session: int | None
+    hypotheses: list[Hypothesis] = Field(default_factory=list)
+
+
+class ExportTrack(BaseModel):
+    environment: str
+    track_id: str
+    label: str
+    observation_ids: list[str]
+    volatility: float
+    move_count: int
+    change_count: int
+    state: TrackState
+
+
+class ExportEvent(BaseModel):
+    environment: str
+    track_id: str | None
+    session: int
+    type: EventType
+    observation_id: str | None
+    position: Vec3 | None
+    previous_position: Vec3 | None
+    displacement_m: float | None
+
+
+class Export(BaseModel):
+    schema_: str = Field(alias="schema", default=EXPORT_SCHEMA)
+    sessions: list[ExportSession]
+    tracks: list[ExportTrack]
+    events: list[ExportEvent]
+
+    model_config = ConfigDict(populate_by_name=True)

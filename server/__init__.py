@@ -1,0 +1,1 @@
+"""The MCP server: wires ltmem.tools into the official MCP SDK (stdio and streamable HTTP)."""

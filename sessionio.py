@@ -1,0 +1,139 @@
+"""Reading `ltmem.session/v1` files: parse strictly, validate against the shipped schema, check what a
+schema cannot (finite numbers, unique ids, one embedding dimension, image paths inside the folder)."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import unicodedata
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import jsonschema
+
+from ltmem.errors import InputError
+from ltmem.models import SessionFile
+from ltmem.schemas import load_schema
+
+MAX_FILE_BYTES = 512 * 1024 * 1024
+
+
+@dataclass(frozen=True)
+class LoadedSession:
+    """A validated session with where it came from and a digest of its canonical content."""
+
+    session: SessionFile
+    path: Path | None
+    digest: str
+    document: dict[str, Any]
+
+
+def _reject_constant(name: str) -> float:
+    raise ValueError(f"non-finite number {name} is not allowed")
+
+
+def _finite_float(text: str) -> float:
+    value = float(text)
+    if not math.isfinite(value):
+        raise ValueError(f"number {text} overflows to infinity")
+    return value
+
+
+def parse_json_strict(text: str, file: str) -> Any:
+    try:
+        return json.loads(text, parse_constant=_reject_constant, parse_float=_finite_float)
+    except json.JSONDecodeError as exc:
+        raise InputError(f"invalid JSON at line {exc.lineno} column {exc.colno}: {exc.msg}", file=file) from None
+    except ValueError as exc:
+        raise InputError(f"invalid JSON: {exc}", file=file) from None
+    except RecursionError:
+        raise InputError("invalid JSON: nested too deeply", file=file) from None
+
+
+def _json_path(path: Any) -> str:
+    out = ""
+    for part in path:
+        out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else str(part))
+    return out or "(document)"
+
+
+def canonical_digest(document: dict[str, Any]) -> str:
+    text = json.dumps(document, sort_keys=True, separators=(",", ":"), ensure_ascii=False)
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+
+def _has_control(text: str) -> bool:
+    return any(unicodedata.category(ch) in ("Cc", "Cf") for ch in text)
+
+
+def validate_document(document: Any, file: str, base_dir: Path | None = None) -> SessionFile:
+    """Validate a parsed document; raises InputError naming the file and field."""
+    validator = jsonschema.Draft202012Validator(load_schema("session.v1"))
+    errors = sorted(validator.iter_errors(document), key=lambda e: (len(e.absolute_path), list(e.absolute_path)))
+    if errors:
+        err = errors[0]
+        message = err.message if len(err.message) <= 200 else err.message[:200] + "..."
+        raise InputError(message, file=file, field=_json_path(err.absolute_path))
+
+    seen: set[str] = set()
+    dim: int | None = None
+    for i, obs in enumerate(document["observations"]):
+        where = f"observations[{i}]"
+        if obs["id"] in seen:
+            raise InputError(f"duplicate observation id {obs['id']!r}", file=file, field=f"{where}.id")
+        seen.add(obs["id"])
+        for key in ("id", "label"):
+            if _has_control(obs[key]):
+                raise InputError("control characters are not allowed", file=file, field=f"{where}.{key}")
+        if not obs["label"].strip():
+            raise InputError("label is blank", file=file, field=f"{where}.label")
+        emb = obs.get("embedding")
+        if emb is not None:
+            if dim is None:
+                dim = len(emb)
+            elif len(emb) != dim:
+                raise InputError(
+                    f"embedding has {len(emb)} dimensions, earlier observations have {dim}",
+                    file=file,
+                    field=f"{where}.embedding",
+                )
+            if not any(emb):
+                raise InputError("embedding is all zeros", file=file, field=f"{where}.embedding")
+        image = obs.get("image")
+        if image is not None:
+            p = Path(image)
+            if p.is_absolute() or ".." in p.parts:
+                raise InputError("image path must stay inside the session's folder", file=file, field=f"{where}.image")
+    for j, box in enumerate((document.get("coverage") or {}).get("boxes", [])):
+        if any(box[k] > box[k + 3] for k in range(3)):
+            raise InputError("box min exceeds max", file=file, field=f"coverage.boxes[{j}]")
+    return SessionFile.model_validate(document)
+
+
+def load_session(path: str | Path) -> LoadedSession:
+    path = Path(path)
+    name = str(path)
+    try:
+        size = path.stat().st_size
+    except FileNotFoundError:
+        raise InputError("no such file", file=name) from None
+    except OSError as exc:
+        raise InputError(f"cannot read: {exc.strerror}", file=name) from None
+    if path.is_dir():
+        raise InputError("is a folder, not a session file", file=name)
+    if size > MAX_FILE_BYTES:
+        raise InputError(f"file is {size} bytes, larger than the {MAX_FILE_BYTES} allowed", file=name)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError:
+        raise InputError("not UTF-8 text", file=name) from None
+    document = parse_json_strict(text, name)
+    session = validate_document(document, name, path.parent)
+    return LoadedSession(session=session, path=path.resolve(), digest=canonical_digest(document), document=document)
+
+
+def session_from_document(document: dict[str, Any], name: str = "<document>") -> LoadedSession:
+    session = validate_document(document, name)
+    return LoadedSession(session=session, path=None, digest=canonical_digest(document), document=document)

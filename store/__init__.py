@@ -1,0 +1,1 @@
+"""Persistent Tri-Memory: SQLite as the source of truth, a Chroma collection as a rebuildable index."""
