@@ -226,3 +226,193 @@ class Export(BaseModel):
     events: list[ExportEvent]
 
     model_config = ConfigDict(populate_by_name=True)
+
+
+# ==== Tool results (query side) ====
+# The shapes the query tools return; the same models are the MCP tools' output schemas.
+# Positions are metres in the environment's global frame, rounded to the centimetre. Optional
+# fields are left out of a response when empty (token-lean), so every optional field has a default.
+
+Position = list[float]
+"""[x, y, z] metres, world frame, rounded to 0.01 m."""
+
+
+class _ToolModel(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class HypothesisView(_ToolModel):
+    position: Position
+    confidence: float
+
+
+class ObjectState(_ToolModel):
+    track_id: str
+    label: str
+    status: Status
+    position: Position | None = None
+    """Best estimate (the highest-confidence hypothesis); absent when never placed."""
+    hypotheses: list[HypothesisView] | None = None
+    """Competing locations, only while the track is multi-hypothesis."""
+    last_seen_session: int | None = None
+    volatility: float
+    stability: Stability
+
+
+class LiveResult(_ToolModel):
+    environment: str
+    as_of_session: int
+    objects: list[ObjectState]
+
+
+class EventView(_ToolModel):
+    id: int
+    """Position in the Delta log; cursors page by it."""
+    session: int
+    type: EventType
+    track_id: str | None = None
+    label: str | None = None
+    position: Position | None = None
+    previous_position: Position | None = None
+    displacement_m: float | None = None
+
+
+class EventPage(_ToolModel):
+    environment: str
+    events: list[EventView]
+    next_cursor: str | None = None
+    """Pass as `cursor` to get the next page; absent on the last page."""
+
+
+class TrajectoryPoint(_ToolModel):
+    session: int
+    present: bool
+    position: Position | None = None
+    event: EventType | None = None
+    """This track's event in that session; absent when the memory recorded none."""
+
+
+class TrajectoryResult(_ToolModel):
+    environment: str
+    track_id: str
+    label: str
+    points: list[TrajectoryPoint]
+
+
+class VolatilityEntry(_ToolModel):
+    track_id: str
+    label: str
+    volatility: float
+    move_count: int
+    change_count: int
+    stability: Stability
+
+
+class VolatilityRank(_ToolModel):
+    environment: str
+    order: str
+    tracks: list[VolatilityEntry]
+
+
+class SessionState(_ToolModel):
+    session: int
+    present: bool
+    position: Position | None = None
+
+
+class SessionComparison(_ToolModel):
+    environment: str
+    track_id: str
+    label: str
+    session_a: SessionState
+    session_b: SessionState
+    same_location: bool
+    distance_m: float | None = None
+    """Distance between the two positions; absent when the object was missing in either session."""
+    tolerance_m: float
+    """The track's volatility-conditioned motion tolerance: farther apart than this counts as moved."""
+
+
+class ObjectCandidate(_ToolModel):
+    track_id: str
+    label: str
+    score: float
+    status: Status
+    position: Position | None = None
+
+
+class FindResult(_ToolModel):
+    environment: str
+    query: str
+    candidates: list[ObjectCandidate]
+
+
+class SessionCounts(_ToolModel):
+    session: int
+    id: str
+    recorded_at: str | None = None
+    metadata: dict[str, Any] | None = None
+    held: bool = False
+    total: int
+    """Observations counted (of `label` when given, else of every label)."""
+    counts: dict[str, int]
+
+
+class SessionStats(_ToolModel):
+    environment: str
+    label: str | None = None
+    sessions: list[SessionCounts]
+    busiest_session: int | None = None
+    quietest_session: int | None = None
+
+
+class SessionView(_ToolModel):
+    index: int
+    id: str
+    recorded_at: str | None = None
+    metadata: dict[str, Any] | None = None
+    held: bool = False
+    observations: int
+
+
+class SessionList(_ToolModel):
+    environment: str
+    sessions: list[SessionView]
+
+
+class MemorySummary(_ToolModel):
+    environment: str
+    environments: list[str]
+    """Every environment in the memory (pass one as `environment` to other tools)."""
+    sessions: int
+    first_session: int | None = None
+    last_session: int | None = None
+    held_sessions: list[int] | None = None
+    tracks: int
+    status_counts: dict[str, int]
+    event_counts: dict[str, int]
+    labels: dict[str, int]
+    """Tracks per label."""
+    most_volatile: list[VolatilityEntry]
+    most_stable: list[VolatilityEntry]
+
+
+class AskToolCall(_ToolModel):
+    name: str
+    args: dict[str, Any]
+
+
+class AskTokens(_ToolModel):
+    prompt: int = 0
+    completion: int = 0
+
+
+class AskResult(BaseModel):
+    """`ltmem ask --json`: the question, its query type, the typed answer and the tool calls behind it."""
+
+    question: str
+    type: str | None
+    answer: dict[str, Any] | None
+    text: str
+    tool_calls: list[AskToolCall]
+    tokens: AskTokens

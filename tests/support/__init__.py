@@ -1,0 +1,1 @@
+"""Test support shared by the query-side tests (scripted OpenAI-compatible server, memory fixtures)."""
