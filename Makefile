@@ -6,7 +6,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test lint bench clean
+.PHONY: demo test lint typecheck bench clean
 
 $(STAMP): pyproject.toml
 	@# open3d links against libusb; install it when missing and we are allowed to.
@@ -23,10 +23,16 @@ $(STAMP): pyproject.toml
 demo: $(STAMP)
 	$(BIN)/ltmem demo
 
-test: $(STAMP)
-	$(BIN)/ruff check .
-	$(BIN)/mypy --no-error-summary . || (echo "mypy found type errors" >&2; exit 1)
+test: $(STAMP) typecheck
 	$(BIN)/python -m pytest
+
+lint: $(STAMP)
+	$(BIN)/ruff check .
+
+# mypy sees the repository root as the package `ltmem` through a symlink (the folder name varies).
+typecheck: lint
+	@mkdir -p build/typecheck && ln -sfn ../.. build/typecheck/ltmem
+	cd build/typecheck && ../../$(BIN)/mypy --config-file ../../pyproject.toml -p ltmem
 
 bench: $(STAMP)
 	$(BIN)/ltmem bench

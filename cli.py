@@ -12,6 +12,7 @@ import importlib
 import logging
 import sys
 from collections.abc import Sequence
+from typing import Any
 
 from ltmem import __version__
 from ltmem.errors import LtMemError
@@ -33,8 +34,8 @@ COMMANDS: tuple[str, ...] = (
 )
 
 
-def _available() -> list[tuple[str, object]]:
-    out = []
+def _available() -> list[tuple[str, Any]]:
+    out: list[tuple[str, Any]] = []
     for name in COMMANDS:
         try:
             out.append((name, importlib.import_module(f"ltmem.commands.{name}")))
@@ -53,10 +54,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("-v", "--verbose", action="store_true", help="log debug detail to stderr")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name, module in _available():
-        help_text = getattr(module, "HELP")
+        help_text = module.HELP
         p = sub.add_parser(name, help=help_text, description=help_text)
-        getattr(module, "configure")(p)
-        p.set_defaults(_run=getattr(module, "run"))
+        module.configure(p)
+        p.set_defaults(_run=module.run)
     return parser
 
 

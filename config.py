@@ -58,6 +58,8 @@ class ReidConfig:
     """Deterministic judge: MATCH an ambiguous pair at or above this score."""
     judge_new_track_score: float = 0.52
     """Deterministic judge: NEW_TRACK below this score; between the two, HOLD."""
+    appearance_rate: float = 0.3
+    """A track's appearance moves this far toward each matched observation's embedding."""
 
 
 @dataclass(frozen=True)
@@ -72,8 +74,6 @@ class AlignmentConfig:
     """An anchor's match must rest on appearance (E3) at least this strong, not on position."""
     min_anchors: int = 3
     """With fewer matched anchors the check cannot judge and the session passes."""
-    trim_fraction: float = 0.25
-    """The largest displacements are trimmed before averaging, so one genuinely moved anchor cannot hold a session."""
 
 
 @dataclass(frozen=True)

@@ -263,6 +263,8 @@ class LiveResult(_ToolModel):
     environment: str
     as_of_session: int
     objects: list[ObjectState]
+    next_cursor: str | None = None
+    """Pass as `cursor` for the next page of objects; absent on the last page."""
 
 
 class EventView(_ToolModel):

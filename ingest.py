@@ -1,0 +1,310 @@
+"""Ingest: validate session files, run each through the reasoning layer in index order, commit.
+
+Everything that can be checked is checked before the first write (schema, numbers, ids, embedding
+dimensions, index conflicts, images), so bad input changes nothing. Each session is then one
+transaction; the vector index is refreshed after the commit and repaired on the next open if a crash
+left it behind.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections import defaultdict
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ltmem.config import DEFAULT_CONFIG, Config
+from ltmem.errors import ConflictError, InputError
+from ltmem.memory import volatility as vol
+from ltmem.memory.engine import SessionOutcome, process_session
+from ltmem.memory.judge import Judge
+from ltmem.memory.reid import ExactRetriever
+from ltmem.memory.state import EnvironmentState
+from ltmem.sessionio import LoadedSession, load_session, session_from_document
+from ltmem.store.sqlite import SqliteStore
+
+log = logging.getLogger(__name__)
+
+ImageEmbedder = Callable[[Path], np.ndarray]
+
+
+@dataclass
+class SessionSummary:
+    environment: str
+    index: int
+    id: str
+    status: str
+    """"ingested", "unchanged" (identical file already in memory) or "re-derived"."""
+    observations: int = 0
+    matches: int = 0
+    new_tracks: int = 0
+    holds: int = 0
+    held: bool = False
+    events: dict[str, int] = field(default_factory=dict)
+    tokens: int = 0
+
+    def line(self) -> str:
+        if self.status == "unchanged":
+            return f"{self.environment} {self.id} (index {self.index}): already in memory, unchanged"
+        ev = " ".join(f"{k}={v}" for k, v in sorted(self.events.items())) or "none"
+        held = "yes (alignment failure)" if self.held else "no"
+        extra = f", {self.holds} held observations" if self.holds else ""
+        return (
+            f"{self.environment} {self.id} (index {self.index}): {self.observations} observations, "
+            f"{self.matches} matches, {self.new_tracks} new tracks{extra}; events {ev}; session held: {held}"
+        )
+
+
+def _image_embedder() -> ImageEmbedder:
+    from ltmem.perception.embedding import embed_image_file
+
+    return embed_image_file
+
+
+def compute_image_embeddings(loaded: LoadedSession, embedder: ImageEmbedder | None) -> dict[str, np.ndarray]:
+    """Embeddings for observations that carry an `image` and no `embedding` (paths relative to the file)."""
+    needed = [(i, o) for i, o in enumerate(loaded.session.observations) if o.embedding is None and o.image]
+    if not needed:
+        return {}
+    base = loaded.path.parent if loaded.path is not None else Path.cwd()
+    embed = embedder or _image_embedder()
+    out: dict[str, np.ndarray] = {}
+    for i, obs in needed:
+        assert obs.image is not None
+        path = base / obs.image
+        if not path.is_file():
+            raise InputError(f"image {obs.image!r} not found", file=str(loaded.path), field=f"observations[{i}].image")
+        try:
+            out[obs.id] = np.asarray(embed(path), dtype=np.float32)
+        except InputError:
+            raise
+        except Exception as exc:
+            raise InputError(
+                f"cannot read image {obs.image!r}: {exc}", file=str(loaded.path), field=f"observations[{i}].image"
+            ) from None
+    return out
+
+
+def _check_dimensions(loaded: LoadedSession, computed: dict[str, np.ndarray], dim: int | None) -> int | None:
+    name = str(loaded.path) if loaded.path else "<document>"
+    for i, obs in enumerate(loaded.session.observations):
+        if obs.embedding is not None:
+            n = len(obs.embedding)
+        elif obs.id in computed:
+            n = len(computed[obs.id])
+        else:
+            continue
+        if dim is None:
+            dim = n
+        elif n != dim:
+            raise InputError(
+                f"embedding has {n} dimensions but environment {loaded.session.environment!r} uses {dim}",
+                file=name,
+                field=f"observations[{i}].embedding",
+            )
+    return dim
+
+
+def _embeddings_for(loaded: LoadedSession, computed: dict[str, np.ndarray]) -> list[np.ndarray | None]:
+    return [
+        np.asarray(o.embedding, dtype=np.float32) if o.embedding is not None else computed.get(o.id)
+        for o in loaded.session.observations
+    ]
+
+
+class Ingestor:
+    """Ingest into one memory folder; `index` is the vector index (None: exact search, nothing persisted)."""
+
+    def __init__(
+        self,
+        store: SqliteStore,
+        *,
+        index: Any | None = None,
+        config: Config = DEFAULT_CONFIG,
+        judge: Judge | None = None,
+        prior: vol.PriorFn | None = None,
+        image_embedder: ImageEmbedder | None = None,
+    ) -> None:
+        self.store = store
+        self.index = index
+        self.config = config
+        self.judge = judge
+        self.prior = prior
+        self.image_embedder = image_embedder
+
+    def ensure_index(self, env: str) -> None:
+        """Repair the vector index when a crash left it behind SQLite (or it was deleted)."""
+        if self.index is None:
+            return
+        last, indexed = self.store.index_status(env)
+        items = self.store.appearances(env)
+        if indexed != last or self.index.count(env) != len(items):
+            log.warning("vector index of %s is behind the store; rebuilding it from SQLite", env)
+            self.index.rebuild(env, items)
+            self.store.set_indexed_session(env, last)
+
+    def ingest(
+        self,
+        loaded: Sequence[LoadedSession],
+        *,
+        replace: bool = False,
+        on_session: Callable[[SessionSummary], None] | None = None,
+        progress: Callable[[Iterable[Any]], Iterable[Any]] | None = None,
+    ) -> list[SessionSummary]:
+        by_env: dict[str, list[LoadedSession]] = defaultdict(list)
+        for ls in loaded:
+            by_env[ls.session.environment].append(ls)
+        plans: list[tuple[str, list[tuple[LoadedSession, dict[str, np.ndarray]]], bool, list[LoadedSession]]] = []
+        for env, items in sorted(by_env.items()):
+            items.sort(key=lambda ls: ls.session.index)
+            seen: dict[int, LoadedSession] = {}
+            for ls in items:
+                other = seen.get(ls.session.index)
+                if other is not None and other.digest != ls.digest:
+                    raise InputError(
+                        f"session index {ls.session.index} of {env!r} is also used by {other.path}",
+                        file=str(ls.path),
+                        field="session.index",
+                    )
+                seen[ls.session.index] = ls
+            state = self.store.load_state(env)
+            fresh: list[LoadedSession] = []
+            unchanged: list[LoadedSession] = []
+            rederive = False
+            for ls in seen.values():
+                digest = self.store.session_digest(env, ls.session.index)
+                if digest == ls.digest:
+                    unchanged.append(ls)
+                    continue
+                if digest is not None or ls.session.index <= state.last_session:
+                    if not replace:
+                        what = (
+                            "is already in memory with other content"
+                            if digest
+                            else "comes before sessions already in memory"
+                        )
+                        raise ConflictError(
+                            f"{ls.path}: session index {ls.session.index} of {env!r} {what}; "
+                            "pass --replace to replace it and re-derive the sessions after it"
+                        )
+                    rederive = True
+                fresh.append(ls)
+            dim = state.embedding_dim
+            prepared = []
+            for ls in fresh:
+                computed = compute_image_embeddings(ls, self.image_embedder)
+                dim = _check_dimensions(ls, computed, dim)
+                prepared.append((ls, computed))
+            plans.append((env, prepared, rederive, unchanged))
+
+        summaries: list[SessionSummary] = []
+        for env, prepared, rederive, unchanged in plans:
+            for ls in unchanged:
+                s = SessionSummary(env, ls.session.index, ls.session.session_id, "unchanged")
+                summaries.append(s)
+                if on_session:
+                    on_session(s)
+            if rederive:
+                summaries += self._rederive(env, prepared, on_session)
+                continue
+            self.ensure_index(env)
+            steps = progress(prepared) if progress and len(prepared) > 3 else prepared
+            for ls, computed in steps:
+                s = self._one(env, ls, computed)
+                summaries.append(s)
+                if on_session:
+                    on_session(s)
+        return summaries
+
+    def _run(
+        self, state: EnvironmentState, ls: LoadedSession, computed: dict[str, np.ndarray], exact: bool
+    ) -> SessionOutcome:
+        retriever = (
+            ExactRetriever(list(state.tracks.values()))
+            if exact or self.index is None
+            else self.index.retriever(state.environment)
+        )
+        return process_session(
+            state,
+            ls.session,
+            _embeddings_for(ls, computed),
+            config=self.config,
+            judge=self.judge,
+            retriever=retriever,
+            prior=self.prior,
+        )
+
+    def _one(self, env: str, ls: LoadedSession, computed: dict[str, np.ndarray]) -> SessionSummary:
+        state = self.store.load_state(env)
+        outcome = self._run(state, ls, computed, exact=False)
+        with self.store.transaction() as conn:
+            self.store.apply(conn, outcome, ls.document, ls.digest, str(ls.path) if ls.path else None, computed)
+        if self.index is not None:
+            self.index.upsert(
+                env,
+                [
+                    (t.track_id, t.label, t.appearance)
+                    for tid in sorted(outcome.changed_tracks)
+                    if (t := outcome.state.tracks.get(tid)) is not None and t.appearance is not None
+                ],
+            )
+            self.store.set_indexed_session(env, outcome.state.last_session)
+        return _summary(env, ls, outcome, "ingested")
+
+    def _rederive(
+        self,
+        env: str,
+        prepared: list[tuple[LoadedSession, dict[str, np.ndarray]]],
+        on_session: Callable[[SessionSummary], None] | None,
+    ) -> list[SessionSummary]:
+        """Replace or insert sessions, then re-run every session of `env` in order, in one transaction."""
+        docs: dict[int, tuple[LoadedSession, dict[str, np.ndarray]]] = {}
+        for doc, source, embs in self.store.stored_documents(env):
+            ls = session_from_document(doc, source or "<stored>")
+            docs[ls.session.index] = (LoadedSession(ls.session, Path(source) if source else None, ls.digest, doc), embs)
+        replaced = {ls.session.index for ls, _ in prepared}
+        for ls, computed in prepared:
+            docs[ls.session.index] = (ls, computed)
+        state = EnvironmentState(env)
+        summaries = []
+        with self.store.transaction() as conn:
+            self.store.delete_environment(conn, env)
+            for idx in sorted(docs):
+                ls, computed = docs[idx]
+                outcome = self._run(state, ls, computed, exact=True)
+                self.store.apply(conn, outcome, ls.document, ls.digest, str(ls.path) if ls.path else None, computed)
+                state = outcome.state
+                summaries.append(_summary(env, ls, outcome, "ingested" if idx in replaced else "re-derived"))
+        if self.index is not None:
+            self.index.rebuild(env, self.store.appearances(env))
+            self.store.set_indexed_session(env, state.last_session)
+        for s in summaries:
+            if on_session:
+                on_session(s)
+        return summaries
+
+
+def _summary(env: str, ls: LoadedSession, outcome: SessionOutcome, status: str) -> SessionSummary:
+    r = outcome.record
+    return SessionSummary(
+        environment=env,
+        index=r.index,
+        id=r.id,
+        status=status,
+        observations=r.observations,
+        matches=r.matches,
+        new_tracks=r.new_tracks,
+        holds=r.holds,
+        held=r.held,
+        events=outcome.counts_by_type(),
+        tokens=r.tokens_prompt + r.tokens_completion,
+    )
+
+
+def load_all(paths: Iterable[str | Path]) -> list[LoadedSession]:
+    """Load and validate every file before anything is written."""
+    return [load_session(p) for p in paths]

@@ -1,0 +1,88 @@
+"""The five re-identification evidence scores E1..E5 (paper, Table II), each in [0, 1]."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from ltmem.config import ReidConfig
+from ltmem.memory.geometry import distance
+from ltmem.memory.state import TrackState
+from ltmem.models import Status
+
+
+@dataclass(frozen=True)
+class Evidence:
+    e_spatial: float
+    e_temporal: float
+    e_feature: float | None
+    """None when either side has no appearance; the weights are then renormalised without it."""
+    e_motion: float
+    e_occlusion: float
+    distance_m: float
+    cosine: float | None
+
+    def score(self, config: ReidConfig) -> float:
+        w = config.weights
+        total = (
+            w.spatial * self.e_spatial
+            + w.temporal * self.e_temporal
+            + w.motion * self.e_motion
+            + w.occlusion * self.e_occlusion
+        )
+        norm = w.spatial + w.temporal + w.motion + w.occlusion
+        if self.e_feature is not None:
+            total += w.feature * self.e_feature
+            norm += w.feature
+        return total / norm
+
+    def as_dict(self, config: ReidConfig) -> dict[str, float | None]:
+        return {
+            "E1": round(self.e_spatial, 4),
+            "E2": round(self.e_temporal, 4),
+            "E3": None if self.e_feature is None else round(self.e_feature, 4),
+            "E4": round(self.e_motion, 4),
+            "E5": round(self.e_occlusion, 4),
+            "score": round(self.score(config), 4),
+            "distance_m": round(self.distance_m, 4),
+        }
+
+
+def feature_score(cosine: float, config: ReidConfig) -> float:
+    floor = config.feature_floor
+    return min(1.0, max(0.0, (cosine - floor) / (1.0 - floor)))
+
+
+def motion_sigma(volatility: float, config: ReidConfig) -> float:
+    return config.motion_sigma_static_m + (config.motion_sigma_volatile_m - config.motion_sigma_static_m) * volatility
+
+
+def compute(
+    centroid: Sequence[float],
+    embedding: np.ndarray | None,
+    track: TrackState,
+    session: int,
+    config: ReidConfig,
+    volatility: float | None = None,
+) -> Evidence:
+    """Evidence that an observation at `session` is `track`. `volatility` overrides the track's (ablation)."""
+    refs = track.reference_positions()
+    d = min(distance(centroid, p) for p in refs) if refs else 0.0
+    e1 = math.exp(-d / config.spatial_scale_m)
+    gap = max(1, session - (track.last_seen_session or session - 1))
+    e2 = math.exp(-(gap - 1) / config.temporal_decay_sessions)
+    cos: float | None = None
+    e3: float | None = None
+    if embedding is not None and track.appearance is not None:
+        cos = float(np.dot(embedding, track.appearance))
+        e3 = feature_score(cos, config)
+    v = track.volatility if volatility is None else volatility
+    sigma = motion_sigma(v, config)
+    e4 = math.exp(-(d * d) / (2.0 * sigma * sigma))
+    # E5: absence explained by missing coverage (unobserved) keeps a track fully eligible; a confirmed
+    # disappearance still allows a return, with less support than plain continuity.
+    e5 = 0.6 if track.status == Status.ABSENT else 1.0
+    return Evidence(e1, e2, e3, e4, e5, d, cos)

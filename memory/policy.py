@@ -1,0 +1,253 @@
+"""Change detection and the volatility-aware update policy for one session.
+
+Priority-ordered rules per track (the alignment rule, first, is applied by the engine for the whole
+session):
+  missing evidence  not seen where the session's coverage says it should have been -> DISAPPEAR;
+                    not seen where the session did not look -> unobserved, nothing changes (HOLD)
+  return            seen again after a DISAPPEAR -> REAPPEAR (OVERWRITE, wherever it is)
+  motion            displacement within the volatility-conditioned tolerance -> NONE;
+                    beyond it: a volatile track is overwritten (MOVE); a stable one becomes
+                    MULTI_HYPOTHESIS and waits for the next sessions before a MOVE is committed
+
+Under MULTI_HYPOTHESIS each session's observation supports the nearest hypothesis (or founds a new
+one); unsupported ones decay. A hypothesis is promoted when its confidence beats every other by the
+margin Delta in `promotion_sessions` consecutive sessions; its MOVE is dated to the session that first
+saw it (`decided_session` records when it was settled). Support for the committed place resolves the
+waiting sessions as NONE: the displaced sighting was noise.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+from ltmem.config import Config
+from ltmem.memory import volatility as vol
+from ltmem.memory.geometry import Box6, Vec3, as_vec3, distance, mean_vec3, observed
+from ltmem.memory.state import PendingSession, TrackState
+from ltmem.models import Action, Event, EventType, Hypothesis, Observation, Status
+
+
+@dataclass
+class Policy:
+    config: Config
+    environment: str
+    session: int
+    events: list[Event] = field(default_factory=list)
+    volatility: list[tuple[str, int, float]] = field(default_factory=list)
+    actions: dict[str, Action] = field(default_factory=dict)
+
+    # -- helpers -------------------------------------------------------------------------------
+
+    def tolerance(self, track: TrackState) -> float:
+        if not self.config.use_volatility:
+            return self.config.fixed_motion_threshold_m
+        c = self.config.change
+        return c.tolerance_volatile_m + (c.tolerance_static_m - c.tolerance_volatile_m) * (1.0 - track.volatility)
+
+    def _record(
+        self,
+        track: TrackState,
+        session: int,
+        etype: EventType,
+        observation_id: str | None,
+        position: Vec3 | None,
+        previous: Vec3 | None,
+        details: dict[str, Any] | None = None,
+    ) -> None:
+        disp = distance(position, previous) if position is not None and previous is not None else None
+        self.events.append(
+            Event(
+                environment=self.environment,
+                session=session,
+                track_id=track.track_id,
+                type=etype,
+                observation_id=observation_id,
+                position=position,
+                previous_position=previous,
+                displacement_m=None if disp is None else round(disp, 4),
+                decided_session=self.session,
+                details=details or {},
+            )
+        )
+        if etype != EventType.NONE:
+            track.change_count += 1
+        if etype == EventType.MOVE:
+            track.move_count += 1
+        track.volatility = vol.update(track.volatility, etype, self.config.volatility)
+        self.volatility.append((track.track_id, session, track.volatility))
+
+    # -- the three situations a track can be in ----------------------------------------------
+
+    def appear(self, track: TrackState, obs: Observation) -> None:
+        self._record(track, self.session, EventType.APPEAR, obs.id, as_vec3(obs.centroid), None)
+        self.actions[track.track_id] = Action.OVERWRITE
+
+    def observed(self, track: TrackState, obs: Observation) -> None:
+        """The track was re-identified in this session's observation `obs`."""
+        here = as_vec3(obs.centroid)
+        if track.status == Status.ABSENT:
+            previous = track.position
+            self._clear(track, here)
+            self._record(track, self.session, EventType.REAPPEAR, obs.id, here, previous)
+            self.actions[track.track_id] = Action.OVERWRITE
+        elif track.multi_hypothesis:
+            self._hypothesis_step(track, obs)
+        else:
+            assert track.position is not None
+            d = distance(here, track.position)
+            tol = self.tolerance(track)
+            if d <= tol:
+                previous = track.position
+                track.support += 1
+                track.position = mean_vec3(track.position, here, 1.0 / track.support)
+                self._record(track, self.session, EventType.NONE, obs.id, here, previous)
+                self.actions[track.track_id] = Action.OVERWRITE
+            elif self.config.use_volatility and track.volatility < self.config.change.multi_hypothesis_below:
+                track.hypotheses = [
+                    Hypothesis(
+                        position=track.position,
+                        confidence=1.0,
+                        first_session=track.last_seen_session or self.session,
+                        last_support_session=track.last_seen_session or self.session,
+                    )
+                ]
+                self._hypothesis_step(track, obs)
+            else:
+                previous = track.position
+                self._clear(track, here)
+                self._record(
+                    track, self.session, EventType.MOVE, obs.id, here, previous, {"tolerance_m": round(tol, 3)}
+                )
+                self.actions[track.track_id] = Action.OVERWRITE
+        track.status = Status.PRESENT
+        track.last_seen_session = self.session
+
+    def missing(self, track: TrackState, boxes: Sequence[Box6] | None, held: bool) -> None:
+        """The track matched no observation of this session."""
+        if held:
+            track.status = Status.HELD
+            self.actions[track.track_id] = Action.HOLD
+            return
+        if track.status == Status.ABSENT:
+            return
+        where = track.best_position()
+        if where is not None and not observed(where, boxes):
+            track.status = Status.UNOBSERVED
+            self.actions[track.track_id] = Action.HOLD
+            return
+        if track.multi_hypothesis:
+            leader = max(range(len(track.hypotheses)), key=lambda k: track.hypotheses[k].confidence)
+            self._settle(track, leader)
+        previous = track.position
+        self._record(track, self.session, EventType.DISAPPEAR, None, None, previous)
+        track.status = Status.ABSENT
+        self.actions[track.track_id] = Action.OVERWRITE
+
+    # -- multi-hypothesis --------------------------------------------------------------------
+
+    def _clear(self, track: TrackState, position: Vec3) -> None:
+        track.position = position
+        track.support = 1
+        track.hypotheses = []
+        track.pending = []
+
+    def _hypothesis_step(self, track: TrackState, obs: Observation) -> None:
+        c = self.config.change
+        here = as_vec3(obs.centroid)
+        hyps = track.hypotheses
+        tol = self.tolerance(track)
+        dists = [distance(here, h.position) for h in hyps]
+        j = min(range(len(hyps)), key=lambda k: dists[k])
+        if dists[j] > tol:
+            if len(hyps) >= c.max_hypotheses:
+                weakest = min(range(1, len(hyps)), key=lambda k: hyps[k].weight)
+                hyps.pop(weakest)
+                for p in track.pending:
+                    p.supported = -1 if p.supported == weakest else p.supported - (p.supported > weakest)
+            hyps.append(
+                Hypothesis(
+                    position=here,
+                    confidence=0.0,
+                    first_session=self.session,
+                    last_support_session=self.session,
+                    weight=0.0,
+                )
+            )
+            j = len(hyps) - 1
+        for k, h in enumerate(hyps):
+            if k == j:
+                n = h.weight
+                h.weight += 1.0
+                h.last_support_session = self.session
+                if k != 0:
+                    h.position = mean_vec3(h.position, here, 1.0 / max(1.0, n + 1.0)) if n > 0 else here
+            else:
+                h.weight *= c.hypothesis_decay
+        total = sum(h.weight for h in hyps)
+        for h in hyps:
+            h.confidence = h.weight / total
+        track.pending.append(PendingSession(self.session, obs.id, here, j))
+        self.actions[track.track_id] = Action.MULTI_HYPOTHESIS
+
+        if j == 0:
+            self._settle(track, 0)
+            return
+        others = max((h.confidence for k, h in enumerate(hyps) if k != j), default=0.0)
+        for k, h in enumerate(hyps):
+            if k != j:
+                h.lead_sessions = 0
+        hyps[j].lead_sessions = hyps[j].lead_sessions + 1 if hyps[j].confidence - others >= c.promotion_margin else 0
+        if hyps[j].lead_sessions >= c.promotion_sessions:
+            self._settle(track, j)
+            self.actions[track.track_id] = Action.OVERWRITE
+            return
+        # Prune hypotheses that lost all support (never the committed one).
+        keep = [k for k, h in enumerate(hyps) if k == 0 or h.confidence >= c.hypothesis_min_confidence]
+        if len(keep) < len(hyps):
+            remap = {old: new for new, old in enumerate(keep)}
+            track.hypotheses = [hyps[k] for k in keep]
+            for p in track.pending:
+                p.supported = remap.get(p.supported, -1)
+
+    def _settle(self, track: TrackState, winner: int) -> None:
+        """End MULTI_HYPOTHESIS with `winner` (0 = the committed place) and write the waiting events."""
+        hyps = track.hypotheses
+        committed = hyps[0].position
+        pending = list(track.pending)
+        if winner == 0:
+            for p in pending:
+                noise = {"resolved": "noise"} if p.supported != 0 else {}
+                self._record(track, p.session, EventType.NONE, p.observation_id, p.position, committed, noise)
+            track.hypotheses, track.pending = [], []
+            return
+        h = hyps[winner]
+        current = committed
+        moved = False
+        for p in pending:
+            if p.supported == winner and not moved:
+                self._record(
+                    track,
+                    p.session,
+                    EventType.MOVE,
+                    p.observation_id,
+                    p.position,
+                    committed,
+                    {"promoted": True, "tolerance_m": round(self.tolerance(track), 3)},
+                )
+                current, moved = p.position, True
+            else:
+                self._record(
+                    track,
+                    p.session,
+                    EventType.NONE,
+                    p.observation_id,
+                    p.position,
+                    current,
+                    {} if p.supported == winner else {"resolved": "noise"},
+                )
+        support = sum(1 for p in pending if p.supported == winner)
+        track.position = h.position
+        track.support = max(1, support)
+        track.hypotheses, track.pending = [], []

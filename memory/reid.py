@@ -1,0 +1,296 @@
+"""Cross-session re-identification: candidates, evidence, one-to-one assignment, hard rules, judge.
+
+1. Candidates per observation: top-k tracks by appearance from the retriever (the persistent vector
+   index), label-compatible only; when retrieval is not confident (or there is no appearance), all
+   tracks of the label. Tracks of the label whose place lies near the observation join as well, so a
+   look-alike can never crowd the right track out of the top k.
+2. Evidence E1..E5 and their weighted score per (observation, candidate) pair.
+3. A globally consistent one-to-one assignment per connected group of observations and tracks
+   (Hungarian method), never greedy first-come matching.
+4. Hard rules settle the clear cases; the rest go to the judge (MATCH / NEW_TRACK / HOLD).
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+from ltmem.config import Config
+from ltmem.memory import evidence as ev
+from ltmem.memory.geometry import distance
+from ltmem.memory.judge import CandidateEvidence, Judge, JudgeCase
+from ltmem.memory.state import EnvironmentState, TrackState
+from ltmem.memory.volatility import normalise_label
+from ltmem.models import Decision, Observation
+
+FEATURE_ACCEPT = 0.6
+"""E3 a hard MATCH needs (cosine 0.8 with the default floor): appearance must agree, not just place."""
+FEATURE_REJECT = 0.2
+"""Below this E3 (cosine 0.6) a pair is inadmissible: a different-looking object, whatever its place."""
+NEAR_CANDIDATE_RADIUS_M = 1.0
+
+
+class Retriever(Protocol):
+    """Top-k tracks by cosine similarity of appearance, as of the previous session."""
+
+    def query(self, vectors: np.ndarray, k: int) -> list[list[tuple[str, float]]]: ...
+
+
+class ExactRetriever:
+    """Exhaustive cosine search over the tracks' appearance (the reference the vector index must match)."""
+
+    def __init__(self, tracks: Sequence[TrackState]) -> None:
+        self.ids = [t.track_id for t in tracks if t.appearance is not None]
+        mats = [t.appearance for t in tracks if t.appearance is not None]
+        self.matrix = np.vstack(mats).astype(np.float32) if mats else None
+
+    def query(self, vectors: np.ndarray, k: int) -> list[list[tuple[str, float]]]:
+        if self.matrix is None or len(vectors) == 0:
+            return [[] for _ in range(len(vectors))]
+        sims = vectors.astype(np.float32) @ self.matrix.T
+        k = min(k, sims.shape[1])
+        top = np.argpartition(-sims, k - 1, axis=1)[:, :k]
+        out = []
+        for row, idx in enumerate(top):
+            order = idx[np.argsort(-sims[row, idx])]
+            out.append([(self.ids[j], float(sims[row, j])) for j in order])
+        return out
+
+
+@dataclass
+class Assignment:
+    observation: Observation
+    decision: Decision
+    track_id: str | None = None
+    score: float | None = None
+    rule: str = ""
+    held_track_id: str | None = None
+    """With HOLD: the track the observation may belong to (kept as it was, not marked gone)."""
+    evidence: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class AssociationResult:
+    assignments: list[Assignment]
+    judge_calls: int = 0
+    tokens_prompt: int = 0
+    tokens_completion: int = 0
+    pair_evidence: dict[tuple[int, str], ev.Evidence] = field(default_factory=dict)
+
+
+def _candidates(
+    state: EnvironmentState,
+    observations: Sequence[Observation],
+    embeddings: Sequence[np.ndarray | None],
+    config: Config,
+    retriever: Retriever | None,
+) -> list[list[str]]:
+    by_label: dict[str, list[TrackState]] = defaultdict(list)
+    for track in state.tracks.values():
+        by_label[normalise_label(track.label)].append(track)
+
+    with_emb = [i for i, e in enumerate(embeddings) if e is not None]
+    retrieved: dict[int, list[tuple[str, float]]] = {}
+    if retriever is not None and with_emb:
+        mat = np.vstack([e for i in with_emb if (e := embeddings[i]) is not None])
+        for i, hits in zip(with_emb, retriever.query(mat, config.reid.top_k), strict=True):
+            retrieved[i] = hits
+
+    out: list[list[str]] = []
+    for i, obs in enumerate(observations):
+        label = normalise_label(obs.label)
+        group = by_label.get(label, [])
+        hits = [(tid, s) for tid, s in retrieved.get(i, []) if tid in state.tracks]
+        compatible = [tid for tid, s in hits if normalise_label(state.tracks[tid].label) == label]
+        confident = bool(compatible) and max(s for tid, s in hits if tid in compatible) >= (
+            config.reid.retrieval_min_similarity
+        )
+        if i in retrieved and confident:
+            chosen = dict.fromkeys(compatible)
+            for track in group:
+                refs = track.reference_positions()
+                if refs and min(distance(obs.centroid, p) for p in refs) <= NEAR_CANDIDATE_RADIUS_M:
+                    chosen[track.track_id] = None
+            out.append(list(chosen))
+        else:
+            out.append([t.track_id for t in group])
+    return out
+
+
+def _components(n_obs: int, edges: dict[tuple[int, str], float]) -> list[tuple[list[int], list[str]]]:
+    parent: dict[Any, Any] = {}
+
+    def find(x: Any) -> Any:
+        while parent.setdefault(x, x) != x:
+            parent[x] = parent[parent[x]]
+            x = parent[x]
+        return x
+
+    for i, tid in edges:
+        parent[find(("o", i))] = find(("t", tid))
+    groups: dict[Any, tuple[list[int], list[str]]] = {}
+    for i, tid in edges:
+        root = find(("o", i))
+        g = groups.setdefault(root, ([], []))
+        if i not in g[0]:
+            g[0].append(i)
+        if tid not in g[1]:
+            g[1].append(tid)
+    return list(groups.values())
+
+
+def _assign(edges: dict[tuple[int, str], float], n_obs: int) -> dict[int, str]:
+    """Maximum-score one-to-one assignment within each connected group."""
+    result: dict[int, str] = {}
+    for obs_ids, track_ids in _components(n_obs, edges):
+        if len(obs_ids) == 1 and len(track_ids) == 1:
+            result[obs_ids[0]] = track_ids[0]
+            continue
+        cost = np.full((len(obs_ids), len(track_ids)), 1e6)
+        for r, i in enumerate(obs_ids):
+            for c, tid in enumerate(track_ids):
+                s = edges.get((i, tid))
+                if s is not None:
+                    cost[r, c] = -s
+        rows, cols = linear_sum_assignment(cost)
+        for r, c in zip(rows, cols, strict=True):
+            if cost[r, c] < 1e5:
+                result[obs_ids[r]] = track_ids[c]
+    return result
+
+
+def associate(
+    state: EnvironmentState,
+    session_index: int,
+    observations: Sequence[Observation],
+    embeddings: Sequence[np.ndarray | None],
+    config: Config,
+    judge: Judge,
+    retriever: Retriever | None = None,
+) -> AssociationResult:
+    rc = config.reid
+    if not state.tracks or not config.use_reid:
+        rule = "first observation of the environment" if config.use_reid else "re-identification disabled"
+        return AssociationResult([Assignment(o, Decision.NEW_TRACK, rule=rule) for o in observations])
+
+    if retriever is None:
+        retriever = ExactRetriever(list(state.tracks.values()))
+    cands = _candidates(state, observations, embeddings, config, retriever)
+    fixed_v = None if config.use_volatility else 0.5
+
+    pair: dict[tuple[int, str], ev.Evidence] = {}
+    edges: dict[tuple[int, str], float] = {}
+    for i, (obs, tids) in enumerate(zip(observations, cands, strict=True)):
+        for tid in tids:
+            e = ev.compute(obs.centroid, embeddings[i], state.tracks[tid], session_index, rc, fixed_v)
+            pair[(i, tid)] = e
+            s = e.score(rc)
+            if s >= rc.reject_score and (e.e_feature is None or e.e_feature >= FEATURE_REJECT):
+                edges[(i, tid)] = s
+
+    assigned = _assign(edges, len(observations))
+    row_best: dict[int, list[tuple[float, str]]] = defaultdict(list)
+    col_best: dict[str, list[tuple[float, int]]] = defaultdict(list)
+    for (i, tid), s in edges.items():
+        row_best[i].append((s, tid))
+        col_best[tid].append((s, i))
+
+    result = AssociationResult([], pair_evidence=pair)
+    claimed = set(assigned.values())
+    for i, obs in enumerate(observations):
+        proposed = assigned.get(i)
+        if proposed is None:
+            why = "no candidate track of this label" if not cands[i] else "no admissible candidate"
+            result.assignments.append(
+                Assignment(obs, Decision.NEW_TRACK, rule=why, evidence=_explain(i, cands[i], pair, rc))
+            )
+            continue
+        s = edges[(i, proposed)]
+        e = pair[(i, proposed)]
+        competitors = [x for x, t in row_best[i] if t != proposed] + [x for x, j in col_best[proposed] if j != i]
+        margin = s - max(competitors) if competitors else s
+        explain = _explain(i, cands[i], pair, rc)
+        explain["margin"] = round(margin, 4)
+        clear_look = e.e_feature is None or e.e_feature >= FEATURE_ACCEPT
+        if s >= rc.accept_score and margin >= rc.clear_margin and clear_look:
+            result.assignments.append(Assignment(obs, Decision.MATCH, proposed, s, "clear evidence", evidence=explain))
+            continue
+        case = _case(state, session_index, obs, proposed, i, row_best, col_best, pair, rc)
+        verdict = judge.decide(case)
+        result.judge_calls += 1
+        result.tokens_prompt += verdict.tokens_prompt
+        result.tokens_completion += verdict.tokens_completion
+        explain["judge"] = {"name": judge.name, "decision": verdict.decision.value, "reason": verdict.reason}
+        rule = f"judge {judge.name}"
+        if verdict.decision == Decision.MATCH and verdict.track_id is not None:
+            chosen = verdict.track_id
+            if chosen == proposed or (chosen not in claimed and (i, chosen) in edges):
+                if chosen != proposed:
+                    claimed.discard(proposed)
+                    claimed.add(chosen)
+                result.assignments.append(
+                    Assignment(obs, Decision.MATCH, chosen, edges[(i, chosen)], rule, evidence=explain)
+                )
+                continue
+            explain["judge"]["overruled"] = "named a track that is taken or not a candidate"
+            result.assignments.append(
+                Assignment(obs, Decision.HOLD, None, s, rule, held_track_id=proposed, evidence=explain)
+            )
+        elif verdict.decision == Decision.NEW_TRACK:
+            claimed.discard(proposed)
+            result.assignments.append(Assignment(obs, Decision.NEW_TRACK, None, s, rule, evidence=explain))
+        else:
+            result.assignments.append(
+                Assignment(obs, Decision.HOLD, None, s, rule, held_track_id=proposed, evidence=explain)
+            )
+    return result
+
+
+def _explain(i: int, tids: Sequence[str], pair: dict[tuple[int, str], ev.Evidence], rc: Any) -> dict[str, Any]:
+    scored = sorted(((pair[(i, t)].score(rc), t) for t in tids), reverse=True)[:5]
+    return {"candidates": [{"track_id": t, **pair[(i, t)].as_dict(rc)} for _, t in scored]}
+
+
+def _case(
+    state: EnvironmentState,
+    session_index: int,
+    obs: Observation,
+    tid: str,
+    i: int,
+    row_best: dict[int, list[tuple[float, str]]],
+    col_best: dict[str, list[tuple[float, int]]],
+    pair: dict[tuple[int, str], ev.Evidence],
+    rc: Any,
+) -> JudgeCase:
+    def cand(track_id: str) -> CandidateEvidence:
+        e = pair[(i, track_id)]
+        t = state.tracks[track_id]
+        return CandidateEvidence(
+            track_id=track_id,
+            label=t.label,
+            e_spatial=e.e_spatial,
+            e_temporal=e.e_temporal,
+            e_feature=e.e_feature if e.e_feature is not None else 0.5,
+            e_motion=e.e_motion,
+            e_occlusion=e.e_occlusion,
+            score=e.score(rc),
+            distance_m=e.distance_m,
+            last_seen_session=t.last_seen_session,
+            volatility=t.volatility,
+        )
+
+    others = [t for _, t in sorted(row_best[i], reverse=True) if t != tid][:4]
+    return JudgeCase(
+        environment=state.environment,
+        session=session_index,
+        observation_id=obs.id,
+        label=obs.label,
+        proposed_track_id=tid,
+        candidates=tuple([cand(tid)] + [cand(t) for t in others]),
+        competing_observations=sum(1 for _, j in col_best[tid] if j != i),
+    )

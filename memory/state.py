@@ -1,0 +1,82 @@
+"""The working state of one environment between sessions: what the engine reads and updates.
+
+The store loads it before a session and writes back what the engine changed; nothing here persists.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ltmem.memory.geometry import Vec3
+from ltmem.models import Hypothesis, Status
+
+
+@dataclass
+class PendingSession:
+    """A session whose event waits for a multi-hypothesis decision."""
+
+    session: int
+    observation_id: str
+    position: Vec3
+    supported: int
+    """Index into the track's hypotheses that this observation supported."""
+
+
+@dataclass
+class TrackState:
+    track_id: str
+    label: str
+    created_session: int
+    v0: float
+    volatility: float
+    status: Status
+    position: Vec3 | None
+    """Committed (confirmed) position; None only before a track was ever placed."""
+    last_seen_session: int | None
+    appearance: np.ndarray | None = None
+    """Unit-norm running appearance; None when observations carry no embedding."""
+    support: int = 1
+    """Observations averaged into `position` since the last committed change."""
+    move_count: int = 0
+    change_count: int = 0
+    hypotheses: list[Hypothesis] = field(default_factory=list)
+    """Competing locations while MULTI_HYPOTHESIS; index 0 is the committed one. Empty otherwise."""
+    pending: list[PendingSession] = field(default_factory=list)
+
+    @property
+    def multi_hypothesis(self) -> bool:
+        return bool(self.hypotheses)
+
+    def best_position(self) -> Vec3 | None:
+        """The highest-confidence hypothesis answers present-state queries."""
+        if self.hypotheses:
+            return max(self.hypotheses, key=lambda h: h.confidence).position
+        return self.position
+
+    def reference_positions(self) -> list[Vec3]:
+        if self.hypotheses:
+            return [h.position for h in self.hypotheses]
+        return [self.position] if self.position is not None else []
+
+
+@dataclass
+class EnvironmentState:
+    environment: str
+    tracks: dict[str, TrackState] = field(default_factory=dict)
+    last_session: int = 0
+    """Index of the last ingested (held or not) session."""
+    last_applied_session: int = 0
+    """Index of the last session that was not held."""
+    next_track_number: int = 1
+    embedding_dim: int | None = None
+
+    def new_track_id(self) -> str:
+        track_id = f"T{self.next_track_number:04d}"
+        self.next_track_number += 1
+        return track_id
+
+    def clone(self) -> EnvironmentState:
+        return copy.deepcopy(self)

@@ -1,0 +1,140 @@
+"""The SQLite schema as named, ordered migrations; each is recorded in `schema_migrations`."""
+
+from __future__ import annotations
+
+import sqlite3
+from datetime import UTC, datetime
+
+from ltmem.errors import StoreError
+
+MIGRATIONS: list[tuple[str, str]] = [
+    (
+        "tri-memory",
+        """
+        CREATE TABLE environments (
+            name TEXT PRIMARY KEY,
+            embedding_dim INTEGER,
+            last_session INTEGER NOT NULL DEFAULT 0,
+            last_applied_session INTEGER NOT NULL DEFAULT 0,
+            next_track_number INTEGER NOT NULL DEFAULT 1,
+            indexed_session INTEGER NOT NULL DEFAULT 0
+        );
+        CREATE TABLE sessions (
+            environment TEXT NOT NULL,
+            idx INTEGER NOT NULL,
+            session_id TEXT NOT NULL,
+            recorded_at TEXT,
+            metadata_json TEXT NOT NULL,
+            digest TEXT NOT NULL,
+            document_json TEXT NOT NULL,
+            source TEXT,
+            held INTEGER NOT NULL,
+            anchor_displacement_m REAL,
+            anchors INTEGER NOT NULL,
+            n_observations INTEGER NOT NULL,
+            matches INTEGER NOT NULL,
+            new_tracks INTEGER NOT NULL,
+            holds INTEGER NOT NULL,
+            judge_calls INTEGER NOT NULL,
+            tokens_prompt INTEGER NOT NULL,
+            tokens_completion INTEGER NOT NULL,
+            ingested_at TEXT NOT NULL,
+            PRIMARY KEY (environment, idx)
+        );
+        -- Live memory: one row per track, its current confirmed state and hypotheses.
+        CREATE TABLE tracks (
+            environment TEXT NOT NULL,
+            track_id TEXT NOT NULL,
+            label TEXT NOT NULL,
+            created_session INTEGER NOT NULL,
+            v0 REAL NOT NULL,
+            volatility REAL NOT NULL,
+            status TEXT NOT NULL,
+            position_json TEXT,
+            last_seen_session INTEGER,
+            appearance BLOB,
+            support INTEGER NOT NULL,
+            move_count INTEGER NOT NULL,
+            change_count INTEGER NOT NULL,
+            hypotheses_json TEXT NOT NULL,
+            pending_json TEXT NOT NULL,
+            PRIMARY KEY (environment, track_id)
+        );
+        -- The tracks' observation history, with each re-identification decision and its evidence.
+        CREATE TABLE observations (
+            environment TEXT NOT NULL,
+            session INTEGER NOT NULL,
+            observation_id TEXT NOT NULL,
+            label TEXT NOT NULL,
+            x REAL NOT NULL, y REAL NOT NULL, z REAL NOT NULL,
+            track_id TEXT,
+            decision TEXT NOT NULL,
+            score REAL,
+            evidence_json TEXT NOT NULL,
+            volume REAL,
+            confidence REAL,
+            embedding BLOB,
+            PRIMARY KEY (environment, session, observation_id)
+        );
+        CREATE INDEX observations_by_track ON observations (environment, track_id, session);
+        -- Delta memory: append-only event log.
+        CREATE TABLE events (
+            id INTEGER PRIMARY KEY AUTOINCREMENT,
+            environment TEXT NOT NULL,
+            session INTEGER NOT NULL,
+            track_id TEXT,
+            type TEXT NOT NULL,
+            observation_id TEXT,
+            position_json TEXT,
+            previous_position_json TEXT,
+            displacement_m REAL,
+            decided_session INTEGER,
+            details_json TEXT NOT NULL
+        );
+        CREATE INDEX events_by_session ON events (environment, session);
+        CREATE INDEX events_by_track ON events (environment, track_id, session);
+        -- Meta memory: volatility history and per-session counts per label.
+        CREATE TABLE volatility (
+            environment TEXT NOT NULL,
+            track_id TEXT NOT NULL,
+            session INTEGER NOT NULL,
+            value REAL NOT NULL,
+            PRIMARY KEY (environment, track_id, session)
+        );
+        CREATE TABLE label_counts (
+            environment TEXT NOT NULL,
+            session INTEGER NOT NULL,
+            label TEXT NOT NULL,
+            count INTEGER NOT NULL,
+            PRIMARY KEY (environment, session, label)
+        );
+        """,
+    ),
+]
+
+SCHEMA_VERSION = len(MIGRATIONS)
+
+
+def migrate(conn: sqlite3.Connection) -> None:
+    """Bring the database to SCHEMA_VERSION, each migration in its own transaction."""
+    conn.execute(
+        "CREATE TABLE IF NOT EXISTS schema_migrations"
+        " (version INTEGER PRIMARY KEY, name TEXT NOT NULL, applied_at TEXT NOT NULL)"
+    )
+    current = conn.execute("SELECT COALESCE(MAX(version), 0) FROM schema_migrations").fetchone()[0]
+    if current > SCHEMA_VERSION:
+        raise StoreError(
+            f"the memory has schema version {current}; this ltmem knows up to {SCHEMA_VERSION}: upgrade ltmem"
+        )
+    for version, (name, sql) in enumerate(MIGRATIONS, start=1):
+        if version <= current:
+            continue
+        with conn:
+            conn.execute("BEGIN IMMEDIATE")
+            for statement in sql.split(";"):
+                if statement.strip():
+                    conn.execute(statement)
+            conn.execute(
+                "INSERT INTO schema_migrations (version, name, applied_at) VALUES (?, ?, ?)",
+                (version, name, datetime.now(UTC).isoformat(timespec="seconds")),
+            )

@@ -1,0 +1,582 @@
+"""The SQLite Tri-Memory store: the source of truth (Live, Delta, Meta and the observation history).
+
+One file `ltmem.sqlite` in the memory folder, WAL mode so that readers never block the writer. A
+session's outcome is written in one transaction (`apply`), so after a crash the memory holds a session
+wholly or not at all.
+"""
+
+from __future__ import annotations
+
+import json
+import sqlite3
+from collections import defaultdict
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from pydantic import BaseModel
+
+from ltmem.errors import NotFoundError, StoreError
+from ltmem.memory.engine import SessionOutcome
+from ltmem.memory.state import EnvironmentState, PendingSession, TrackState
+from ltmem.models import (
+    EXPORT_SCHEMA,
+    Decision,
+    Event,
+    EventType,
+    Export,
+    ExportEvent,
+    ExportSession,
+    ExportTrack,
+    Hypothesis,
+    ObservationRecord,
+    SessionRecord,
+    Status,
+)
+from ltmem.models import TrackState as TrackStateModel
+from ltmem.store.schema import migrate
+
+DB_NAME = "ltmem.sqlite"
+
+
+class TrackRecord(BaseModel):
+    """A track's Live and Meta memory, as queries read it."""
+
+    environment: str
+    track_id: str
+    label: str
+    created_session: int
+    v0: float
+    volatility: float
+    status: Status
+    position: tuple[float, float, float] | None
+    last_seen_session: int | None
+    move_count: int
+    change_count: int
+    hypotheses: list[Hypothesis]
+
+
+def _j(value: Any) -> str:
+    return json.dumps(value, separators=(",", ":"), ensure_ascii=False)
+
+
+def _vec(text: str | None) -> tuple[float, float, float] | None:
+    if text is None:
+        return None
+    v = json.loads(text)
+    return None if v is None else (float(v[0]), float(v[1]), float(v[2]))
+
+
+def _blob(arr: np.ndarray | None) -> bytes | None:
+    return None if arr is None else np.asarray(arr, dtype=np.float32).tobytes()
+
+
+def _unblob(data: bytes | None) -> np.ndarray | None:
+    return None if data is None else np.frombuffer(data, dtype=np.float32).copy()
+
+
+class SqliteStore:
+    """Open (creating unless read_only) the memory in `memory_dir`."""
+
+    def __init__(self, memory_dir: str | Path, *, read_only: bool = False, timeout_s: float = 60.0) -> None:
+        self.memory_dir = Path(memory_dir)
+        self.read_only = read_only
+        path = self.memory_dir / DB_NAME
+        if read_only and not path.exists():
+            raise NotFoundError(f"no LT-Mem memory at {self.memory_dir} (expected {path}); run `ltmem ingest` first")
+        try:
+            if not read_only:
+                self.memory_dir.mkdir(parents=True, exist_ok=True)
+            uri = f"file:{path}?mode=ro" if read_only else f"file:{path}"
+            self.conn = sqlite3.connect(uri, uri=True, timeout=timeout_s, isolation_level=None, check_same_thread=False)
+            self.conn.execute(f"PRAGMA busy_timeout = {int(timeout_s * 1000)}")
+            if not read_only:
+                self.conn.execute("PRAGMA journal_mode = WAL")
+                self.conn.execute("PRAGMA synchronous = FULL")
+                migrate(self.conn)
+        except sqlite3.OperationalError as exc:
+            raise StoreError(f"cannot open the memory at {path}: {exc}") from None
+        except PermissionError as exc:
+            raise StoreError(f"cannot open the memory at {path}: {exc.strerror}") from None
+
+    def close(self) -> None:
+        self.conn.close()
+
+    def __enter__(self) -> SqliteStore:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    @contextmanager
+    def transaction(self) -> Iterator[sqlite3.Connection]:
+        """BEGIN IMMEDIATE ... COMMIT; rolls back on any error, so nothing is half-written."""
+        if self.read_only:
+            raise StoreError("the memory was opened read-only")
+        try:
+            self.conn.execute("BEGIN IMMEDIATE")
+        except sqlite3.OperationalError as exc:
+            raise StoreError(f"cannot write the memory: {exc}") from None
+        try:
+            yield self.conn
+            self.conn.execute("COMMIT")
+        except BaseException as exc:
+            self.conn.execute("ROLLBACK")
+            if isinstance(exc, sqlite3.OperationalError | sqlite3.DatabaseError):
+                raise StoreError(f"cannot write the memory (nothing was changed): {exc}") from None
+            raise
+
+    @contextmanager
+    def snapshot(self) -> Iterator[sqlite3.Connection]:
+        """A read transaction: every query inside sees the same committed sessions."""
+        self.conn.execute("BEGIN")
+        try:
+            yield self.conn
+        finally:
+            self.conn.execute("COMMIT")
+
+    # -- environments ----------------------------------------------------------------------------
+
+    def environments(self) -> list[str]:
+        try:
+            return [r[0] for r in self.conn.execute("SELECT name FROM environments ORDER BY name")]
+        except sqlite3.OperationalError:
+            return []
+
+    def resolve_environment(self, name: str | None) -> str:
+        known = self.environments()
+        if name is None:
+            if len(known) == 1:
+                return known[0]
+            if not known:
+                raise NotFoundError(f"the memory at {self.memory_dir} holds no environment yet")
+            raise NotFoundError(f"several environments ({', '.join(known)}): name one with --environment")
+        if name not in known:
+            have = ", ".join(known) if known else "none"
+            raise NotFoundError(f"unknown environment {name!r}; the memory holds: {have}")
+        return name
+
+    def load_state(self, env: str) -> EnvironmentState:
+        row = self.conn.execute(
+            "SELECT embedding_dim, last_session, last_applied_session, next_track_number"
+            " FROM environments WHERE name = ?",
+            (env,),
+        ).fetchone()
+        state = EnvironmentState(env)
+        if row is None:
+            return state
+        state.embedding_dim, state.last_session, state.last_applied_session, state.next_track_number = row
+        for r in self.conn.execute(
+            "SELECT track_id, label, created_session, v0, volatility, status, position_json, last_seen_session,"
+            " appearance, support, move_count, change_count, hypotheses_json, pending_json"
+            " FROM tracks WHERE environment = ? ORDER BY track_id",
+            (env,),
+        ):
+            state.tracks[r[0]] = TrackState(
+                track_id=r[0],
+                label=r[1],
+                created_session=r[2],
+                v0=r[3],
+                volatility=r[4],
+                status=Status(r[5]),
+                position=_vec(r[6]),
+                last_seen_session=r[7],
+                appearance=_unblob(r[8]),
+                support=r[9],
+                move_count=r[10],
+                change_count=r[11],
+                hypotheses=[Hypothesis.model_validate(h) for h in json.loads(r[12])],
+                pending=[
+                    PendingSession(p["session"], p["observation_id"], tuple(p["position"]), p["supported"])  # type: ignore[arg-type]
+                    for p in json.loads(r[13])
+                ],
+            )
+        return state
+
+    def session_digest(self, env: str, index: int) -> str | None:
+        row = self.conn.execute(
+            "SELECT digest FROM sessions WHERE environment = ? AND idx = ?", (env, index)
+        ).fetchone()
+        return None if row is None else str(row[0])
+
+    def stored_documents(self, env: str) -> list[tuple[dict[str, Any], str | None, dict[str, np.ndarray]]]:
+        """Each ingested session's document, source and computed embeddings, in index order."""
+        out = []
+        for idx, doc, source in self.conn.execute(
+            "SELECT idx, document_json, source FROM sessions WHERE environment = ? ORDER BY idx", (env,)
+        ):
+            embs = {
+                oid: arr
+                for oid, blob in self.conn.execute(
+                    "SELECT observation_id, embedding FROM observations WHERE environment = ? AND session = ?"
+                    " AND embedding IS NOT NULL",
+                    (env, idx),
+                )
+                if (arr := _unblob(blob)) is not None
+            }
+            out.append((json.loads(doc), source, embs))
+        return out
+
+    # -- writing -----------------------------------------------------------------------------------
+
+    def apply(
+        self,
+        conn: sqlite3.Connection,
+        outcome: SessionOutcome,
+        document: dict[str, Any],
+        digest: str,
+        source: str | None,
+        computed_embeddings: dict[str, np.ndarray] | None = None,
+    ) -> None:
+        """Write one session's outcome inside the caller's transaction."""
+        st, rec = outcome.state, outcome.record
+        env = st.environment
+        conn.execute(
+            "INSERT INTO environments (name, embedding_dim, last_session, last_applied_session, next_track_number)"
+            " VALUES (?, ?, ?, ?, ?) ON CONFLICT(name) DO UPDATE SET embedding_dim = excluded.embedding_dim,"
+            " last_session = excluded.last_session, last_applied_session = excluded.last_applied_session,"
+            " next_track_number = excluded.next_track_number",
+            (env, st.embedding_dim, st.last_session, st.last_applied_session, st.next_track_number),
+        )
+        conn.execute(
+            "INSERT INTO sessions VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+            (
+                env,
+                rec.index,
+                rec.id,
+                rec.recorded_at,
+                _j(rec.metadata),
+                digest,
+                _j(document),
+                source,
+                int(rec.held),
+                rec.anchor_displacement_m,
+                rec.anchors,
+                rec.observations,
+                rec.matches,
+                rec.new_tracks,
+                rec.holds,
+                rec.judge_calls,
+                rec.tokens_prompt,
+                rec.tokens_completion,
+                datetime.now(UTC).isoformat(timespec="seconds"),
+            ),
+        )
+        computed = computed_embeddings or {}
+        conn.executemany(
+            "INSERT INTO observations VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+            [
+                (
+                    env,
+                    o.session,
+                    o.observation_id,
+                    o.label,
+                    o.centroid[0],
+                    o.centroid[1],
+                    o.centroid[2],
+                    o.track_id,
+                    o.decision.value,
+                    o.score,
+                    _j(o.evidence),
+                    o.volume,
+                    o.confidence,
+                    _blob(computed.get(o.observation_id)),
+                )
+                for o in outcome.observations
+            ],
+        )
+        conn.executemany(
+            "INSERT INTO events (environment, session, track_id, type, observation_id, position_json,"
+            " previous_position_json, displacement_m, decided_session, details_json)"
+            " VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+            [
+                (
+                    env,
+                    e.session,
+                    e.track_id,
+                    e.type.value,
+                    e.observation_id,
+                    None if e.position is None else _j(e.position),
+                    None if e.previous_position is None else _j(e.previous_position),
+                    e.displacement_m,
+                    e.decided_session,
+                    _j(e.details),
+                )
+                for e in sorted(outcome.events, key=lambda e: (e.session, e.track_id or ""))
+            ],
+        )
+        changed = [st.tracks[t] for t in sorted(outcome.changed_tracks) if t in st.tracks]
+        conn.executemany(
+            "INSERT OR REPLACE INTO tracks VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+            [
+                (
+                    env,
+                    t.track_id,
+                    t.label,
+                    t.created_session,
+                    t.v0,
+                    t.volatility,
+                    t.status.value,
+                    None if t.position is None else _j(t.position),
+                    t.last_seen_session,
+                    _blob(t.appearance),
+                    t.support,
+                    t.move_count,
+                    t.change_count,
+                    _j([h.model_dump() for h in t.hypotheses]),
+                    _j(
+                        [
+                            {
+                                "session": p.session,
+                                "observation_id": p.observation_id,
+                                "position": p.position,
+                                "supported": p.supported,
+                            }
+                            for p in t.pending
+                        ]
+                    ),
+                )
+                for t in changed
+            ],
+        )
+        conn.executemany(
+            "INSERT OR REPLACE INTO volatility VALUES (?, ?, ?, ?)",
+            [(env, tid, s, v) for tid, s, v in outcome.volatility],
+        )
+        conn.executemany(
+            "INSERT INTO label_counts VALUES (?, ?, ?, ?)",
+            [(env, rec.index, label, n) for label, n in sorted(outcome.label_counts.items())],
+        )
+
+    def delete_environment(self, conn: sqlite3.Connection, env: str) -> None:
+        for table in ("sessions", "tracks", "observations", "events", "volatility", "label_counts"):
+            conn.execute(f"DELETE FROM {table} WHERE environment = ?", (env,))
+        conn.execute("DELETE FROM environments WHERE name = ?", (env,))
+
+    def set_indexed_session(self, env: str, session: int) -> None:
+        with self.transaction() as conn:
+            conn.execute("UPDATE environments SET indexed_session = ? WHERE name = ?", (session, env))
+
+    def index_status(self, env: str) -> tuple[int, int]:
+        """(last ingested session, last session whose appearance vectors reached the vector index)."""
+        row = self.conn.execute(
+            "SELECT last_session, indexed_session FROM environments WHERE name = ?", (env,)
+        ).fetchone()
+        return (0, 0) if row is None else (int(row[0]), int(row[1]))
+
+    def appearances(self, env: str) -> list[tuple[str, str, np.ndarray]]:
+        out = []
+        for tid, label, blob in self.conn.execute(
+            "SELECT track_id, label, appearance FROM tracks WHERE environment = ? AND appearance IS NOT NULL"
+            " ORDER BY track_id",
+            (env,),
+        ):
+            arr = _unblob(blob)
+            if arr is not None:
+                out.append((tid, label, arr))
+        return out
+
+    # -- reading -----------------------------------------------------------------------------------
+
+    def sessions(self, env: str) -> list[SessionRecord]:
+        return [
+            SessionRecord(
+                environment=env,
+                index=r[0],
+                id=r[1],
+                recorded_at=r[2],
+                metadata=json.loads(r[3]),
+                held=bool(r[4]),
+                anchor_displacement_m=r[5],
+                anchors=r[6],
+                observations=r[7],
+                matches=r[8],
+                new_tracks=r[9],
+                holds=r[10],
+                judge_calls=r[11],
+                tokens_prompt=r[12],
+                tokens_completion=r[13],
+            )
+            for r in self.conn.execute(
+                "SELECT idx, session_id, recorded_at, metadata_json, held, anchor_displacement_m, anchors,"
+                " n_observations, matches, new_tracks, holds, judge_calls, tokens_prompt, tokens_completion"
+                " FROM sessions WHERE environment = ? ORDER BY idx",
+                (env,),
+            )
+        ]
+
+    def tracks(self, env: str) -> list[TrackRecord]:
+        return [
+            TrackRecord(
+                environment=env,
+                track_id=r[0],
+                label=r[1],
+                created_session=r[2],
+                v0=r[3],
+                volatility=r[4],
+                status=Status(r[5]),
+                position=_vec(r[6]),
+                last_seen_session=r[7],
+                move_count=r[8],
+                change_count=r[9],
+                hypotheses=[Hypothesis.model_validate(h) for h in json.loads(r[10])],
+            )
+            for r in self.conn.execute(
+                "SELECT track_id, label, created_session, v0, volatility, status, position_json, last_seen_session,"
+                " move_count, change_count, hypotheses_json FROM tracks WHERE environment = ? ORDER BY track_id",
+                (env,),
+            )
+        ]
+
+    def events(
+        self,
+        env: str,
+        *,
+        track_id: str | None = None,
+        types: Sequence[EventType | str] | None = None,
+        session_from: int | None = None,
+        session_to: int | None = None,
+        after_id: int | None = None,
+        limit: int | None = None,
+    ) -> list[Event]:
+        """Delta memory in (session, track) order; `after_id` and `limit` page through it by event id."""
+        sql = [
+            "SELECT id, session, track_id, type, observation_id, position_json, previous_position_json,"
+            " displacement_m, decided_session, details_json FROM events WHERE environment = ?"
+        ]
+        args: list[Any] = [env]
+        if track_id is not None:
+            sql.append("AND track_id = ?")
+            args.append(track_id)
+        if types:
+            sql.append(f"AND type IN ({','.join('?' * len(types))})")
+            args.extend(str(EventType(t).value) for t in types)
+        if session_from is not None:
+            sql.append("AND session >= ?")
+            args.append(session_from)
+        if session_to is not None:
+            sql.append("AND session <= ?")
+            args.append(session_to)
+        if after_id is not None:
+            sql.append("AND id > ?")
+            args.append(after_id)
+        sql.append("ORDER BY id")
+        if limit is not None:
+            sql.append("LIMIT ?")
+            args.append(limit)
+        out = []
+        for r in self.conn.execute(" ".join(sql), args):
+            e = Event(
+                environment=env,
+                session=r[1],
+                track_id=r[2],
+                type=EventType(r[3]),
+                observation_id=r[4],
+                position=_vec(r[5]),
+                previous_position=_vec(r[6]),
+                displacement_m=r[7],
+                decided_session=r[8],
+                details=json.loads(r[9]),
+            )
+            e.details["id"] = r[0]
+            out.append(e)
+        return out
+
+    def observations(self, env: str, track_id: str | None = None) -> list[ObservationRecord]:
+        sql = (
+            "SELECT session, observation_id, label, x, y, z, track_id, decision, score, evidence_json, volume,"
+            " confidence FROM observations WHERE environment = ?"
+        )
+        args: list[Any] = [env]
+        if track_id is not None:
+            sql += " AND track_id = ?"
+            args.append(track_id)
+        return [
+            ObservationRecord(
+                environment=env,
+                session=r[0],
+                observation_id=r[1],
+                label=r[2],
+                centroid=(r[3], r[4], r[5]),
+                track_id=r[6],
+                decision=Decision(r[7]),
+                score=r[8],
+                evidence=json.loads(r[9]),
+                volume=r[10],
+                confidence=r[11],
+            )
+            for r in self.conn.execute(sql + " ORDER BY session, observation_id", args)
+        ]
+
+    def volatility_history(self, env: str) -> dict[str, list[tuple[int, float]]]:
+        out: dict[str, list[tuple[int, float]]] = defaultdict(list)
+        for tid, s, v in self.conn.execute(
+            "SELECT track_id, session, value FROM volatility WHERE environment = ? ORDER BY track_id, session", (env,)
+        ):
+            out[tid].append((s, v))
+        return dict(out)
+
+    def label_counts(self, env: str) -> dict[int, dict[str, int]]:
+        out: dict[int, dict[str, int]] = defaultdict(dict)
+        for s, label, n in self.conn.execute(
+            "SELECT session, label, count FROM label_counts WHERE environment = ? ORDER BY session, label", (env,)
+        ):
+            out[s][label] = n
+        return dict(out)
+
+    # -- export ------------------------------------------------------------------------------------
+
+    def export(self, env: str | None = None) -> Export:
+        """The whole memory (or one environment) as one `ltmem.export/v1` document."""
+        envs = [self.resolve_environment(env)] if env is not None else self.environments()
+        sessions: list[ExportSession] = []
+        tracks: list[ExportTrack] = []
+        events: list[ExportEvent] = []
+        with self.snapshot():
+            for e in envs:
+                sessions += [
+                    ExportSession(environment=e, index=s.index, id=s.id, recorded_at=s.recorded_at, held=s.held)
+                    for s in self.sessions(e)
+                ]
+                obs_by_track: dict[str, list[str]] = defaultdict(list)
+                for oid, tid in self.conn.execute(
+                    "SELECT observation_id, track_id FROM observations WHERE environment = ?"
+                    " AND track_id IS NOT NULL ORDER BY session, observation_id",
+                    (e,),
+                ):
+                    obs_by_track[tid].append(oid)
+                for t in self.tracks(e):
+                    tracks.append(
+                        ExportTrack(
+                            environment=e,
+                            track_id=t.track_id,
+                            label=t.label,
+                            observation_ids=obs_by_track.get(t.track_id, []),
+                            volatility=round(t.volatility, 6),
+                            move_count=t.move_count,
+                            change_count=t.change_count,
+                            state=TrackStateModel(
+                                status=t.status,
+                                position=t.position,
+                                last_seen_session=t.last_seen_session,
+                                hypotheses=t.hypotheses,
+                            ),
+                        )
+                    )
+                for ev in sorted(self.events(e), key=lambda x: (x.session, x.track_id or "", x.details["id"])):
+                    events.append(
+                        ExportEvent(
+                            environment=e,
+                            track_id=ev.track_id,
+                            session=ev.session,
+                            type=ev.type,
+                            observation_id=ev.observation_id,
+                            position=ev.position,
+                            previous_position=ev.previous_position,
+                            displacement_m=ev.displacement_m,
+                        )
+                    )
+        return Export(schema=EXPORT_SCHEMA, sessions=sessions, tracks=tracks, events=events)

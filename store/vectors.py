@@ -1,0 +1,105 @@
+"""The vector index over track appearance: one Chroma collection per environment.
+
+It is an index, not a source of truth: SQLite holds every appearance vector, and the collection can be
+rebuilt from it at any time (`ltmem reindex`, or automatically when it lags behind SQLite after a crash).
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import re
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ltmem.errors import StoreError
+
+log = logging.getLogger(__name__)
+
+
+def collection_name(env: str) -> str:
+    return "ltmem-" + re.sub(r"[^A-Za-z0-9_-]", "-", env) + "-tracks"
+
+
+class ChromaIndex:
+    """Chroma, embedded (a folder beside the SQLite file) or a server (`url`, e.g. http://127.0.0.1:8000)."""
+
+    def __init__(self, memory_dir: str | Path | None = None, *, url: str | None = None) -> None:
+        os.environ.setdefault("ANONYMIZED_TELEMETRY", "False")
+        import chromadb
+        from chromadb.config import Settings
+
+        settings = Settings(anonymized_telemetry=False, allow_reset=True)
+        try:
+            if url:
+                from urllib.parse import urlparse
+
+                u = urlparse(url)
+                self.client: Any = chromadb.HttpClient(
+                    host=u.hostname or "127.0.0.1", port=u.port or 8000, ssl=u.scheme == "https", settings=settings
+                )
+            else:
+                assert memory_dir is not None
+                self.client = chromadb.PersistentClient(path=str(Path(memory_dir) / "chroma"), settings=settings)
+        except Exception as exc:  # chromadb raises many kinds; all mean "no index here"
+            raise StoreError(f"cannot open the vector index: {exc}") from None
+        self._collections: dict[str, Any] = {}
+
+    def _collection(self, env: str) -> Any:
+        if env not in self._collections:
+            self._collections[env] = self.client.get_or_create_collection(
+                name=collection_name(env), embedding_function=None, configuration={"hnsw": {"space": "cosine"}}
+            )
+        return self._collections[env]
+
+    def upsert(self, env: str, items: Sequence[tuple[str, str, np.ndarray]]) -> None:
+        if not items:
+            return
+        col = self._collection(env)
+        for start in range(0, len(items), 4000):
+            chunk = items[start : start + 4000]
+            col.upsert(
+                ids=[tid for tid, _, _ in chunk],
+                embeddings=np.vstack([v for _, _, v in chunk]).astype(np.float32),
+                metadatas=[{"label": label} for _, label, _ in chunk],
+            )
+
+    def count(self, env: str) -> int:
+        return int(self._collection(env).count())
+
+    def drop(self, env: str) -> None:
+        self._collections.pop(env, None)
+        try:
+            self.client.delete_collection(collection_name(env))
+        except Exception:  # absent already
+            log.debug("collection for %s did not exist", env)
+
+    def rebuild(self, env: str, items: Sequence[tuple[str, str, np.ndarray]]) -> None:
+        self.drop(env)
+        self.upsert(env, items)
+
+    def retriever(self, env: str) -> ChromaRetriever:
+        return ChromaRetriever(self, env)
+
+
+class ChromaRetriever:
+    """The engine's Retriever protocol over one environment's collection."""
+
+    def __init__(self, index: ChromaIndex, env: str) -> None:
+        self.index = index
+        self.env = env
+
+    def query(self, vectors: np.ndarray, k: int) -> list[list[tuple[str, float]]]:
+        col = self.index._collection(self.env)
+        n = col.count()
+        if n == 0 or len(vectors) == 0:
+            return [[] for _ in range(len(vectors))]
+        res = col.query(query_embeddings=vectors.astype(np.float32), n_results=min(k, n), include=["distances"])
+        # cosine space: distance = 1 - cosine similarity
+        return [
+            [(tid, 1.0 - float(d)) for tid, d in zip(ids, dists, strict=True)]
+            for ids, dists in zip(res["ids"], res["distances"], strict=True)
+        ]
