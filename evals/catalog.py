@@ -1,0 +1,142 @@
+"""The simulator's object catalog and its noise model: what each class of object looks like, how
+volatile it is, and how noisily a session observes it. Pure data and numpy maths, no I/O."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from ltmem.evals.scene import SceneObject, Shape, Vec3, VolatilityClass
+
+Mount = Literal["floor", "wall", "table"]
+"""Where an object rests: on the floor, against a wall, or on a table top (TABLE_HEIGHT_M)."""
+
+TABLE_HEIGHT_M = 0.75
+
+MIN_MOVE_M: dict[VolatilityClass, float] = {"static": float("inf"), "semi-static": 1.0, "volatile": 0.6}
+"""Smallest displacement of a scripted MOVE per volatility class (static objects never move)."""
+MAX_MOVE_M: dict[VolatilityClass, float] = {"static": 0.0, "semi-static": 2.5, "volatile": 3.0}
+
+LABEL_COS = 0.7
+"""Cosine between the true appearance vectors of two different objects that share a label."""
+TWIN_COS = 0.99
+"""Cosine between the appearance vectors of twins (identical objects)."""
+OBSERVATION_COS = 0.95
+"""Typical cosine between a session's observed embedding and the object's true one (noise = 1)."""
+
+
+@dataclass(frozen=True)
+class CatalogEntry:
+    label: str
+    size_m: Vec3
+    color_rgb: Vec3
+    volatility_class: VolatilityClass
+    shape: Shape = "box"
+    mount: Mount = "floor"
+
+
+_GREY = (0.55, 0.55, 0.57)
+LAB_CATALOG: tuple[CatalogEntry, ...] = (
+    # static: furniture and fixtures that never move
+    CatalogEntry("fridge", (0.7, 0.7, 1.8), (0.92, 0.92, 0.92), "static"),
+    CatalogEntry("sofa", (2.0, 0.9, 0.8), _GREY, "static"),
+    CatalogEntry("printer", (0.5, 0.45, 0.35), (0.8, 0.8, 0.78), "static", mount="table"),
+    CatalogEntry("white board", (1.8, 0.08, 1.2), (0.97, 0.97, 0.97), "static", mount="wall"),
+    CatalogEntry("shelf", (1.2, 0.4, 1.8), (0.55, 0.36, 0.2), "static", mount="wall"),
+    CatalogEntry("fire extinguisher", (0.2, 0.2, 0.6), (0.85, 0.1, 0.1), "static", "cylinder", "wall"),
+    CatalogEntry("desk", (1.4, 0.7, 0.75), (0.75, 0.6, 0.42), "static"),
+    # semi-static: moved once or twice, by a metre or more
+    CatalogEntry("green chair", (0.5, 0.5, 0.9), (0.2, 0.6, 0.25), "semi-static"),
+    CatalogEntry("trash bin", (0.35, 0.35, 0.6), (0.3, 0.3, 0.32), "semi-static", "cylinder"),
+    CatalogEntry("vacuum", (0.3, 0.3, 1.1), (0.8, 0.2, 0.6), "semi-static"),
+    CatalogEntry("plant", (0.45, 0.45, 1.0), (0.15, 0.5, 0.15), "semi-static", "cylinder"),
+    CatalogEntry("robot dog", (0.7, 0.3, 0.5), (0.95, 0.8, 0.1), "semi-static"),
+    CatalogEntry("floor lamp", (0.35, 0.35, 1.6), (0.9, 0.85, 0.6), "semi-static", "cylinder"),
+    # volatile: moved often, carried away and brought back
+    CatalogEntry("brown basket", (0.45, 0.35, 0.3), (0.5, 0.32, 0.15), "volatile"),
+    CatalogEntry("scissors", (0.2, 0.08, 0.02), (0.95, 0.5, 0.1), "volatile", mount="table"),
+    CatalogEntry("backpack", (0.35, 0.22, 0.45), (0.15, 0.25, 0.6), "volatile"),
+    CatalogEntry("laptop", (0.34, 0.24, 0.02), (0.7, 0.7, 0.72), "volatile", mount="table"),
+    CatalogEntry("tote bag", (0.4, 0.15, 0.4), (0.2, 0.4, 0.85), "volatile"),
+    CatalogEntry("headphones", (0.2, 0.18, 0.08), (0.1, 0.1, 0.1), "volatile", mount="table"),
+    CatalogEntry("cardboard box", (0.5, 0.4, 0.35), (0.7, 0.55, 0.35), "volatile"),
+    CatalogEntry("mug", (0.09, 0.09, 0.11), (0.95, 0.95, 0.9), "volatile", "cylinder", "table"),
+)
+"""Objects with a unique label in a lab scene are drawn from here."""
+
+TWIN_CATALOG: tuple[CatalogEntry, ...] = (
+    CatalogEntry("office chair", (0.6, 0.6, 1.0), (0.1, 0.1, 0.12), "semi-static"),
+    CatalogEntry("stool", (0.4, 0.4, 0.6), (0.6, 0.45, 0.3), "semi-static", "cylinder"),
+    CatalogEntry("folding chair", (0.45, 0.5, 0.85), (0.4, 0.4, 0.45), "semi-static"),
+    CatalogEntry("monitor", (0.6, 0.2, 0.45), (0.05, 0.05, 0.05), "semi-static", mount="table"),
+)
+"""Identical pairs (`--twins`): same label, appearance cosine > 0.98."""
+
+DUPLICATE_LABELS: tuple[str, ...] = ("mug", "backpack", "cardboard box")
+"""Volatile labels that a lab scene may hold twice as two different-looking objects (cosine ~0.7)."""
+
+
+def by_label(label: str) -> CatalogEntry:
+    for entry in LAB_CATALOG + TWIN_CATALOG:
+        if entry.label == label:
+            return entry
+    raise KeyError(label)
+
+
+def footprint_radius_m(size_m: Vec3) -> float:
+    """Radius of the circle that the simulator keeps free around an object's centre."""
+    return 0.5 * max(size_m[0], size_m[1])
+
+
+def position_sigma_m(size_m: Vec3, noise: float = 1.0) -> float:
+    """Horizontal standard deviation of an observed centroid: the centroid of a partial view of a large
+    object wanders (0.04 m + 0.08 x largest extent, capped at 2.5 m of extent); small objects (largest
+    extent < 0.5 m) stay within 0.02-0.04 m. The vertical deviation is half of it."""
+    largest = max(size_m)
+    sigma = 0.04 + 0.08 * min(largest, 2.5) if largest >= 0.5 else 0.02 + 0.04 * largest
+    return noise * sigma
+
+
+def unit(v: np.ndarray) -> np.ndarray:
+    norm = float(np.linalg.norm(v))
+    return v / norm if norm > 0 else v
+
+
+def random_unit(rng: np.random.Generator, dim: int) -> np.ndarray:
+    return unit(rng.normal(size=dim))
+
+
+def mix_appearance(rng: np.random.Generator, shared: np.ndarray, cos_shared: float) -> np.ndarray:
+    """A unit vector with cosine `cos_shared` to `shared` (up to the random overlap of the rest)."""
+    raw = np.asarray(rng.normal(size=shared.shape[0]), dtype=float)
+    own = unit(raw - float(raw @ shared) * shared)
+    return unit(np.sqrt(cos_shared) * shared + np.sqrt(1.0 - cos_shared) * own)
+
+
+def perturb(rng: np.random.Generator, v: np.ndarray, cos: float) -> np.ndarray:
+    """normalise(v + n) with n Gaussian, sized so that the expected cosine to v is `cos`."""
+    if cos >= 1.0:
+        return v.copy()
+    dim = v.shape[0]
+    scale = float(np.sqrt((1.0 / cos**2 - 1.0) / dim))
+    return unit(v + rng.normal(scale=scale, size=dim))
+
+
+def observation_cos(noise: float) -> float:
+    """Expected cosine of an observed embedding to the truth: OBSERVATION_COS at noise 1, 1 at noise 0."""
+    spread = (1.0 / OBSERVATION_COS**2 - 1.0) * noise**2
+    return float(1.0 / np.sqrt(1.0 + spread))
+
+
+def make_object(entry: CatalogEntry, object_id: str, appearance: np.ndarray, label: str | None = None) -> SceneObject:
+    return SceneObject(
+        id=object_id,
+        label=label or entry.label,
+        size_m=entry.size_m,
+        color_rgb=entry.color_rgb,
+        shape=entry.shape,
+        volatility_class=entry.volatility_class,
+        appearance=tuple(round(float(x), 6) for x in appearance),
+    )

@@ -1,0 +1,370 @@
+"""Question-answer pairs with exact structured answers, generated from a simulated scene's truth.
+
+Answer schemas by `type` (the same shapes `ltmem ask --json` returns):
+- `first_appearance`, `last_move`, `busiest_session`, `quietest_session`: {"session": int | null}
+- `event_at`: {"session": int, "event": "APPEAR|DISAPPEAR|MOVE|NONE|REAPPEAR", "from": [x,y,z] | null,
+  "to": [x,y,z] | null}; `from` is the previous position (MOVE, REAPPEAR, DISAPPEAR), `to` the new one (APPEAR,
+  MOVE, REAPPEAR); for NONE both are the current position, or null when absent.
+- `moved_at`, `present_at`, `reappeared_at`, `stayed_at`, `same_location`, `landmark`: {"value": bool}
+- `move_count`: {"count": int}
+- `most_moved`, `most_stable`: {"object": label, "track_id": null, "count": int} (count: moves, resp. state
+  changes other than the first appearance; an item with ties lists the other correct answers in `accept`)
+- `current_location`: {"position": [x,y,z], "as_of_session": int} (the last session that observed it)
+- `trajectory`: {"positions": [{"session": int, "present": bool, "position": [x,y,z] | null}]} (every session)
+Positions are true positions rounded to 2 decimals. Per-object questions name only objects whose label is
+unique in the scene, never a misaligned session, and never a session in which the object was present but
+outside the coverage (no memory could know).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from ltmem.evals.groundtruth import observed, placements_by_object
+from ltmem.evals.scene import Scene, Vec3
+
+QA_TYPES = (
+    "first_appearance",
+    "event_at",
+    "moved_at",
+    "present_at",
+    "reappeared_at",
+    "stayed_at",
+    "same_location",
+    "landmark",
+    "move_count",
+    "most_moved",
+    "most_stable",
+    "last_move",
+    "current_location",
+    "trajectory",
+    "busiest_session",
+    "quietest_session",
+)
+
+TEMPLATES: dict[str, tuple[str, ...]] = {
+    "first_appearance": (
+        "When did the {obj} first appear?",
+        "In which session was the {obj} first seen?",
+        "When did the {obj} show up for the first time?",
+    ),
+    "event_at": (
+        "What happened to the {obj} at Session {t}?",
+        "What happened to the {obj} in S{t}?",
+        "Did anything change for the {obj} at Session {t}?",
+    ),
+    "moved_at": (
+        "Did the {obj} move at Session {t}?",
+        "Was the {obj} moved in Session {t}?",
+        "Had the {obj} changed position by S{t}, compared with the session before?",
+    ),
+    "present_at": (
+        "Was the {obj} in the room at Session {t}?",
+        "Was the {obj} present in S{t}?",
+        "Could the {obj} be found in the room during Session {t}?",
+    ),
+    "reappeared_at": (
+        "Did the {obj} come back at Session {t}?",
+        "Did the {obj} reappear in Session {t}?",
+        "Was Session {t} when the {obj} returned?",
+    ),
+    "stayed_at": (
+        "Did the {obj} stay in place at Session {t}?",
+        "Was the {obj} left where it was at Session {t}?",
+        "At S{t}, was the {obj} still in the same spot as before?",
+    ),
+    "same_location": (
+        "Was the {obj} in the same location in S{a} and S{b}?",
+        "Was the {obj} at the same place in Session {a} and Session {b}?",
+        "Did the {obj} occupy the same spot at Session {a} as at Session {b}?",
+    ),
+    "landmark": (
+        "Can I use the {obj} as a navigation landmark?",
+        "Is the {obj} a reliable landmark?",
+        "Would the {obj} make a good reference point for navigation?",
+    ),
+    "move_count": (
+        "How many times did the {obj} move?",
+        "How often was the {obj} moved?",
+        "Count the moves of the {obj} across all sessions.",
+    ),
+    "most_moved": (
+        "Which object moved most frequently?",
+        "What object was moved the most often?",
+        "Which item changed position most often?",
+    ),
+    "most_stable": (
+        "Which object is the most stable?",
+        "What object changes the least?",
+        "Which item stayed put the most?",
+    ),
+    "last_move": (
+        "When was the last time the {obj} moved?",
+        "In which session did the {obj} last move?",
+        "When did the {obj} most recently change position?",
+    ),
+    "current_location": (
+        "Where is the {obj} now?",
+        "Where did the {obj} end up after all sessions?",
+        "What is the current position of the {obj}?",
+    ),
+    "trajectory": (
+        "Where has the {obj} been across all sessions?",
+        "Trace the {obj}'s positions over every session.",
+        "Give the history of where the {obj} was, session by session.",
+    ),
+    "busiest_session": (
+        "When is it hardest to find a place to park?",
+        "In which session was the parking lot most crowded?",
+        "When were the most cars parked?",
+        "Which visit found the lot at its fullest?",
+        "When should I avoid going if I need a free parking spot?",
+    ),
+    "quietest_session": (
+        "When should I go if I want to find a parking spot?",
+        "In which session was the parking lot emptiest?",
+        "When were the fewest cars parked?",
+        "Which visit had the most free parking spaces?",
+        "When is it easiest to find a place to park?",
+    ),
+}
+
+QUOTAS: dict[str, int] = {
+    "first_appearance": 4,
+    "event_at": 8,
+    "moved_at": 5,
+    "present_at": 4,
+    "reappeared_at": 3,
+    "stayed_at": 4,
+    "same_location": 3,
+    "landmark": 4,
+    "move_count": 4,
+    "most_moved": 1,
+    "most_stable": 1,
+    "last_move": 3,
+    "current_location": 3,
+    "trajectory": 3,
+}
+
+
+def r2(p: Vec3 | None) -> list[float] | None:
+    return None if p is None else [round(float(x), 2) for x in p]
+
+
+class _Facts:
+    """The truth the questions are asked about, per object and session."""
+
+    def __init__(self, scene: Scene, events: list[dict[str, Any]]) -> None:
+        self.scene = scene
+        self.T = len(scene.sessions)
+        self.misaligned = {s.index for s in scene.sessions if s.misalignment is not None}
+        self.regular = [s.index for s in scene.sessions if s.index not in self.misaligned]
+        self.pos: dict[str, dict[int, Vec3 | None]] = {o.id: {} for o in scene.objects}
+        self.seen: dict[str, dict[int, bool]] = {o.id: {} for o in scene.objects}
+        for s in scene.sessions:
+            now = placements_by_object(s)
+            for o in scene.objects:
+                p = now.get(o.id)
+                self.pos[o.id][s.index] = p.position if p else None
+                self.seen[o.id][s.index] = p is not None and observed(s, p.position) and s.misalignment is None
+        self.events = {(e["object"], e["session"]): e for e in events}
+        self.by_object: dict[str, list[dict[str, Any]]] = {o.id: [] for o in scene.objects}
+        for e in events:
+            self.by_object[e["object"]].append(e)
+        labels = [o.label for o in scene.objects]
+        self.label = {o.id: o.label for o in scene.objects}
+        self.cls = {o.id: o.volatility_class for o in scene.objects}
+        self.unique = [o.id for o in scene.objects if labels.count(o.label) == 1]
+
+    def event(self, oid: str, t: int) -> str:
+        e = self.events.get((oid, t))
+        return str(e["type"]) if e else "NONE"
+
+    def previous(self, t: int) -> int | None:
+        earlier = [s for s in self.regular if s < t]
+        return earlier[-1] if earlier else None
+
+    def askable(self, oid: str, t: int) -> bool:
+        """A session a question may name for this object: regular, and observed wherever the object was."""
+        return t not in self.misaligned and (self.pos[oid][t] is None or self.seen[oid][t])
+
+    def moves(self, oid: str) -> list[int]:
+        return [e["session"] for e in self.by_object[oid] if e["type"] == "MOVE"]
+
+    def changes(self, oid: str) -> int:
+        """State changes other than being there from session 1 on (a late APPEAR counts)."""
+        return sum(1 for e in self.by_object[oid] if e["type"] != "APPEAR" or e["session"] > 1)
+
+    def first(self, oid: str) -> int | None:
+        return next((t for t in range(1, self.T + 1) if self.pos[oid][t] is not None), None)
+
+
+def _pick(rng: np.random.Generator, items: list[Any], k: int) -> list[Any]:
+    if k <= 0 or not items:
+        return []
+    idx = rng.choice(len(items), size=min(k, len(items)), replace=False)
+    return [items[int(i)] for i in sorted(idx)]
+
+
+def _balanced(rng: np.random.Generator, yes: list[Any], no: list[Any], k: int) -> list[Any]:
+    """k items, half from `yes`, half from `no` (as far as each list allows)."""
+    a = _pick(rng, yes, (k + 1) // 2)
+    b = _pick(rng, no, k - len(a))
+    if len(a) + len(b) < k:
+        a = _pick(rng, yes, k - len(b))
+    return a + b
+
+
+def lab_questions(rng: np.random.Generator, scene: Scene, events: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """About QUOTAS' worth of questions over every per-object and frequency type."""
+    f = _Facts(scene, events)
+    out: list[dict[str, Any]] = []
+
+    def ask(qtype: str, answer: dict[str, Any], accept: list[dict[str, Any]] | None = None, **slots: Any) -> None:
+        wording = TEMPLATES[qtype][int(rng.integers(len(TEMPLATES[qtype])))]
+        if "obj" in slots:
+            slots["obj"] = f.label[slots["obj"]]
+        item: dict[str, Any] = {"id": "", "question": wording.format(**slots), "type": qtype, "answer": answer}
+        if accept:
+            item["accept"] = accept
+        out.append(item)
+
+    U = f.unique
+    pairs = [(o, t) for o in U for t in f.regular if f.askable(o, t)]
+
+    # first appearance: late arrivals first
+    late = [o for o in U if (f.first(o) or 1) > 1]
+    early = [o for o in U if o not in late and f.first(o) is not None]
+    for o in _pick(rng, late, 2) + _pick(rng, early, QUOTAS["first_appearance"] - min(2, len(late))):
+        ask("first_appearance", {"session": f.first(o)}, obj=o)
+
+    # event at a session: mostly real events, a few NONE
+    def event_answer(o: str, t: int) -> dict[str, Any]:
+        kind = f.event(o, t)
+        e = f.events.get((o, t))
+        if e is None:
+            here = r2(f.pos[o][t])
+            return {"session": t, "event": "NONE", "from": here, "to": here}
+        return {"session": t, "event": kind, "from": r2(e["previous_position"]), "to": r2(e["position"])}
+
+    first_seen = {o: f.first(o) for o in U}
+    with_event = [(o, t) for o, t in pairs if f.event(o, t) != "NONE"]
+    quiet = [(o, t) for o, t in pairs if f.event(o, t) == "NONE" and (first_seen[o] or f.T + 1) <= t]
+    n_none = 2
+    for o, t in _pick(rng, with_event, QUOTAS["event_at"] - n_none) + _pick(rng, quiet, n_none):
+        ask("event_at", event_answer(o, t), obj=o, t=t)
+
+    def stayed_or_moved(o: str, t: int) -> bool:
+        prev = f.previous(t)
+        return prev is not None and f.pos[o][t] is not None and f.pos[o][prev] is not None
+
+    both = [(o, t) for o, t in pairs if stayed_or_moved(o, t)]
+    moved = [p for p in both if f.event(*p) == "MOVE"]
+    for o, t in _balanced(rng, moved, [p for p in both if p not in moved], QUOTAS["moved_at"]):
+        ask("moved_at", {"value": f.event(o, t) == "MOVE"}, obj=o, t=t)
+
+    present = [(o, t) for o, t in pairs if f.pos[o][t] is not None]
+    absent = [(o, t) for o, t in pairs if f.pos[o][t] is None]
+    for o, t in _balanced(rng, present, absent, QUOTAS["present_at"]):
+        ask("present_at", {"value": f.pos[o][t] is not None}, obj=o, t=t)
+
+    back = [(o, t) for o, t in pairs if f.event(o, t) == "REAPPEAR"]
+    not_back = [(o, t) for o, t in present if f.event(o, t) != "REAPPEAR" and t > 1 and f.cls[o] == "volatile"]
+    for o, t in _balanced(rng, back, not_back, QUOTAS["reappeared_at"]):
+        ask("reappeared_at", {"value": f.event(o, t) == "REAPPEAR"}, obj=o, t=t)
+
+    stayed = [p for p in both if f.event(*p) == "NONE"]
+    for o, t in _balanced(rng, stayed, [p for p in both if p not in stayed], QUOTAS["stayed_at"]):
+        ask("stayed_at", {"value": f.event(o, t) == "NONE"}, obj=o, t=t)
+
+    spans = [
+        (o, a, b)
+        for o in U
+        for i, a in enumerate(f.regular)
+        for b in f.regular[i + 1 :]
+        if f.seen[o][a] and f.seen[o][b]
+    ]
+
+    def same(o: str, a: int, b: int) -> bool:
+        pa, pb = f.pos[o][a], f.pos[o][b]
+        return pa is not None and pb is not None and max(abs(x - y) for x, y in zip(pa, pb, strict=True)) < 1e-6
+
+    same_yes = [s for s in spans if same(*s)]
+    same_no = [s for s in spans if not same(*s)]
+    for o, a, b in _balanced(rng, same_no, same_yes, QUOTAS["same_location"]):
+        ask("same_location", {"value": same(o, a, b)}, obj=o, a=a, b=b)
+
+    last = f.T
+
+    def landmark(o: str) -> bool:
+        return f.cls[o] == "static" and f.changes(o) == 0 and f.pos[o][last] is not None
+
+    good = [o for o in U if landmark(o)]
+    bad = [o for o in U if f.changes(o) > 0]
+    for o in _balanced(rng, good, bad, QUOTAS["landmark"]):
+        ask("landmark", {"value": landmark(o)}, obj=o)
+
+    movers = [o for o in U if f.moves(o)]
+    still = [o for o in U if not f.moves(o) and f.first(o) is not None]
+    for o in _pick(rng, movers, QUOTAS["move_count"] - 1) + _pick(rng, still, 1):
+        ask("move_count", {"count": len(f.moves(o))}, obj=o)
+
+    counts = {o.id: len(f.moves(o.id)) for o in scene.objects}
+    top = max(counts.values(), default=0)
+    leaders = [o for o, c in counts.items() if c == top]
+    if top > 0 and len(leaders) == 1 and leaders[0] in U:
+        ask("most_moved", {"object": f.label[leaders[0]], "track_id": None, "count": top})
+
+    now = [o.id for o in scene.objects if f.pos[o.id][last] is not None]
+    if now:
+        fewest = min(f.changes(o) for o in now)
+        rank = {"static": 0, "semi-static": 1, "volatile": 2}
+        winners = sorted((o for o in now if f.changes(o) == fewest), key=lambda o: (rank[f.cls[o]], f.label[o]))
+        labels = list(dict.fromkeys(f.label[o] for o in winners))
+        answers = [{"object": label, "track_id": None, "count": fewest} for label in labels]
+        ask("most_stable", answers[0], accept=answers[1:])
+
+    for o in _pick(rng, movers, QUOTAS["last_move"] - 1) + _pick(rng, still, 1):
+        ask("last_move", {"session": max(f.moves(o), default=None)}, obj=o)
+
+    located = [o for o in U if f.pos[o][last] is not None and any(f.seen[o].values())]
+    for o in _pick(rng, located, QUOTAS["current_location"]):
+        as_of = max(t for t, seen in f.seen[o].items() if seen)
+        ask("current_location", {"position": r2(f.pos[o][last]), "as_of_session": as_of}, obj=o)
+
+    def always_seen(o: str) -> bool:
+        return all(f.seen[o][t] for t in f.regular if f.pos[o][t] is not None)
+
+    mobile = [o for o in U if f.changes(o) > 0 and always_seen(o)] or [o for o in U if f.changes(o) > 0]
+    for o in _pick(rng, mobile, QUOTAS["trajectory"]):
+        rows = [
+            {"session": t, "present": f.pos[o][t] is not None, "position": r2(f.pos[o][t])} for t in range(1, last + 1)
+        ]
+        ask("trajectory", {"positions": rows}, obj=o)
+
+    for i, item in enumerate(out, start=1):
+        item["id"] = f"q{i:03d}"
+    return out
+
+
+def parking_questions(rng: np.random.Generator, scene: Scene) -> list[dict[str, Any]]:
+    """Spatial statistics: the busiest and the quietest session, each in several wordings."""
+    counts = {s.index: len(s.placements) for s in scene.sessions}
+    out: list[dict[str, Any]] = []
+    pick: dict[str, Callable[[], int]] = {
+        "busiest_session": lambda: max(counts, key=lambda t: (counts[t], -t)),
+        "quietest_session": lambda: min(counts, key=lambda t: (counts[t], t)),
+    }
+    for qtype, best in pick.items():
+        values = sorted(counts.values(), reverse=qtype == "busiest_session")
+        if len(values) > 1 and values[0] == values[1]:
+            continue  # no unique answer
+        wordings = TEMPLATES[qtype]
+        for i in rng.permutation(len(wordings)):
+            out.append({"id": "", "question": wordings[int(i)], "type": qtype, "answer": {"session": best()}})
+    for i, item in enumerate(out, start=1):
+        item["id"] = f"q{i:03d}"
+    return out
