@@ -1,0 +1,435 @@
+"""Multi-session alignment: one Sim(3) anchor per session, estimated jointly in a gtsam factor graph.
+
+Each session keeps its local frame; its anchor A_t maps local to world, so a keyframe's world pose is
+T_i^t = A_t X_i^t and an object's world position is A_t p. The gauge session (the first by index unless
+chosen) is fixed at the identity.
+
+Constraints between sessions i and j are relative similarities T_ij (j-local to i-local, A_j = A_i T_ij):
+- cloud registration: the sessions' fused scene clouds, each normalised by its `unit` (so unknown
+  monocular scales start near 1), registered globally with FPFH features and RANSAC, then refined with
+  point-to-plane ICP and a point-to-point ICP that also estimates scale;
+- static-object correspondences: objects with the same label, a RANSAC over triplets of them with
+  Umeyama's closed form (which also gives the scale), refined on the inliers. A hypothesis from the
+  objects also seeds the cloud registration.
+A pair is accepted when the refined fit covers enough of the source cloud (`min_fitness`) with small
+residual; accepted pairs become robust (Huber) BetweenFactorSimilarity3 factors, weighted by their fit.
+Every session is registered to the gauge and to its predecessor, and to further sessions while it has no
+accepted pair. Levenberg-Marquardt optimises all anchors jointly; per-session residuals (each factor's
+translation and rotation error after optimisation) are reported. A session with no accepted path to the
+gauge is `unregistered`; one whose factors disagree beyond tolerance is `inconsistent`: both are flagged,
+never silently accepted, and keep an anchor only as a best guess.
+"""
+
+from __future__ import annotations
+
+import itertools
+import logging
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ltmem.perception.geometry import (
+    apply,
+    compose,
+    from_gtsam,
+    inverse,
+    make_sim3,
+    rotation_angle_deg,
+    scale_of,
+    to_gtsam,
+    umeyama,
+)
+from ltmem.perception.lift import LiftedSession
+
+log = logging.getLogger(__name__)
+
+__all__ = ["AlignConfig", "AlignmentResult", "PairResult", "SessionAlignment", "align_sessions", "register_pair"]
+
+
+@dataclass(frozen=True)
+class AlignConfig:
+    """Alignment parameters; distances in nominal metres (local units divided by the session's unit)."""
+
+    voxel_m: float = 0.08
+    """Voxel of the clouds used for FPFH and ICP."""
+    fpfh_radius_voxels: float = 5.0
+    normal_radius_voxels: float = 2.5
+    ransac_iterations: int = 60000
+    ransac_confidence: float = 0.999
+    icp_distance_voxels: float = 1.5
+    min_fitness: float = 0.45
+    """Fraction of the source cloud within `icp_distance_voxels` of the target after refinement."""
+    max_rmse_voxels: float = 0.9
+    object_inlier_m: float = 0.35
+    """An object correspondence is an inlier when its centroids agree within this distance."""
+    min_object_inliers: int = 3
+    max_residual_m: float = 0.05
+    """A session whose factor residual exceeds this (or `max_residual_deg`) is `inconsistent`."""
+    max_residual_deg: float = 2.0
+    huber_k: float = 1.345
+    seed: int = 0
+
+
+@dataclass
+class PairResult:
+    """Registration of session `source` into session `target`'s local frame."""
+
+    target: int
+    source: int
+    transform: np.ndarray
+    """4 x 4 similarity: source-local to target-local."""
+    fitness: float
+    rmse: float
+    method: str
+    object_inliers: int
+    accepted: bool
+    reason: str = ""
+    seconds: float = 0.0
+
+    def summary(self) -> dict[str, Any]:
+        return {
+            "target": self.target,
+            "source": self.source,
+            "fitness": round(self.fitness, 4),
+            "rmse_m": round(self.rmse, 4),
+            "method": self.method,
+            "object_inliers": self.object_inliers,
+            "accepted": self.accepted,
+            "reason": self.reason,
+            "seconds": round(self.seconds, 3),
+        }
+
+
+@dataclass
+class SessionAlignment:
+    index: int
+    world_from_local: np.ndarray
+    status: str
+    """gauge | registered | inconsistent | unregistered"""
+    residual_m: float = 0.0
+    residual_deg: float = 0.0
+    scale: float = 1.0
+    edges: int = 0
+
+    @property
+    def flagged(self) -> bool:
+        return self.status in ("inconsistent", "unregistered")
+
+    def summary(self) -> dict[str, Any]:
+        return {
+            "status": self.status,
+            "flagged": self.flagged,
+            "residual_m": round(self.residual_m, 4),
+            "residual_deg": round(self.residual_deg, 3),
+            "scale": round(self.scale, 5),
+            "edges": self.edges,
+            "world_from_local": [[round(float(v), 7) for v in row] for row in self.world_from_local],
+        }
+
+
+@dataclass
+class AlignmentResult:
+    sessions: dict[int, SessionAlignment]
+    pairs: list[PairResult] = field(default_factory=list)
+    gauge: int = 0
+    seconds: float = 0.0
+
+    def report(self) -> dict[str, Any]:
+        return {
+            "format": "ltmem.alignment-report/v1",
+            "gauge": self.gauge,
+            "seconds": round(self.seconds, 3),
+            "sessions": {str(k): v.summary() for k, v in sorted(self.sessions.items())},
+            "pairs": [p.summary() for p in self.pairs],
+        }
+
+
+@dataclass
+class _Geom:
+    """A session prepared for registration: normalised cloud, features, object centroids."""
+
+    index: int
+    unit: float
+    cloud: Any
+    fpfh: Any
+    labels: list[str]
+    centroids: np.ndarray
+    """Object centroids (mean of points), normalised local frame."""
+
+
+def _prepare(lifted: LiftedSession, cfg: AlignConfig) -> _Geom:
+    import open3d as o3d
+
+    reg: Any = o3d.pipelines.registration
+    pts = lifted.scene_points.astype(np.float64) / lifted.unit
+    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts))
+    pcd = pcd.voxel_down_sample(cfg.voxel_m)
+    pcd.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=cfg.voxel_m * cfg.normal_radius_voxels, max_nn=30))
+    fpfh = reg.compute_fpfh_feature(
+        pcd, o3d.geometry.KDTreeSearchParamHybrid(radius=cfg.voxel_m * cfg.fpfh_radius_voxels, max_nn=100)
+    )
+    cents = np.array([o.points_local.mean(0) / lifted.unit for o in lifted.objects]).reshape(-1, 3)
+    return _Geom(lifted.recording.index, lifted.unit, pcd, fpfh, [o.label for o in lifted.objects], cents)
+
+
+def _object_hypothesis(src: _Geom, dst: _Geom, cfg: AlignConfig, rng: np.random.Generator) -> tuple[np.ndarray, int]:
+    pairs = [(a, b) for a, la in enumerate(src.labels) for b, lb in enumerate(dst.labels) if la == lb]
+    if len(pairs) < 3:
+        return np.eye(4), 0
+    s_pts = src.centroids[[a for a, _ in pairs]]
+    d_pts = dst.centroids[[b for _, b in pairs]]
+    best: tuple[int, float, np.ndarray] = (0, math.inf, np.eye(4))
+    combos = list(itertools.combinations(range(len(pairs)), 3))
+    if len(combos) > 400:
+        combos = [tuple(rng.choice(len(pairs), 3, replace=False)) for _ in range(400)]
+    for combo in combos:
+        idx = list(combo)
+        if len({pairs[i][0] for i in idx}) < 3 or len({pairs[i][1] for i in idx}) < 3:
+            continue
+        tri = s_pts[idx]
+        if np.linalg.norm(np.cross(tri[1] - tri[0], tri[2] - tri[0])) < 0.05:
+            continue  # nearly collinear: rotation about the line is unconstrained
+        t = umeyama(s_pts[idx], d_pts[idx])
+        if not 0.2 < scale_of(t) < 5.0:
+            continue
+        err = np.linalg.norm(apply(t, s_pts) - d_pts, axis=1)
+        inl = int((err < cfg.object_inlier_m).sum())
+        cost = float(np.minimum(err, cfg.object_inlier_m).sum())
+        if inl > best[0] or (inl == best[0] and cost < best[1]):
+            best = (inl, cost, t)
+    n, _, t = best
+    if n >= 3:
+        err = np.linalg.norm(apply(t, s_pts) - d_pts, axis=1)
+        keep = err < cfg.object_inlier_m
+        if keep.sum() >= 3:
+            t = umeyama(s_pts[keep], d_pts[keep])
+    return t, n
+
+
+def _count_object_inliers(src: _Geom, dst: _Geom, t: np.ndarray, cfg: AlignConfig) -> int:
+    if not len(src.centroids) or not len(dst.centroids):
+        return 0
+    moved = apply(t, src.centroids)
+    n = 0
+    for a, la in enumerate(src.labels):
+        d = [np.linalg.norm(moved[a] - dst.centroids[b]) for b, lb in enumerate(dst.labels) if lb == la]
+        if d and min(d) < cfg.object_inlier_m:
+            n += 1
+    return n
+
+
+def _refine(src: _Geom, dst: _Geom, init: np.ndarray, cfg: AlignConfig) -> tuple[np.ndarray, float, float]:
+    import open3d as o3d
+
+    reg = o3d.pipelines.registration
+    dist = cfg.voxel_m * cfg.icp_distance_voxels
+    crit = reg.ICPConvergenceCriteria(max_iteration=40)
+    # point-to-plane ICP is rigid; apply the current scale to the source first
+    s0 = scale_of(init)
+    scaled = o3d.geometry.PointCloud(src.cloud)
+    scaled.scale(s0, center=np.zeros(3))
+    rigid0 = init.copy()
+    rigid0[:3, :3] /= s0
+    r1 = reg.registration_icp(scaled, dst.cloud, dist * 2, rigid0, reg.TransformationEstimationPointToPlane(), crit)
+    t1 = compose(np.asarray(r1.transformation), make_sim3(scale=s0))
+    r2 = reg.registration_icp(
+        src.cloud, dst.cloud, dist, t1, reg.TransformationEstimationPointToPoint(with_scaling=True), crit
+    )
+    t2 = np.asarray(r2.transformation)
+    if not 0.2 < scale_of(t2) < 5.0:
+        t2 = t1
+    ev = reg.evaluate_registration(src.cloud, dst.cloud, dist, t2)
+    return t2, float(ev.fitness), float(ev.inlier_rmse)
+
+
+def _fpfh_hypothesis(src: _Geom, dst: _Geom, init_scale: float, cfg: AlignConfig) -> np.ndarray:
+    import open3d as o3d
+
+    reg = o3d.pipelines.registration
+    if abs(init_scale - 1.0) > 1e-6:
+        # rescaled copy; FPFH descriptors are ratios of angles, stable under mild rescaling
+        src_cloud = o3d.geometry.PointCloud(src.cloud)
+        src_cloud.scale(init_scale, center=np.zeros(3))
+    else:
+        src_cloud = src.cloud
+    dist = cfg.voxel_m * 1.5
+    o3d.utility.random.seed(cfg.seed)
+    res = reg.registration_ransac_based_on_feature_matching(
+        src_cloud,
+        dst.cloud,
+        src.fpfh,
+        dst.fpfh,
+        True,
+        dist,
+        reg.TransformationEstimationPointToPoint(False),
+        3,
+        [reg.CorrespondenceCheckerBasedOnEdgeLength(0.9), reg.CorrespondenceCheckerBasedOnDistance(dist)],
+        reg.RANSACConvergenceCriteria(cfg.ransac_iterations, cfg.ransac_confidence),
+    )
+    return compose(np.asarray(res.transformation), make_sim3(scale=init_scale))
+
+
+def _register_geoms(src: _Geom, dst: _Geom, cfg: AlignConfig) -> PairResult:
+    start = time.perf_counter()
+    rng = np.random.default_rng(cfg.seed + 1000 * src.index + dst.index)
+    hyps: list[tuple[str, np.ndarray]] = []
+    t_obj, n_obj = _object_hypothesis(src, dst, cfg, rng)
+    if n_obj >= cfg.min_object_inliers:
+        hyps.append(("objects", t_obj))
+    init_scale = scale_of(t_obj) if n_obj >= cfg.min_object_inliers else 1.0
+    hyps.append(("fpfh", _fpfh_hypothesis(src, dst, init_scale, cfg)))
+    best: tuple[float, float, str, np.ndarray] | None = None
+    for method, h in hyps:
+        t, fit, rmse = _refine(src, dst, h, cfg)
+        if best is None or fit > best[0] + 1e-9 or (abs(fit - best[0]) <= 1e-9 and rmse < best[1]):
+            best = (fit, rmse, method, t)
+    assert best is not None
+    fit, rmse, method, t = best
+    inl = _count_object_inliers(src, dst, t, cfg)
+    reasons = []
+    if fit < cfg.min_fitness:
+        reasons.append(f"fitness {fit:.2f} < {cfg.min_fitness}")
+    if rmse > cfg.max_rmse_voxels * cfg.voxel_m:
+        reasons.append(f"rmse {rmse:.3f} m too large")
+    if not 0.2 < scale_of(t) < 5.0:
+        reasons.append(f"implausible scale {scale_of(t):.3f}")
+    # back to the sessions' own local units: T_ij = U_i T_n U_j^-1
+    real = compose(make_sim3(scale=dst.unit), t, make_sim3(scale=1.0 / src.unit))
+    return PairResult(
+        target=dst.index,
+        source=src.index,
+        transform=real,
+        fitness=fit,
+        rmse=rmse,
+        method=method,
+        object_inliers=inl,
+        accepted=not reasons,
+        reason="; ".join(reasons),
+        seconds=time.perf_counter() - start,
+    )
+
+
+def register_pair(target: LiftedSession, source: LiftedSession, config: AlignConfig | None = None) -> PairResult:
+    """Register `source` into `target`'s local frame (clouds and objects)."""
+    cfg = config or AlignConfig()
+    return _register_geoms(_prepare(source, cfg), _prepare(target, cfg), cfg)
+
+
+def _optimise(
+    indices: list[int], gauge: int, pairs: list[PairResult], initial: dict[int, np.ndarray], cfg: AlignConfig
+) -> dict[int, np.ndarray]:
+    import gtsam
+
+    graph = gtsam.NonlinearFactorGraph()
+    values = gtsam.Values()
+    key = {idx: gtsam.symbol("a", k) for k, idx in enumerate(indices)}
+    graph.add(gtsam.PriorFactorSimilarity3(key[gauge], to_gtsam(np.eye(4)), gtsam.noiseModel.Isotropic.Sigma(7, 1e-6)))
+    huber = gtsam.noiseModel.mEstimator.Huber.Create(cfg.huber_k)
+    for p in pairs:
+        if not p.accepted or p.target not in initial or p.source not in initial:
+            continue
+        # sigmas grow as the fit gets worse: (rotation rad x3, translation x3, log-scale)
+        q = max(p.fitness, 0.05)
+        sig_t = max(p.rmse, 0.005) / q
+        sig_r = sig_t / 3.0
+        base = gtsam.noiseModel.Diagonal.Sigmas(np.array([sig_r] * 3 + [sig_t] * 3 + [sig_t / 2]))
+        noise = gtsam.noiseModel.Robust.Create(huber, base)
+        graph.add(gtsam.BetweenFactorSimilarity3(key[p.target], key[p.source], to_gtsam(p.transform), noise))
+    for idx in indices:
+        if idx in initial:
+            values.insert(key[idx], to_gtsam(initial[idx]))
+    params = gtsam.LevenbergMarquardtParams()
+    params.setMaxIterations(100)
+    result = gtsam.LevenbergMarquardtOptimizer(graph, values, params).optimize()
+    return {idx: from_gtsam(result.atSimilarity3(key[idx])) for idx in indices if idx in initial}
+
+
+def align_sessions(
+    sessions: list[LiftedSession],
+    *,
+    config: AlignConfig | None = None,
+    gauge: int | None = None,
+    progress: Any = None,
+) -> AlignmentResult:
+    """Anchors for all sessions (by recording index); `progress(n)` is called per registration."""
+    cfg = config or AlignConfig()
+    start = time.perf_counter()
+    by_index = {s.recording.index: s for s in sessions}
+    if len(by_index) != len(sessions):
+        raise ValueError("two recordings share a session index")
+    indices = sorted(by_index)
+    gauge = indices[0] if gauge is None else gauge
+    if gauge not in by_index:
+        raise ValueError(f"gauge session {gauge} is not among the recordings")
+    geoms = {i: _prepare(by_index[i], cfg) for i in indices}
+    pairs: list[PairResult] = []
+    done: set[tuple[int, int]] = set()
+
+    def reg(target: int, source: int) -> PairResult:
+        done.add((min(target, source), max(target, source)))
+        p = _register_geoms(geoms[source], geoms[target], cfg)
+        pairs.append(p)
+        if progress is not None:
+            progress(1)
+        log.debug("register %s -> %s: %s", source, target, p.summary())
+        return p
+
+    order = [gauge] + [i for i in indices if i != gauge]
+    for pos, idx in enumerate(order[1:], start=1):
+        prev = order[pos - 1]
+        ok = reg(gauge, idx).accepted
+        if prev != gauge:
+            ok = reg(prev, idx).accepted or ok
+        if not ok:
+            for other in order[:pos][::-1]:
+                if (min(other, idx), max(other, idx)) not in done and reg(other, idx).accepted:
+                    break
+
+    # initial anchors: breadth-first over accepted pairs from the gauge
+    initial: dict[int, np.ndarray] = {gauge: np.eye(4)}
+    accepted = [p for p in pairs if p.accepted]
+    changed = True
+    while changed:
+        changed = False
+        for p in accepted:
+            if p.target in initial and p.source not in initial:
+                initial[p.source] = initial[p.target] @ p.transform
+                changed = True
+            elif p.source in initial and p.target not in initial:
+                initial[p.target] = initial[p.source] @ inverse(p.transform)
+                changed = True
+    optimised = _optimise(indices, gauge, pairs, initial, cfg) if len(initial) > 1 else dict(initial)
+
+    out: dict[int, SessionAlignment] = {}
+    for idx in indices:
+        if idx not in optimised:
+            # best guess for a flagged session: its best rejected registration to a placed session, else identity
+            cands = [p for p in pairs if p.source == idx and p.target in optimised]
+            guess = np.eye(4)
+            if cands:
+                bestp = max(cands, key=lambda p: p.fitness)
+                guess = optimised[bestp.target] @ bestp.transform
+            out[idx] = SessionAlignment(idx, guess, "unregistered", scale=scale_of(guess))
+            continue
+        a = optimised[idx]
+        res_m, res_deg, edges = 0.0, 0.0, 0
+        for p in accepted:
+            if idx not in (p.target, p.source) or p.target not in optimised or p.source not in optimised:
+                continue
+            rel = inverse(optimised[p.target]) @ optimised[p.source]
+            err = inverse(p.transform) @ rel
+            # translation error in world metres: map a point cloud-centre through both
+            centre = geoms[p.source].cloud.get_center() * geoms[p.source].unit
+            d_world = np.linalg.norm(apply(optimised[p.target] @ rel, centre[None]) - apply(
+                optimised[p.target] @ p.transform, centre[None]))  # fmt: skip
+            res_m = max(res_m, float(d_world))
+            res_deg = max(res_deg, rotation_angle_deg(err[:3, :3] / scale_of(err)))
+            edges += 1
+        status = "gauge" if idx == gauge else "registered"
+        if idx != gauge and (res_m > cfg.max_residual_m or res_deg > cfg.max_residual_deg):
+            status = "inconsistent"
+        out[idx] = SessionAlignment(idx, a, status, res_m, res_deg, scale_of(a), edges)
+    return AlignmentResult(sessions=out, pairs=pairs, gauge=gauge, seconds=time.perf_counter() - start)

@@ -1,0 +1,356 @@
+"""Lifting 2-D instance masks to 3-D objects in a session's local frame.
+
+Per frame (vectorised numpy): camera points to the session-local frame with the keyframe pose; masks
+are eroded by one pixel (all instances at once), so that mask edges bleeding onto the background do not
+drag depth from behind the object; within each mask, points far from the median depth are dropped.
+Per session (open3d): the fragments of one label are pooled, voxel-downsampled and clustered with
+DBSCAN; each cluster is one object, so fragments of one instance merge within a frame (a mask split in
+two) and across frames (per-frame instance ids are not consistent). Statistical outlier removal cleans
+each object's cloud. The scene cloud (all pixels, subsampled) and coverage rays are kept for alignment
+and coverage.
+
+Geometric parameters are in metres for metric recordings. For recordings whose local frame has an
+unknown scale (pointmaps without `"metric": true` in session.json), they are multiplied by the session's
+`unit`: its median depth over the nominal 2.5 m, so that a half-scale session uses half-size voxels.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ltmem.perception.embedding import ClassicalEmbedder, Embedder
+from ltmem.perception.recording import Frame, Recording
+
+log = logging.getLogger(__name__)
+
+__all__ = ["Fragment", "LiftConfig", "LiftedObject", "LiftedSession", "lift_frame", "lift_recording"]
+
+NOMINAL_DEPTH_M = 2.5
+
+
+@dataclass(frozen=True)
+class LiftConfig:
+    """Lifting parameters (metres, scaled by a session's unit when its frame is not metric)."""
+
+    min_pixels: int = 60
+    """Masks with fewer valid pixels are ignored (too small to place reliably)."""
+    min_score: float = 0.3
+    """Detections below this segmenter score are ignored."""
+    max_points_per_fragment: int = 1200
+    """Points kept per mask (deterministic subsampling)."""
+    depth_mad_k: float = 3.5
+    """Within a mask, points beyond median +- k * 1.4826 * MAD of depth are dropped ..."""
+    depth_min_band_m: float = 0.15
+    """... but never closer to the median than this."""
+    max_depth_m: float = 8.0
+    """Points farther from the camera are ignored (unreliable depth)."""
+    voxel_m: float = 0.02
+    """Voxel size of an object's pooled cloud before clustering."""
+    dbscan_eps_m: float = 0.08
+    """DBSCAN neighbourhood radius for merging fragments."""
+    dbscan_min_points: int = 6
+    min_object_points: int = 40
+    """Clusters with fewer voxels are dropped."""
+    min_frames: int = 1
+    """Objects seen in fewer frames are dropped."""
+    outlier_neighbors: int = 16
+    outlier_std_ratio: float = 2.5
+    scene_stride: int = 6
+    """Pixel stride of the scene cloud used for registration."""
+    scene_voxel_m: float = 0.04
+    ray_stride: int = 24
+    """Pixel stride of the rays kept for coverage."""
+    embed_views: int = 3
+    """The embedding is the normalised mean over this many of an object's largest masks."""
+
+
+@dataclass
+class Fragment:
+    """One instance mask of one frame, lifted to the session-local frame."""
+
+    frame: int
+    instance_id: int
+    label: str
+    score: float
+    pixels: int
+    points: np.ndarray
+    """N x 3 float32, session-local frame."""
+    touches_border: bool = False
+
+
+@dataclass
+class LiftedObject:
+    """One object of one session: its pooled, cleaned cloud (session-local frame) and its evidence."""
+
+    label: str
+    points_local: np.ndarray
+    frames: list[int]
+    score: float
+    """Mean segmenter score of its fragments."""
+    fragments: list[Fragment] = field(default_factory=list, repr=False)
+    embedding: np.ndarray | None = None
+
+    @property
+    def confidence(self) -> float:
+        """Mean segmenter score, discounted when the object was seen in few frames."""
+        return float(self.score * (1.0 - math.exp(-len(self.frames) / 2.0)))
+
+
+@dataclass
+class LiftedSession:
+    """Everything perception keeps of one recording, in its local frame."""
+
+    recording: Recording
+    objects: list[LiftedObject]
+    scene_points: np.ndarray
+    """Voxel-downsampled cloud of everything seen (registration)."""
+    camera_centres: np.ndarray
+    """F x 3 camera centres (odometry, coverage)."""
+    ray_origins: np.ndarray
+    ray_ends: np.ndarray
+    """Sampled depth rays (coverage): from the camera centre to the observed surface point."""
+    unit: float
+    """Local-frame units per nominal metre (1.0 for metric recordings)."""
+    frames: int
+    seconds: float = 0.0
+
+
+def _voxel_down(points: np.ndarray, voxel: float) -> np.ndarray:
+    """Voxel-grid downsampling (centroid per voxel) in numpy: fast and deterministic."""
+    if len(points) == 0:
+        return points.reshape(0, 3).astype(np.float32)
+    keys = np.floor(points / voxel).astype(np.int64)
+    keys -= keys.min(0)
+    dims = keys.max(0) + 1
+    flat = (keys[:, 0] * dims[1] + keys[:, 1]) * dims[2] + keys[:, 2]
+    uniq, inv = np.unique(flat, return_inverse=True)
+    sums = np.zeros((len(uniq), 3))
+    np.add.at(sums, inv, points)
+    counts = np.bincount(inv, minlength=len(uniq)).astype(np.float64)
+    return (sums / counts[:, None]).astype(np.float32)
+
+
+def _erode_ids(ids: np.ndarray) -> np.ndarray:
+    """Keep a pixel's id only where its 3x3 neighbourhood has that same id (all instances at once)."""
+    import cv2
+
+    k = np.ones((3, 3), np.uint8)
+    lo = cv2.erode(ids, k)
+    hi = cv2.dilate(ids, k)
+    return np.where((lo == ids) & (hi == ids), ids, 0).astype(ids.dtype)
+
+
+def session_unit(recording: Recording, sample_frames: int = 8) -> float:
+    metric = recording.document.get("metric")
+    if metric is None:
+        metric = not recording.uses_pointmaps
+    if metric:
+        return 1.0
+    picks = np.unique(np.linspace(0, len(recording) - 1, min(sample_frames, len(recording))).astype(int))
+    depths = [np.nanmedian(recording.read_points(int(i))[::8, ::8, 2]) for i in picks]
+    med = float(np.nanmedian(depths)) if depths else float("nan")
+    return med / NOMINAL_DEPTH_M if math.isfinite(med) and med > 0 else 1.0
+
+
+def lift_frame(
+    frame: Frame, config: LiftConfig, unit: float = 1.0
+) -> tuple[list[Fragment], np.ndarray, np.ndarray, np.ndarray]:
+    """Fragments of one frame, plus its scene points, ray ends (local frame) and camera centre."""
+    pose = frame.pose_local_from_camera
+    rot = pose[:3, :3].astype(np.float32)
+    trans = pose[:3, 3].astype(np.float32)
+    pts_cam = frame.points_camera
+    h, w, _ = pts_cam.shape
+    z = pts_cam[:, :, 2]
+    valid = np.isfinite(z) & (z > 0) & (z < config.max_depth_m * unit)
+
+    st = config.scene_stride
+    sub = pts_cam[::st, ::st][valid[::st, ::st]]
+    scene = sub @ rot.T + trans
+    rs = config.ray_stride
+    rays = pts_cam[rs // 2 :: rs, rs // 2 :: rs][valid[rs // 2 :: rs, rs // 2 :: rs]] @ rot.T + trans
+
+    fragments: list[Fragment] = []
+    if frame.instance_ids is None or not frame.detections:
+        return fragments, scene, rays, trans.astype(np.float64)
+    ids = _erode_ids(frame.instance_ids)
+    sel = (ids > 0) & valid
+    flat_ids = ids[sel]
+    if flat_ids.size == 0:
+        return fragments, scene, rays, trans.astype(np.float64)
+    flat_pts = pts_cam[sel]
+    order = np.argsort(flat_ids, kind="stable")
+    flat_ids = flat_ids[order]
+    flat_pts = flat_pts[order]
+    uniq, starts, counts = np.unique(flat_ids, return_index=True, return_counts=True)
+    raw = frame.instance_ids
+    border = set(np.unique(np.concatenate([raw[0], raw[-1], raw[:, 0], raw[:, -1]])).tolist())
+    band = config.depth_min_band_m * unit
+    for iid, start, count in zip(uniq.tolist(), starts.tolist(), counts.tolist(), strict=True):
+        det = frame.detections.get(int(iid))
+        if det is None or det.score < config.min_score or count < config.min_pixels:
+            continue
+        p = flat_pts[start : start + count]
+        zz = p[:, 2]
+        med = float(np.median(zz))
+        mad = float(np.median(np.abs(zz - med))) * 1.4826
+        keep = np.abs(zz - med) <= max(config.depth_mad_k * mad, band)
+        p = p[keep]
+        if len(p) < config.min_pixels // 2:
+            continue
+        if len(p) > config.max_points_per_fragment:
+            step = len(p) / config.max_points_per_fragment
+            p = p[(np.arange(config.max_points_per_fragment) * step).astype(np.int64)]
+        fragments.append(
+            Fragment(
+                frame=frame.number,
+                instance_id=int(iid),
+                label=det.label,
+                score=det.score,
+                pixels=int(count),
+                points=(p @ rot.T + trans).astype(np.float32),
+                touches_border=int(iid) in border,
+            )
+        )
+    return fragments, scene, rays, trans.astype(np.float64)
+
+
+def merge_fragments(fragments: list[Fragment], config: LiftConfig, unit: float = 1.0) -> list[LiftedObject]:
+    """Group fragments into objects: per label, DBSCAN over the pooled voxel cloud; each fragment joins
+    the cluster holding most of its points."""
+    import open3d as o3d
+    from scipy.spatial import cKDTree
+
+    by_label: dict[str, list[Fragment]] = {}
+    for frag in fragments:
+        by_label.setdefault(frag.label, []).append(frag)
+    objects: list[LiftedObject] = []
+    for label in sorted(by_label):
+        frags = by_label[label]
+        pooled = _voxel_down(np.concatenate([f.points for f in frags]).astype(np.float64), config.voxel_m * unit)
+        if len(pooled) < config.min_object_points:
+            continue
+        pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pooled.astype(np.float64)))
+        labels = np.asarray(
+            pcd.cluster_dbscan(
+                eps=config.dbscan_eps_m * unit, min_points=config.dbscan_min_points, print_progress=False
+            )
+        )
+        if labels.size == 0 or labels.max() < 0:
+            continue
+        tree = cKDTree(pooled)
+        members: dict[int, list[Fragment]] = {}
+        for frag in frags:
+            _, idx = tree.query(frag.points, k=1)
+            lab = labels[idx]
+            lab = lab[lab >= 0]
+            if lab.size == 0:
+                continue
+            members.setdefault(int(np.bincount(lab).argmax()), []).append(frag)
+        for cluster in sorted(members):
+            group = members[cluster]
+            pts = pooled[labels == cluster]
+            frames = sorted({f.frame for f in group})
+            if len(pts) < config.min_object_points or len(frames) < config.min_frames:
+                continue
+            cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts.astype(np.float64)))
+            if len(pts) > config.outlier_neighbors * 2:
+                cloud, _ = cloud.remove_statistical_outlier(
+                    nb_neighbors=config.outlier_neighbors, std_ratio=config.outlier_std_ratio
+                )
+            clean = np.asarray(cloud.points, dtype=np.float32)
+            if len(clean) < config.min_object_points:
+                continue
+            objects.append(
+                LiftedObject(
+                    label=label,
+                    points_local=clean,
+                    frames=frames,
+                    score=float(np.mean([f.score for f in group])),
+                    fragments=group,
+                )
+            )
+    return objects
+
+
+def embed_objects(recording: Recording, objects: list[LiftedObject], embedder: Embedder, views: int) -> None:
+    """Embedding of each object: mean over its largest (preferably uncut) masks, renormalised."""
+    cache: dict[int, tuple[np.ndarray, np.ndarray | None]] = {}
+
+    def load(n: int) -> tuple[np.ndarray, np.ndarray | None]:
+        if n not in cache:
+            if len(cache) > 32:
+                cache.clear()
+            cache[n] = (recording.read_rgb(n), recording.read_mask(n)[0])
+        return cache[n]
+
+    for obj in objects:
+        ranked = sorted(obj.fragments, key=lambda f: (f.touches_border, -f.pixels, f.frame))
+        # one view per frame; fragments of a split mask are combined into one mask
+        chosen: list[int] = []
+        for f in ranked:
+            if f.frame not in chosen:
+                chosen.append(f.frame)
+            if len(chosen) >= views:
+                break
+        vecs = []
+        for n in chosen:
+            rgb, ids = load(n)
+            if ids is None:
+                continue
+            iids = [f.instance_id for f in obj.fragments if f.frame == n]
+            vecs.append(embedder.embed(rgb, np.isin(ids, iids)))
+        if vecs:
+            v = np.mean(vecs, axis=0)
+            obj.embedding = (v / max(float(np.linalg.norm(v)), 1e-12)).astype(np.float32)
+
+
+def lift_recording(
+    recording: Recording,
+    *,
+    config: LiftConfig | None = None,
+    embedder: Embedder | None = None,
+    progress: Callable[[int], Any] | None = None,
+) -> LiftedSession:
+    """Lift every frame of a recording and merge fragments into objects (session-local frame).
+    `progress(n)` is called after each frame (e.g. a tqdm bar's update)."""
+    import time
+
+    cfg = config or LiftConfig()
+    emb = embedder or ClassicalEmbedder()
+    start = time.perf_counter()
+    unit = session_unit(recording)
+    fragments: list[Fragment] = []
+    scene: list[np.ndarray] = []
+    ends: list[np.ndarray] = []
+    origins: list[np.ndarray] = []
+    centres: list[np.ndarray] = []
+    for frame in recording.frames():
+        frags, pts, rays, centre = lift_frame(frame, cfg, unit)
+        fragments.extend(frags)
+        scene.append(pts)
+        ends.append(rays)
+        origins.append(np.repeat(centre[None, :], len(rays), axis=0))
+        centres.append(centre)
+        if progress is not None:
+            progress(1)
+    objects = merge_fragments(fragments, cfg, unit)
+    embed_objects(recording, objects, emb, cfg.embed_views)
+    scene_points = _voxel_down(np.concatenate(scene).astype(np.float64), cfg.scene_voxel_m * unit)
+    return LiftedSession(
+        recording=recording,
+        objects=objects,
+        scene_points=scene_points,
+        camera_centres=np.array(centres),
+        ray_origins=np.concatenate(origins).astype(np.float32),
+        ray_ends=np.concatenate(ends).astype(np.float32),
+        unit=unit,
+        frames=len(recording),
+        seconds=time.perf_counter() - start,
+    )
