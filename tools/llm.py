@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import httpx
+
 from ltmem.errors import LtMemError
 
 log = logging.getLogger(__name__)

@@ -16,6 +16,7 @@ from dataclasses import asdict
 from typing import Any
 
 import jsonschema
+
 from ltmem import prompts
 from ltmem.memory.judge import JudgeCase, JudgeVerdict
 from ltmem.models import Decision

@@ -1,0 +1,49 @@
+"""`ltmem tool NAME --args JSON`: call one query tool and print its structured result as JSON."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from pathlib import Path
+
+HELP = "call one query tool (see `ltmem tools`) and print its JSON result"
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("name", help="tool name, e.g. get_live")
+    parser.add_argument(
+        "--memory",
+        "-m",
+        type=Path,
+        default=Path(os.environ.get("LTMEM_MEMORY", ".ltmem")),
+        metavar="DIR",
+        help="memory folder; default $LTMEM_MEMORY or .ltmem",
+    )
+    parser.add_argument("--args", default="{}", metavar="JSON", help="tool arguments as a JSON object")
+    parser.add_argument("--compact", action="store_true", help="one line of JSON instead of indented")
+
+
+def run(args: argparse.Namespace) -> int:
+    import anyio
+
+    from ltmem.errors import InputError, NotFoundError
+    from ltmem.server.app import build_server, call_local
+    from ltmem.tools.registry import get
+
+    get(args.name)  # unknown tool: a clear error before opening anything
+    try:
+        arguments = json.loads(args.args)
+    except ValueError as exc:
+        raise InputError(f"not JSON: {exc}", field="--args") from None
+    if not isinstance(arguments, dict):
+        raise InputError("must be a JSON object", field="--args")
+    if not args.memory.exists():
+        raise NotFoundError(f"no memory at {args.memory}: run `ltmem ingest --memory {args.memory} ...` first")
+    result = anyio.run(call_local, build_server(args.memory), args.name, arguments)
+    if result.is_error:
+        print(result.message, file=sys.stderr)
+        return 1
+    print(json.dumps(result.data, indent=None if args.compact else 2, ensure_ascii=False))
+    return 0

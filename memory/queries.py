@@ -1,0 +1,262 @@
+"""Pure query functions over memory records (Live, Delta, Meta): no I/O, no models, no store.
+
+Records are duck-typed: anything with the attributes of `ltmem.models.Event`, a track record (track_id, label,
+volatility, move_count, change_count, status, position, hypotheses, last_seen_session) or a session record.
+Positions are metres in the environment's world frame.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+from ltmem.config import ChangeConfig, VolatilityConfig
+from ltmem.models import EventType, Stability
+
+Vec3 = tuple[float, float, float]
+
+PLACING_EVENTS = (EventType.APPEAR, EventType.REAPPEAR, EventType.MOVE)
+STATE_CHANGE_EVENTS = (EventType.APPEAR, EventType.DISAPPEAR, EventType.MOVE, EventType.REAPPEAR)
+
+
+class EventLike(Protocol):
+    @property
+    def session(self) -> int: ...
+    @property
+    def type(self) -> EventType: ...
+    @property
+    def position(self) -> Sequence[float] | None: ...
+    @property
+    def previous_position(self) -> Sequence[float] | None: ...
+
+
+class TrackLike(Protocol):
+    @property
+    def track_id(self) -> str: ...
+    @property
+    def label(self) -> str: ...
+    @property
+    def volatility(self) -> float: ...
+    @property
+    def move_count(self) -> int: ...
+    @property
+    def change_count(self) -> int: ...
+
+
+# ---------------------------------------------------------------------------------------------
+# Numbers and classes
+# ---------------------------------------------------------------------------------------------
+
+
+def rounded(position: Sequence[float] | None, digits: int = 2) -> list[float] | None:
+    """A position rounded for answers (centimetres by default); None stays None."""
+    if position is None:
+        return None
+    return [round(float(v), digits) + 0.0 for v in position]
+
+
+def distance_m(a: Sequence[float], b: Sequence[float]) -> float:
+    return math.sqrt(sum((float(x) - float(y)) ** 2 for x, y in zip(a, b, strict=True)))
+
+
+def stability(volatility: float, config: VolatilityConfig | None = None) -> Stability:
+    config = config or VolatilityConfig()
+    if volatility < config.static_below:
+        return Stability.STATIC
+    if volatility > config.volatile_above:
+        return Stability.VOLATILE
+    return Stability.SEMI_STATIC
+
+
+def motion_tolerance_m(volatility: float, config: ChangeConfig | None = None) -> float:
+    """The volatility-conditioned motion tolerance: interpolated between the static and volatile ends."""
+    config = config or ChangeConfig()
+    v = min(max(volatility, 0.0), 1.0)
+    return config.tolerance_static_m + (config.tolerance_volatile_m - config.tolerance_static_m) * v
+
+
+def best_position(position: Sequence[float] | None, hypotheses: Sequence[Any] | None) -> Sequence[float] | None:
+    """The highest-confidence hypothesis answers present-state queries; else the committed position."""
+    if hypotheses:
+        return max(hypotheses, key=lambda h: h.confidence).position  # type: ignore[no-any-return]
+    return position
+
+
+# ---------------------------------------------------------------------------------------------
+# Delta memory: one track's events
+# ---------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class StateAt:
+    session: int
+    present: bool
+    position: Vec3 | None
+    """Last known position (also when absent: where it was last seen)."""
+    event: EventType | None
+    """This track's event in exactly this session, if any."""
+    existed: bool
+    """The track had appeared at or before this session."""
+
+
+def _vec(p: Sequence[float] | None) -> Vec3 | None:
+    return None if p is None else (float(p[0]), float(p[1]), float(p[2]))
+
+
+def replay(events: Iterable[EventLike], sessions: Sequence[int]) -> list[StateAt]:
+    """The track's state at each of `sessions` (ascending), replaying its Delta log in order."""
+    ordered = sorted(events, key=lambda e: e.session)
+    out: list[StateAt] = []
+    present = existed = False
+    position: Vec3 | None = None
+    i = 0
+    for k in sessions:
+        event_here: EventType | None = None
+        while i < len(ordered) and ordered[i].session <= k:
+            e = ordered[i]
+            i += 1
+            if e.type in PLACING_EVENTS:
+                present = existed = True
+                position = _vec(e.position) or position
+            elif e.type is EventType.DISAPPEAR:
+                present = False
+                position = position or _vec(e.previous_position) or _vec(e.position)
+            elif e.type is EventType.NONE and present:
+                position = _vec(e.position) or position
+            if e.session == k and e.type is not EventType.ALIGNMENT_FAILURE:
+                if event_here is None or event_here is EventType.NONE:
+                    event_here = e.type
+        out.append(StateAt(k, present, position, event_here, existed))
+    return out
+
+
+def state_at(events: Iterable[EventLike], session: int) -> StateAt:
+    return replay(events, [session])[0]
+
+
+def event_in(events: Iterable[EventLike], session: int) -> EventLike | None:
+    """The track's state-change event in `session` (a NONE when that is all there is), or None."""
+    found: EventLike | None = None
+    for e in events:
+        if e.session != session or e.type is EventType.ALIGNMENT_FAILURE:
+            continue
+        if found is None or (found.type is EventType.NONE and e.type is not EventType.NONE):
+            found = e
+    return found
+
+
+def first_session_of(events: Iterable[EventLike], types: Sequence[EventType]) -> int | None:
+    sessions = [e.session for e in events if e.type in types]
+    return min(sessions) if sessions else None
+
+
+def last_session_of(events: Iterable[EventLike], types: Sequence[EventType]) -> int | None:
+    sessions = [e.session for e in events if e.type in types]
+    return max(sessions) if sessions else None
+
+
+def count_of(events: Iterable[EventLike], event_type: EventType) -> int:
+    return sum(1 for e in events if e.type is event_type)
+
+
+# ---------------------------------------------------------------------------------------------
+# Meta memory
+# ---------------------------------------------------------------------------------------------
+
+
+def rank_by_volatility(tracks: Iterable[TrackLike], *, most: bool = True, label: str | None = None) -> list[Any]:
+    """Tracks ordered most (or least) volatile first; ties by move count, change count, then track id."""
+    pool = [t for t in tracks if label is None or normalise(t.label) == normalise(label)]
+    if most:
+        return sorted(pool, key=lambda t: (-t.volatility, -t.move_count, -t.change_count, t.track_id))
+    return sorted(pool, key=lambda t: (t.volatility, t.move_count, t.change_count, t.track_id))
+
+
+def most_moved(tracks: Iterable[TrackLike]) -> Any | None:
+    """The track that moved most often (ties: more changes, higher volatility, then track id)."""
+    pool = list(tracks)
+    if not pool:
+        return None
+    return min(pool, key=lambda t: (-t.move_count, -t.change_count, -t.volatility, t.track_id))
+
+
+def most_stable(tracks: Iterable[TrackLike]) -> Any | None:
+    """The least volatile track (ties: fewer moves, fewer changes, then track id)."""
+    pool = list(tracks)
+    if not pool:
+        return None
+    return min(pool, key=lambda t: (t.volatility, t.move_count, t.change_count, t.track_id))
+
+
+def session_totals(label_counts: Mapping[int, Mapping[str, int]], label: str | None = None) -> dict[int, int]:
+    """Observations per session: of one label (normalised match) or of every label."""
+    out: dict[int, int] = {}
+    key = normalise(label) if label else None
+    for session, counts in label_counts.items():
+        if key is None:
+            out[session] = sum(counts.values())
+        else:
+            out[session] = sum(n for lab, n in counts.items() if normalise(lab) == key)
+    return out
+
+
+def busiest(totals: Mapping[int, int]) -> int | None:
+    """The session with the most observations (earliest on ties)."""
+    return min(totals, key=lambda s: (-totals[s], s)) if totals else None
+
+
+def quietest(totals: Mapping[int, int]) -> int | None:
+    """The session with the fewest observations (earliest on ties)."""
+    return min(totals, key=lambda s: (totals[s], s)) if totals else None
+
+
+# ---------------------------------------------------------------------------------------------
+# Naming objects
+# ---------------------------------------------------------------------------------------------
+
+_ARTICLES = {"the", "a", "an", "my", "our", "that", "this"}
+_WORD = re.compile(r"[a-z0-9]+")
+
+
+def normalise(text: str) -> str:
+    """Lower case, words only, leading articles dropped: "The  Robot-Dog" -> "robot dog"."""
+    words = _WORD.findall(text.lower())
+    while words and words[0] in _ARTICLES:
+        words = words[1:]
+    return " ".join(words)
+
+
+def squash(text: str) -> str:
+    """`normalise` without spaces, so "white board" and "whiteboard" meet."""
+    return normalise(text).replace(" ", "")
+
+
+def singular(text: str) -> str:
+    """A crude singular for matching ("boxes" -> "box", "chairs" -> "chair"; "scissors", "glass" kept)."""
+    words = text.split()
+    if not words:
+        return text
+    w = words[-1]
+    if w.endswith(("ss", "us", "is", "ors")) or len(w) <= 3:
+        return text
+    if w.endswith(("ches", "shes", "xes", "ses")):
+        w = w[:-2]
+    elif w.endswith("ies"):
+        w = w[:-3] + "y"
+    elif w.endswith("s"):
+        w = w[:-1]
+    return " ".join([*words[:-1], w])
+
+
+def label_key(text: str) -> str:
+    """The key labels are compared by: normalised, singular, without spaces."""
+    return squash(singular(normalise(text)))
+
+
+def exact_label_matches(reference: str, labels: Iterable[str]) -> list[str]:
+    """Labels equal to the reference up to case, articles, spacing and a plural s."""
+    key = label_key(reference)
+    return [lab for lab in labels if label_key(lab) == key]

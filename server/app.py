@@ -1,0 +1,203 @@
+"""The MCP server: the query tools of `ltmem.tools.registry` wired into the official SDK's `MCPServer`.
+
+`build_server(memory_dir)` returns a fresh server (no module global). The store is opened read-only once, in
+the lifespan, and reaches the tools through the typed lifespan context. Each tool is read-only and idempotent,
+its output schema is its result model, and its result is compact JSON (structured content plus the same JSON
+as text). A resource per environment carries the memory summary; the agent's system prompt is an MCP prompt.
+"""
+
+from __future__ import annotations
+
+import inspect
+import logging
+from collections.abc import AsyncIterator, Callable
+from contextlib import asynccontextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Annotated, Any, cast
+from urllib.parse import quote, unquote
+
+from mcp.server.mcpserver import Context, MCPServer
+from mcp.server.mcpserver.exceptions import ResourceError, ToolError
+from mcp.server.mcpserver.prompts import Prompt
+from mcp.server.mcpserver.resources import FunctionResource
+from mcp_types import CallToolResult, TextContent, ToolAnnotations
+
+from ltmem import __version__, prompts
+from ltmem.config import DEFAULT_CONFIG, Config
+from ltmem.errors import LtMemError
+from ltmem.tools import registry
+from ltmem.tools.embedding import TextEmbedder, get_embedder
+from ltmem.tools.memory import Memory, StoreReader
+from ltmem.tools.registry import ToolSpec
+
+log = logging.getLogger(__name__)
+
+SERVER_NAME = "ltmem"
+SUMMARY_URI = "ltmem://{environment}/summary"
+
+INSTRUCTIONS = (
+    "LT-Mem: a robot's long-term, object-level memory of places it revisits. Tools answer from Live (current "
+    "state), Delta (event log) and Meta (volatility, counts) memory; `object` takes a track id or a description. "
+    "Read the prompt 'ltmem_agent' for the question types."
+)
+
+
+@dataclass
+class AppState:
+    """What the lifespan opens once and every tool call reads."""
+
+    memory: Memory
+    store: Any
+
+
+def _open_sqlite(memory_dir: Path) -> Any:
+    from ltmem.store.sqlite import SqliteStore
+
+    return SqliteStore(memory_dir, read_only=True)
+
+
+def build_server(
+    memory_dir: str | Path,
+    *,
+    store_factory: Callable[[Path], StoreReader] | None = None,
+    config: Config = DEFAULT_CONFIG,
+    embedder: Callable[[], TextEmbedder] = get_embedder,
+    tools: tuple[ToolSpec, ...] = registry.TOOLS,
+) -> MCPServer[AppState]:
+    """A new MCP server over the memory in `memory_dir` (opened read-only when the server starts)."""
+    path = Path(memory_dir)
+    factory = store_factory or _open_sqlite
+
+    @asynccontextmanager
+    async def lifespan(app: MCPServer[AppState]) -> AsyncIterator[AppState]:
+        store = factory(path)
+        try:
+            memory = Memory(store, config=config, embedder=embedder)
+            _add_environment_resources(app, memory)
+            yield AppState(memory=memory, store=store)
+        finally:
+            close = getattr(store, "close", None)
+            if callable(close):
+                close()
+
+    server: MCPServer[AppState] = MCPServer(
+        SERVER_NAME,
+        title="LT-Mem",
+        instructions=INSTRUCTIONS,
+        version=__version__,
+        lifespan=lifespan,
+        log_level="WARNING",
+        warn_on_duplicate_resources=False,
+    )
+    annotations = ToolAnnotations(read_only_hint=True, destructive_hint=False, idempotent_hint=True)
+    for spec in tools:
+        server.add_tool(
+            _mcp_tool(spec),
+            name=spec.name,
+            title=spec.title,
+            description=spec.description,
+            annotations=ToolAnnotations(title=spec.title, **annotations.model_dump(exclude_none=True)),
+        )
+
+    @server.resource(
+        SUMMARY_URI,
+        name="environment_summary",
+        description="Memory summary of one environment (JSON)",
+        mime_type="application/json",
+    )
+    def environment_summary(environment: str, ctx: Context) -> str:
+        return _summary_text(_app_state(ctx).memory, unquote(environment))
+
+    server.add_prompt(
+        Prompt.from_function(
+            _agent_prompt,
+            name="ltmem_agent",
+            title="LT-Mem agent",
+            description="System prompt for an agent answering questions from LT-Mem's tools",
+        )
+    )
+    return server
+
+
+def _app_state(ctx: Context[Any, Any]) -> AppState:
+    return cast(AppState, ctx.request_context.lifespan_context)
+
+
+def _agent_prompt() -> str:
+    return prompts.load("agent")
+
+
+def _summary_text(memory: Memory, environment: str) -> str:
+    try:
+        return registry.compact_json(registry.get("memory_summary")(memory, {"environment": environment}))
+    except LtMemError as exc:
+        raise ResourceError(str(exc)) from exc
+
+
+def _add_environment_resources(app: MCPServer[AppState], memory: Memory) -> None:
+    try:
+        environments = memory.store.environments()
+    except LtMemError as exc:  # an empty or unreadable store still serves (tools report the error)
+        log.warning("cannot list environments: %s", exc)
+        return
+    for env in environments:
+
+        def read(env: str = env) -> str:
+            return _summary_text(memory, env)
+
+        app.add_resource(
+            FunctionResource.from_function(
+                read,
+                uri=SUMMARY_URI.format(environment=quote(env, safe="")),
+                name=f"summary_{env}",
+                title=f"Memory summary: {env}",
+                description=f"Memory summary of environment '{env}' (JSON)",
+                mime_type="application/json",
+            )
+        )
+
+
+def _mcp_tool(spec: ToolSpec) -> Callable[..., Any]:
+    """An async MCP handler with the tool's inputs, reading the memory from the lifespan context."""
+    params = spec.parameters
+    returns = Annotated[CallToolResult, spec.result_model]
+
+    async def handler(ctx: Context, **kwargs: Any) -> CallToolResult:
+        memory = _app_state(ctx).memory
+        try:
+            result = spec.fn(memory, **kwargs)
+        except LtMemError as exc:
+            raise ToolError(str(exc)) from exc
+        data = registry.compact(result)
+        text = registry.compact_json(data)
+        return CallToolResult(content=[TextContent(type="text", text=text)], structured_content=data)
+
+    ctx_param = inspect.Parameter("ctx", inspect.Parameter.KEYWORD_ONLY, annotation=Context)
+    handler.__signature__ = inspect.Signature([*params, ctx_param], return_annotation=returns)  # type: ignore[attr-defined]
+    handler.__annotations__ = {**{p.name: p.annotation for p in params}, "ctx": Context, "return": returns}
+    handler.__name__ = spec.name
+    handler.__qualname__ = spec.name
+    handler.__doc__ = spec.description
+    return handler
+
+
+@dataclass(frozen=True)
+class LocalResult:
+    is_error: bool
+    data: dict[str, Any] | None
+    """The structured result (None on error)."""
+    message: str
+    """The text the MCP client sees (the error message on error)."""
+
+
+async def call_local(server: MCPServer[AppState], name: str, arguments: dict[str, Any]) -> LocalResult:
+    """Call one tool through the SDK's in-memory client: the same validation, result and errors as over MCP."""
+    from mcp import Client
+
+    async with Client(server) as client:
+        result = await client.call_tool(name, arguments)
+    text = "".join(c.text for c in result.content if isinstance(c, TextContent))
+    if result.is_error:
+        return LocalResult(True, None, text)
+    return LocalResult(False, dict(result.structured_content or {}), text)

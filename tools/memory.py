@@ -1,0 +1,261 @@
+"""The query side's view of a store: per-environment snapshots (cached until a session lands) and object
+resolution (exact id, unique label, then semantic match).
+
+`Memory` reads through the store's read API only (`StoreReader`); it never writes.
+"""
+
+from __future__ import annotations
+
+import logging
+import re
+import threading
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+
+from ltmem.config import DEFAULT_CONFIG, Config
+from ltmem.errors import AmbiguousError, InputError, NotFoundError
+from ltmem.memory import queries as q
+from ltmem.models import EventType, SessionRecord
+from ltmem.tools.embedding import TextEmbedder, get_embedder
+
+log = logging.getLogger(__name__)
+
+SEMANTIC_MIN_SCORE = 0.55
+"""Below this cosine similarity a description does not name a label."""
+SEMANTIC_MARGIN = 0.08
+"""A semantic match is unique only when it beats the next label by this margin."""
+FIND_MIN_SCORE = 0.45
+"""find_objects leaves out tracks whose label is less similar than this to the description."""
+NEAR_SCALE_M = 3.0
+""""X near Y": X's score is halved at infinite distance from Y, and falls off with this length scale."""
+MAX_LISTED = 25
+"""How many labels or candidates an error message lists."""
+
+
+class StoreReader(Protocol):
+    """The store's read API that the query side uses (ltmem.store.sqlite.SqliteStore)."""
+
+    def environments(self) -> list[str]: ...
+    def resolve_environment(self, name: str | None) -> str: ...
+    def sessions(self, environment: str) -> list[SessionRecord]: ...
+    def tracks(self, environment: str) -> list[Any]: ...
+    def events(
+        self,
+        environment: str,
+        *,
+        track_id: str | None = None,
+        types: Sequence[EventType] | None = None,
+        session_from: int | None = None,
+        session_to: int | None = None,
+        after_id: int | None = None,
+        limit: int | None = None,
+    ) -> list[Any]: ...
+    def label_counts(self, environment: str) -> dict[int, dict[str, int]]: ...
+
+
+@dataclass
+class Snapshot:
+    """One environment's sessions and Live/Meta track state, as of the last ingested session."""
+
+    environment: str
+    signature: tuple[Any, ...]
+    sessions: list[SessionRecord]
+    tracks: list[Any]
+    by_id: dict[str, Any]
+    by_key: dict[str, list[Any]]
+    """Tracks per label key (normalised, singular, without spaces)."""
+    labels: list[str]
+    """Distinct labels, in first-seen order."""
+    _label_matrix: np.ndarray | None = field(default=None, repr=False)
+    _counts: dict[int, dict[str, int]] | None = field(default=None, repr=False)
+    _event_counts: dict[str, int] | None = field(default=None, repr=False)
+
+    @property
+    def session_indices(self) -> list[int]:
+        return [s.index for s in self.sessions]
+
+    @property
+    def last_session(self) -> int | None:
+        return self.sessions[-1].index if self.sessions else None
+
+
+class Memory:
+    """Read-only queries over a store, with snapshots cached per environment."""
+
+    def __init__(
+        self,
+        store: StoreReader,
+        *,
+        config: Config = DEFAULT_CONFIG,
+        embedder: Callable[[], TextEmbedder] = get_embedder,
+    ) -> None:
+        self.store = store
+        self.config = config
+        self._embedder_factory = embedder
+        self._snapshots: dict[str, Snapshot] = {}
+        self._lock = threading.Lock()
+
+    # -- environments and snapshots -------------------------------------------------------------
+
+    def environment(self, name: str | None) -> str:
+        return self.store.resolve_environment(name)
+
+    def snapshot(self, environment: str | None) -> Snapshot:
+        env = self.environment(environment)
+        sessions = sorted(self.store.sessions(env), key=lambda s: s.index)
+        signature = tuple((s.index, s.id, s.held, s.observations, s.recorded_at) for s in sessions)
+        snap = self._snapshots.get(env)
+        if snap is not None and snap.signature == signature:
+            return snap
+        tracks = sorted(self.store.tracks(env), key=lambda t: t.track_id)
+        by_key: dict[str, list[Any]] = {}
+        labels: dict[str, None] = {}
+        for t in tracks:
+            by_key.setdefault(q.label_key(t.label), []).append(t)
+            labels.setdefault(t.label, None)
+        snap = Snapshot(env, signature, sessions, tracks, {t.track_id: t for t in tracks}, by_key, list(labels))
+        with self._lock:
+            self._snapshots[env] = snap
+        return snap
+
+    def label_counts(self, snap: Snapshot) -> dict[int, dict[str, int]]:
+        if snap._counts is None:
+            snap._counts = self.store.label_counts(snap.environment)
+        return snap._counts
+
+    def event_counts(self, snap: Snapshot) -> dict[str, int]:
+        if snap._event_counts is None:
+            counter = getattr(self.store, "event_counts", None)
+            if callable(counter):
+                counts = {str(k): int(v) for k, v in counter(snap.environment).items()}
+            else:
+                counts = {}
+                for e in self.store.events(snap.environment):
+                    counts[str(e.type)] = counts.get(str(e.type), 0) + 1
+            snap._event_counts = dict(sorted(counts.items()))
+        return snap._event_counts
+
+    def embedder(self) -> TextEmbedder:
+        return self._embedder_factory()
+
+    def label_similarity(self, snap: Snapshot, text: str) -> np.ndarray:
+        """Cosine similarity of `text` to each of `snap.labels`."""
+        emb = self.embedder()
+        if snap._label_matrix is None:
+            snap._label_matrix = emb.encode([q.normalise(lab) or lab for lab in snap.labels])
+        if not snap.labels:
+            return np.zeros(0, dtype=np.float32)
+        return snap._label_matrix @ emb.one(q.normalise(text) or text)  # type: ignore[no-any-return]
+
+    # -- sessions ------------------------------------------------------------------------------
+
+    def check_session(self, snap: Snapshot, session: int, what: str = "session") -> int:
+        known = snap.session_indices
+        if session not in set(known):
+            span = f"{known[0]}..{known[-1]}" if known else "none"
+            raise NotFoundError(
+                f"{what} {session} is not in environment '{snap.environment}' (sessions: {span}, {len(known)} in all)"
+            )
+        return session
+
+    # -- objects -------------------------------------------------------------------------------
+
+    def resolve(self, snap: Snapshot, reference: str) -> Any:
+        """The one track a reference names: exact track id, then unique label, then semantic match."""
+        ref = reference.strip()
+        if not ref:
+            raise InputError("object must not be empty", field="object")
+        track = snap.by_id.get(ref) or snap.by_id.get(ref.upper())
+        if track is not None:
+            return track
+        if not snap.tracks:
+            raise NotFoundError(f"environment '{snap.environment}' has no objects yet")
+        exact = snap.by_key.get(q.label_key(ref))
+        if exact:
+            if len(exact) == 1:
+                return exact[0]
+            raise self._ambiguous(snap, reference, exact)
+        hits = self._semantic_labels(snap, ref)
+        if not hits:
+            raise self._unknown(snap, reference)
+        best_label, best_score = hits[0]
+        close = [lab for lab, score in hits if score >= best_score - SEMANTIC_MARGIN]
+        pool = [t for lab in close for t in snap.by_key.get(q.label_key(lab), [])]
+        if len(pool) == 1:
+            return pool[0]
+        raise self._ambiguous(snap, reference, pool)
+
+    def _semantic_labels(self, snap: Snapshot, text: str) -> list[tuple[str, float]]:
+        sims = self.label_similarity(snap, text)
+        order = np.argsort(-sims)
+        return [(snap.labels[i], float(sims[i])) for i in order if sims[i] >= SEMANTIC_MIN_SCORE]
+
+    def _ambiguous(self, snap: Snapshot, reference: str, tracks: Sequence[Any]) -> AmbiguousError:
+        listed = "; ".join(
+            f"{t.track_id} '{t.label}'" + (f" at {q.rounded(_pos(t))}" if _pos(t) is not None else "")
+            for t in list(tracks)[:MAX_LISTED]
+        )
+        more = f" and {len(tracks) - MAX_LISTED} more" if len(tracks) > MAX_LISTED else ""
+        return AmbiguousError(
+            f"'{reference}' matches {len(tracks)} objects in environment '{snap.environment}': {listed}{more}; "
+            "pass one track_id as object"
+        )
+
+    def _unknown(self, snap: Snapshot, reference: str) -> NotFoundError:
+        labels = snap.labels[:MAX_LISTED]
+        more = f" and {len(snap.labels) - MAX_LISTED} more" if len(snap.labels) > MAX_LISTED else ""
+        return NotFoundError(
+            f"no object matches '{reference}' in environment '{snap.environment}'; "
+            f"known labels: {', '.join(labels)}{more}"
+        )
+
+    def find(self, snap: Snapshot, query: str, top_k: int) -> list[tuple[Any, float]]:
+        """Candidate tracks for a description, best first: label similarity, times proximity to an anchor
+        object for "X near Y" / "X next to Y" / "X by the Y"."""
+        text = query.strip()
+        if text in snap.by_id:
+            return [(snap.by_id[text], 1.0)]
+        target, anchor = _split_relation(text)
+        sims = self.label_similarity(snap, target)
+        score_by_label = {lab: float(max(s, 0.0)) for lab, s in zip(snap.labels, sims, strict=True)}
+        key = q.label_key(target)
+        for lab in snap.labels:
+            if q.label_key(lab) == key:
+                score_by_label[lab] = 1.0
+        anchors: list[Any] = []
+        if anchor:
+            asims = self.label_similarity(snap, anchor)
+            best = float(asims.max()) if len(asims) else 0.0
+            if best >= SEMANTIC_MIN_SCORE:
+                alabs = {snap.labels[i] for i, s in enumerate(asims) if s >= best - 0.02}
+                anchors = [t for t in snap.tracks if t.label in alabs and _pos(t) is not None]
+        scored: list[tuple[Any, float]] = []
+        for t in snap.tracks:
+            s = score_by_label.get(t.label, 0.0)
+            if s < FIND_MIN_SCORE:
+                continue
+            others = [a for a in anchors if a.track_id != t.track_id]
+            if others:
+                p = _pos(t)
+                d = min(q.distance_m(p, _pos(a)) for a in others) if p is not None else float("inf")
+                s *= 0.5 + 0.5 * float(np.exp(-d / NEAR_SCALE_M))
+            scored.append((t, s))
+        scored.sort(key=lambda ts: (-ts[1], ts[0].track_id))
+        return scored[:top_k]
+
+
+_RELATION = re.compile(r"\s+(?:near|next to|beside|by|close to|around|at|in front of|behind)\s+(?:the\s+)?", re.I)
+
+
+def _split_relation(text: str) -> tuple[str, str | None]:
+    parts = _RELATION.split(text, maxsplit=1)
+    if len(parts) == 2 and parts[0].strip() and parts[1].strip():
+        return parts[0].strip(), parts[1].strip()
+    return text, None
+
+
+def _pos(track: Any) -> Sequence[float] | None:
+    return q.best_position(track.position, getattr(track, "hypotheses", None))

@@ -1,0 +1,355 @@
+"""The query tools: typed functions over a `Memory` (resolve the object, call the core query, return the model).
+
+Each function's first parameter is the memory; the rest are the tool's inputs (their type hints are the input
+schema, the docstring's first paragraph the description) and the return annotation is the output schema.
+Errors are raised (NotFoundError, AmbiguousError, InputError) with a message saying what exists.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Any, Literal
+
+from pydantic import Field
+
+from ltmem.errors import InputError
+from ltmem.memory import queries as q
+from ltmem.models import (
+    EventPage,
+    EventType,
+    EventView,
+    FindResult,
+    HypothesisView,
+    LiveResult,
+    MemorySummary,
+    ObjectCandidate,
+    ObjectState,
+    SessionComparison,
+    SessionCounts,
+    SessionList,
+    SessionState,
+    SessionStats,
+    SessionView,
+    Status,
+    TrajectoryPoint,
+    TrajectoryResult,
+    VolatilityEntry,
+    VolatilityRank,
+)
+from ltmem.tools.memory import Memory, Snapshot
+
+ObjectRef = Annotated[str, Field(description="track id or description, e.g. 'robot dog'", max_length=200)]
+OptionalObject = Annotated[str | None, Field(description="track id or description; omit for all", max_length=200)]
+Environment = Annotated[str | None, Field(description="environment; omit when there is one", max_length=200)]
+SessionIndex = Annotated[int, Field(ge=1, description="session index (1-based)")]
+OptionalSession = Annotated[int | None, Field(ge=1, description="session index (1-based)")]
+Cursor = Annotated[str | None, Field(description="next_cursor of the previous page", max_length=100)]
+
+
+def _r(value: float | None, digits: int = 3) -> float | None:
+    return None if value is None else round(float(value), digits) + 0.0
+
+
+def _state(memory: Memory, track: Any) -> ObjectState:
+    hyps = getattr(track, "hypotheses", None) or []
+    views = [HypothesisView(position=q.rounded(h.position) or [], confidence=round(h.confidence, 3)) for h in hyps]
+    return ObjectState(
+        track_id=track.track_id,
+        label=track.label,
+        status=Status(track.status),
+        position=q.rounded(q.best_position(track.position, hyps)),
+        hypotheses=views if len(views) > 1 else None,
+        last_seen_session=track.last_seen_session,
+        volatility=round(track.volatility, 3),
+        stability=q.stability(track.volatility, memory.config.volatility),
+    )
+
+
+def _entry(memory: Memory, track: Any) -> VolatilityEntry:
+    return VolatilityEntry(
+        track_id=track.track_id,
+        label=track.label,
+        volatility=round(track.volatility, 3),
+        move_count=track.move_count,
+        change_count=track.change_count,
+        stability=q.stability(track.volatility, memory.config.volatility),
+    )
+
+
+def _offset(cursor: str | None, prefix: str) -> int:
+    if cursor is None:
+        return 0
+    if not cursor.startswith(prefix) or not cursor[len(prefix) :].isdigit():
+        raise InputError(f"invalid cursor {cursor!r}: pass the next_cursor of the previous page", field="cursor")
+    return int(cursor[len(prefix) :])
+
+
+def _state_at(memory: Memory, snap: Snapshot, track: Any, session: int) -> q.StateAt:
+    events = memory.store.events(snap.environment, track_id=track.track_id, session_to=session)
+    return q.state_at(events, session)
+
+
+def get_live(
+    memory: Memory,
+    object: OptionalObject = None,
+    environment: Environment = None,
+    as_of_session: OptionalSession = None,
+    limit: Annotated[int, Field(ge=1, le=500, description="objects per page (all objects)")] = 100,
+    cursor: Cursor = None,
+) -> LiveResult:
+    """Current state of one object or of all (status, position, hypotheses, last seen session, volatility);
+    `as_of_session` gives the state at that session (where was it at session k)."""
+    snap = memory.snapshot(environment)
+    last = snap.last_session or 0
+    if as_of_session is not None:
+        memory.check_session(snap, as_of_session, "as_of_session")
+    tracks = [memory.resolve(snap, object)] if object is not None else snap.tracks
+    start = _offset(cursor, "o:") if object is None else 0
+    page = tracks[start : start + limit]
+    next_cursor = f"o:{start + limit}" if start + limit < len(tracks) else None
+    if as_of_session is None or as_of_session == last:
+        objects = [_state(memory, t) for t in page]
+        return LiveResult(environment=snap.environment, as_of_session=last, objects=objects, next_cursor=next_cursor)
+    ids = {t.track_id for t in page}
+    if len(page) == 1:
+        events = memory.store.events(snap.environment, track_id=page[0].track_id, session_to=as_of_session)
+    else:
+        events = [e for e in memory.store.events(snap.environment, session_to=as_of_session) if e.track_id in ids]
+    per_track: dict[str, list[Any]] = {}
+    for e in events:
+        per_track.setdefault(e.track_id, []).append(e)
+    objects = []
+    for t in page:
+        st = q.state_at(per_track.get(t.track_id, []), as_of_session)
+        if not st.existed:
+            continue
+        objects.append(
+            ObjectState(
+                track_id=t.track_id,
+                label=t.label,
+                status=Status.PRESENT if st.present else Status.ABSENT,
+                position=q.rounded(st.position),
+                volatility=round(t.volatility, 3),
+                stability=q.stability(t.volatility, memory.config.volatility),
+            )
+        )
+    return LiveResult(
+        environment=snap.environment, as_of_session=as_of_session, objects=objects, next_cursor=next_cursor
+    )
+
+
+def list_events(
+    memory: Memory,
+    object: OptionalObject = None,
+    types: Annotated[list[EventType] | None, Field(description="event types to keep")] = None,
+    session_from: OptionalSession = None,
+    session_to: OptionalSession = None,
+    environment: Environment = None,
+    limit: Annotated[int, Field(ge=1, le=500, description="events per page")] = 50,
+    cursor: Cursor = None,
+) -> EventPage:
+    """Delta memory: the event log (APPEAR, DISAPPEAR, MOVE, NONE, REAPPEAR, ALIGNMENT_FAILURE), oldest first,
+    paged: pass `next_cursor` back as `cursor` for the next page."""
+    snap = memory.snapshot(environment)
+    track = memory.resolve(snap, object) if object is not None else None
+    after = _offset(cursor, "e:") if cursor is not None else None
+    events = memory.store.events(
+        snap.environment,
+        track_id=track.track_id if track is not None else None,
+        types=list(types) if types else None,
+        session_from=session_from,
+        session_to=session_to,
+        after_id=after,
+        limit=limit + 1,
+    )
+    more = len(events) > limit
+    events = events[:limit]
+    views = [
+        EventView(
+            id=e.id,
+            session=e.session,
+            type=e.type,
+            track_id=e.track_id,
+            label=snap.by_id[e.track_id].label if e.track_id in snap.by_id else None,
+            position=q.rounded(e.position),
+            previous_position=q.rounded(e.previous_position),
+            displacement_m=_r(e.displacement_m),
+        )
+        for e in events
+    ]
+    next_cursor = f"e:{events[-1].id}" if more and events else None
+    return EventPage(environment=snap.environment, events=views, next_cursor=next_cursor)
+
+
+def get_trajectory(memory: Memory, object: ObjectRef, environment: Environment = None) -> TrajectoryResult:
+    """Where one object was across all sessions: per session whether present, its position and its event."""
+    snap = memory.snapshot(environment)
+    track = memory.resolve(snap, object)
+    events = memory.store.events(snap.environment, track_id=track.track_id)
+    points = [
+        TrajectoryPoint(
+            session=st.session,
+            present=st.present,
+            position=q.rounded(st.position) if st.present else None,
+            event=st.event,
+        )
+        for st in q.replay(events, snap.session_indices)
+    ]
+    return TrajectoryResult(environment=snap.environment, track_id=track.track_id, label=track.label, points=points)
+
+
+def volatility_rank(
+    memory: Memory,
+    top_n: Annotated[int, Field(ge=1, le=500)] = 10,
+    order: Literal["most", "least"] = "most",
+    label: Annotated[str | None, Field(description="only tracks with this label", max_length=200)] = None,
+    environment: Environment = None,
+) -> VolatilityRank:
+    """Meta memory: objects ranked by volatility (0 never moves, 1 moves every visit), with move and change
+    counts and a stability class (static / semi-static / volatile)."""
+    snap = memory.snapshot(environment)
+    ranked = q.rank_by_volatility(snap.tracks, most=order == "most", label=label)
+    return VolatilityRank(
+        environment=snap.environment, order=order, tracks=[_entry(memory, t) for t in ranked[:top_n]]
+    )
+
+
+def compare_sessions(
+    memory: Memory,
+    object: ObjectRef,
+    session_a: SessionIndex,
+    session_b: SessionIndex,
+    environment: Environment = None,
+) -> SessionComparison:
+    """Was the object in the same place in two sessions: both states, their distance and the track's
+    volatility-conditioned tolerance."""
+    snap = memory.snapshot(environment)
+    memory.check_session(snap, session_a, "session_a")
+    memory.check_session(snap, session_b, "session_b")
+    track = memory.resolve(snap, object)
+    events = memory.store.events(snap.environment, track_id=track.track_id)
+    a, b = q.state_at(events, session_a), q.state_at(events, session_b)
+    tolerance = q.motion_tolerance_m(track.volatility, memory.config.change)
+    distance = None
+    if a.present and b.present and a.position is not None and b.position is not None:
+        distance = q.distance_m(a.position, b.position)
+    return SessionComparison(
+        environment=snap.environment,
+        track_id=track.track_id,
+        label=track.label,
+        session_a=_session_state(a),
+        session_b=_session_state(b),
+        same_location=distance is not None and distance <= tolerance,
+        distance_m=_r(distance),
+        tolerance_m=round(tolerance, 3),
+    )
+
+
+def _session_state(st: q.StateAt) -> SessionState:
+    return SessionState(session=st.session, present=st.present, position=q.rounded(st.position) if st.present else None)
+
+
+def find_objects(
+    memory: Memory,
+    query: Annotated[
+        str, Field(min_length=1, max_length=300, description="e.g. 'the green chair', 'chair near the printer'")
+    ],
+    top_k: Annotated[int, Field(ge=1, le=50)] = 5,
+    environment: Environment = None,
+) -> FindResult:
+    """Resolve a description to candidate objects with scores in [0, 1] (semantic label match; "X near Y"
+    ranks X by distance to Y)."""
+    snap = memory.snapshot(environment)
+    candidates = [
+        ObjectCandidate(
+            track_id=t.track_id,
+            label=t.label,
+            score=round(score, 3),
+            status=Status(t.status),
+            position=q.rounded(q.best_position(t.position, getattr(t, "hypotheses", None))),
+        )
+        for t, score in memory.find(snap, query, top_k)
+    ]
+    return FindResult(environment=snap.environment, query=query, candidates=candidates)
+
+
+def session_stats(
+    memory: Memory,
+    label: Annotated[str | None, Field(description="count only this label", max_length=200)] = None,
+    environment: Environment = None,
+) -> SessionStats:
+    """Meta memory: per-session observation counts per label with each session's metadata (occupancy over
+    time, e.g. parked cars), plus the busiest and quietest session."""
+    snap = memory.snapshot(environment)
+    counts = memory.label_counts(snap)
+    totals = q.session_totals(counts, label)
+    key = q.label_key(label) if label else None
+    rows = []
+    for s in snap.sessions:
+        per = counts.get(s.index, {})
+        if key is not None:
+            per = {lab: n for lab, n in per.items() if q.label_key(lab) == key}
+        rows.append(
+            SessionCounts(
+                session=s.index,
+                id=s.id,
+                recorded_at=s.recorded_at,
+                metadata=s.metadata or None,
+                held=s.held,
+                total=totals.get(s.index, 0),
+                counts=dict(sorted(per.items())),
+            )
+        )
+    usable = {r.session: r.total for r in rows if not r.held}
+    return SessionStats(
+        environment=snap.environment,
+        label=label,
+        sessions=rows,
+        busiest_session=q.busiest(usable),
+        quietest_session=q.quietest(usable),
+    )
+
+
+def list_sessions(memory: Memory, environment: Environment = None) -> SessionList:
+    """The sessions (visits) of an environment: index, id, time, metadata, whether held, observations."""
+    snap = memory.snapshot(environment)
+    return SessionList(
+        environment=snap.environment,
+        sessions=[
+            SessionView(
+                index=s.index,
+                id=s.id,
+                recorded_at=s.recorded_at,
+                metadata=s.metadata or None,
+                held=s.held,
+                observations=s.observations,
+            )
+            for s in snap.sessions
+        ],
+    )
+
+
+def memory_summary(memory: Memory, environment: Environment = None) -> MemorySummary:
+    """Overview of one environment: environments, sessions, tracks per status and label, event counts,
+    the most volatile and the most stable objects."""
+    snap = memory.snapshot(environment)
+    status_counts: dict[str, int] = {}
+    labels: dict[str, int] = {}
+    for t in snap.tracks:
+        status_counts[str(Status(t.status))] = status_counts.get(str(Status(t.status)), 0) + 1
+        labels[t.label] = labels.get(t.label, 0) + 1
+    event_counts = memory.event_counts(snap)
+    held = [s.index for s in snap.sessions if s.held]
+    return MemorySummary(
+        environment=snap.environment,
+        environments=memory.store.environments(),
+        sessions=len(snap.sessions),
+        first_session=snap.sessions[0].index if snap.sessions else None,
+        last_session=snap.last_session,
+        held_sessions=held or None,
+        tracks=len(snap.tracks),
+        status_counts=status_counts,
+        event_counts=event_counts,
+        labels=dict(sorted(labels.items(), key=lambda kv: (-kv[1], kv[0]))[:50]),
+        most_volatile=[_entry(memory, t) for t in q.rank_by_volatility(snap.tracks, most=True)[:3]],
+        most_stable=[_entry(memory, t) for t in q.rank_by_volatility(snap.tracks, most=False)[:3]],
+    )

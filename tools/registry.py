@@ -1,0 +1,125 @@
+"""The registry of query tools: one place that the MCP server, `ltmem tool(s)`, `ltmem ask` and the LLM agent
+loop all read. Each tool is read-only and idempotent."""
+
+from __future__ import annotations
+
+import inspect
+import json
+import typing
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from functools import cached_property
+from typing import Any
+
+from pydantic import BaseModel, ConfigDict, ValidationError, create_model
+
+from ltmem.errors import InputError, NotFoundError
+from ltmem.tools import queries
+from ltmem.tools.memory import Memory
+
+
+@dataclass(frozen=True)
+class ToolSpec:
+    name: str
+    fn: Callable[..., BaseModel]
+    title: str
+    _cache: dict[str, Any] = field(default_factory=dict, compare=False, repr=False)
+
+    @property
+    def description(self) -> str:
+        doc = inspect.getdoc(self.fn) or ""
+        return " ".join(doc.split("\n\n")[0].split())
+
+    @cached_property
+    def hints(self) -> dict[str, Any]:
+        return typing.get_type_hints(self.fn, include_extras=True)
+
+    @property
+    def result_model(self) -> type[BaseModel]:
+        model = self.hints["return"]
+        assert isinstance(model, type) and issubclass(model, BaseModel)
+        return model
+
+    @property
+    def parameters(self) -> list[inspect.Parameter]:
+        """The tool's inputs: the function's parameters after the memory, with resolved annotations."""
+        params = list(inspect.signature(self.fn).parameters.values())[1:]
+        return [p.replace(annotation=self.hints[p.name]) for p in params]
+
+    @cached_property
+    def args_model(self) -> type[BaseModel]:
+        fields: dict[str, Any] = {}
+        for p in self.parameters:
+            default = ... if p.default is inspect.Parameter.empty else p.default
+            fields[p.name] = (p.annotation, default)
+        return create_model(  # type: ignore[call-overload,no-any-return]
+            f"{self.name}_args", __config__=ConfigDict(extra="forbid"), **fields
+        )
+
+    @cached_property
+    def input_schema(self) -> dict[str, Any]:
+        return _strip_titles(self.args_model.model_json_schema())
+
+    def validate(self, args: Mapping[str, Any]) -> dict[str, Any]:
+        """Arguments checked against the input schema; a violation is an InputError naming the field."""
+        try:
+            model = self.args_model.model_validate(dict(args))
+        except ValidationError as exc:
+            err = exc.errors()[0]
+            loc = ".".join(str(p) for p in err["loc"]) or None
+            raise InputError(f"{self.name}: {err['msg']}", field=loc) from None
+        return {name: getattr(model, name) for name in type(model).model_fields}
+
+    def __call__(self, memory: Memory, args: Mapping[str, Any]) -> BaseModel:
+        return self.fn(memory, **self.validate(args))
+
+
+TOOLS: tuple[ToolSpec, ...] = (
+    ToolSpec("get_live", queries.get_live, "Current state of objects"),
+    ToolSpec("list_events", queries.list_events, "Event log (Delta memory)"),
+    ToolSpec("get_trajectory", queries.get_trajectory, "One object across all sessions"),
+    ToolSpec("volatility_rank", queries.volatility_rank, "Objects by volatility (Meta memory)"),
+    ToolSpec("compare_sessions", queries.compare_sessions, "One object in two sessions"),
+    ToolSpec("find_objects", queries.find_objects, "Resolve a description to objects"),
+    ToolSpec("session_stats", queries.session_stats, "Counts per session and label"),
+    ToolSpec("list_sessions", queries.list_sessions, "Sessions of an environment"),
+    ToolSpec("memory_summary", queries.memory_summary, "Overview of the memory"),
+)
+
+_BY_NAME = {t.name: t for t in TOOLS}
+
+
+def get(name: str) -> ToolSpec:
+    try:
+        return _BY_NAME[name]
+    except KeyError:
+        raise NotFoundError(f"unknown tool {name!r}; tools: {', '.join(_BY_NAME)}") from None
+
+
+def compact(result: BaseModel) -> dict[str, Any]:
+    """The token-lean JSON form of a result: empty optional fields left out."""
+    return result.model_dump(mode="json", exclude_none=True)
+
+
+def compact_json(result: BaseModel | Mapping[str, Any]) -> str:
+    data = compact(result) if isinstance(result, BaseModel) else dict(result)
+    return json.dumps(data, separators=(",", ":"), ensure_ascii=False)
+
+
+def openai_tools(specs: tuple[ToolSpec, ...] = TOOLS) -> list[dict[str, Any]]:
+    """The tools as OpenAI-style function definitions (compact schemas)."""
+    return [
+        {
+            "type": "function",
+            "function": {"name": s.name, "description": s.description, "parameters": s.input_schema},
+        }
+        for s in specs
+    ]
+
+
+def _strip_titles(schema: Any) -> Any:
+    if isinstance(schema, dict):
+        return {k: _strip_titles(v) for k, v in schema.items() if k != "title" or not isinstance(v, str)}
+    if isinstance(schema, list):
+        return [_strip_titles(v) for v in schema]
+    return schema
