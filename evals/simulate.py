@@ -496,6 +496,8 @@ class _LabBuilder:
         if not (forced or (plan.forced_reappear is None and rng.random() < P_VOLATILE_REAPPEAR)):
             return
         old = self.gone_from[oid]
+        if not self._observable(oid, old.position, region):
+            return  # every change keeps both of its places in view
         back = False
         if rng.random() < P_REAPPEAR_IN_PLACE and self._free(oid, old.position, old.yaw_rad, state, region):
             state[oid] = old

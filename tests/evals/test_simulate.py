@@ -1,0 +1,405 @@
+"""The scene simulator: reproducible, valid files, and ground truth that matches what was observed."""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+from collections import Counter
+from pathlib import Path
+from typing import Any
+
+import jsonschema
+import numpy as np
+import pytest
+
+from ltmem.cli import main
+from ltmem.errors import InputError
+from ltmem.evals.catalog import MIN_MOVE_M
+from ltmem.evals.groundtruth import observed, placements_by_object
+from ltmem.evals.qa import QA_TYPES
+from ltmem.evals.simulate import SimulationResult, apply_misalignment, simulate, write_simulation
+from ltmem.schemas import load_schema
+from ltmem.sessionio import validate_document
+
+LAB_TYPES = [t for t in QA_TYPES if t not in ("busiest_session", "quietest_session")]
+SEEDS = range(6)
+
+
+@pytest.fixture(scope="module")
+def lab() -> SimulationResult:
+    return simulate(0)
+
+
+@pytest.fixture(scope="module")
+def labs() -> list[SimulationResult]:
+    return [simulate(seed) for seed in SEEDS]
+
+
+@pytest.fixture(scope="module")
+def parking() -> SimulationResult:
+    return simulate(0, scene="parking")
+
+
+def _files(folder: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*.json"))}
+
+
+def _observed_objects(result: SimulationResult, index: int) -> list[str]:
+    doc = result.sessions[index - 1]
+    return [result.ground_truth["observations"][o["id"]] for o in doc["observations"]]
+
+
+def test_the_same_seed_writes_identical_files_and_another_seed_different_ones(tmp_path: Path) -> None:
+    write_simulation(simulate(5), tmp_path / "a")
+    write_simulation(simulate(5), tmp_path / "b")
+    write_simulation(simulate(6), tmp_path / "c")
+    a, b, c = (_files(tmp_path / x) for x in "abc")
+    assert a == b
+    assert set(a) == set(c) and a != c
+    assert sorted(a)[-1] == "sessions/lab-sim-s10.json" and "ground_truth.json" in a
+
+
+def test_every_session_document_validates_against_the_session_schema(
+    labs: list[SimulationResult], parking: SimulationResult
+) -> None:
+    for result in [*labs, parking]:
+        for doc in result.sessions:
+            session = validate_document(doc, f"{doc['environment']}-S{doc['session']['index']}")
+            assert session.observations, "every session observes something"
+            times = [d["session"]["recorded_at"] for d in result.sessions]
+        assert times == sorted(times) and len(set(times)) == len(times)
+
+
+def test_the_ground_truth_validates_against_its_schema(labs: list[SimulationResult], parking: SimulationResult) -> None:
+    validator = jsonschema.Draft202012Validator(load_schema("groundtruth.v1"))
+    for result in [*labs, parking]:
+        errors = [e.message for e in validator.iter_errors(result.ground_truth)]
+        assert errors == []
+    broken = json.loads(json.dumps(labs[0].ground_truth))
+    broken["qa"][0]["answer"] = {"session": "three"}
+    assert list(validator.iter_errors(broken))
+
+
+def test_observation_ids_do_not_reveal_the_object(lab: SimulationResult) -> None:
+    gt = lab.ground_truth
+    assert set(gt["observations"]) == {o["id"] for d in lab.sessions for o in d["observations"]}
+    for doc in lab.sessions:
+        ids = [o["id"] for o in doc["observations"]]
+        assert ids == [f"S{doc['session']['index']}/o{k}" for k in range(len(ids))]
+    orders = [_observed_objects(lab, s.index) for s in lab.scene.sessions]
+    assert len({tuple(sorted(o)) for o in orders}) < len({tuple(o) for o in orders}), "order is shuffled per session"
+
+
+def test_events_are_exactly_the_state_changes_of_the_placements(labs: list[SimulationResult]) -> None:
+    for result in labs:
+        scene, gt = result.scene, result.ground_truth
+        cls = {o.id: o.volatility_class for o in scene.objects}
+        misaligned = set(gt["misaligned_sessions"])
+        seen: dict[str, list[Any]] = {}
+        expected: set[tuple[str, int, str]] = set()
+        for s in scene.sessions:
+            if s.index in misaligned:
+                continue
+            now = placements_by_object(s)
+            for o in scene.objects:
+                pos = now[o.id].position if o.id in now else None
+                history = seen.setdefault(o.id, [])
+                if pos is not None and not any(p is not None for p in history):
+                    expected.add((o.id, s.index, "APPEAR"))
+                elif history and history[-1] is not None and pos is None:
+                    expected.add((o.id, s.index, "DISAPPEAR"))
+                elif history and history[-1] is None and pos is not None:
+                    expected.add((o.id, s.index, "REAPPEAR"))
+                elif history and pos is not None and history[-1] != pos:
+                    expected.add((o.id, s.index, "MOVE"))
+                history.append(pos)
+        assert {(e["object"], e["session"], e["type"]) for e in gt["events"]} == expected
+        for e in gt["events"]:
+            assert e["session"] not in misaligned
+            if e["type"] == "MOVE":
+                assert cls[e["object"]] != "static"
+                assert math.dist(e["position"], e["previous_position"]) >= MIN_MOVE_M[cls[e["object"]]] - 1e-3
+
+
+def test_default_lab_scenes_script_every_event_type_and_late_appearances(labs: list[SimulationResult]) -> None:
+    for result in labs:
+        types = Counter(e["type"] for e in result.ground_truth["events"])
+        assert {"APPEAR", "MOVE", "DISAPPEAR", "REAPPEAR"} <= set(types)
+        assert any(e["type"] == "APPEAR" and e["session"] > 1 for e in result.ground_truth["events"])
+        classes = {o.volatility_class for o in result.scene.objects}
+        assert classes == {"static", "semi-static", "volatile"}
+
+
+def test_semi_static_objects_move_once_or_twice_and_static_ones_never(labs: list[SimulationResult]) -> None:
+    for result in labs:
+        moves = Counter(e["object"] for e in result.ground_truth["events"] if e["type"] == "MOVE")
+        for o in result.scene.objects:
+            if o.volatility_class == "static":
+                assert moves[o.id] == 0
+            elif o.volatility_class == "semi-static":
+                assert moves[o.id] <= 2
+
+
+def test_misaligned_sessions_repeat_the_previous_placements_through_an_offset(labs: list[SimulationResult]) -> None:
+    for result in labs:
+        gt = result.ground_truth
+        assert len(gt["misaligned_sessions"]) == 1 and gt["misaligned_sessions"][0] >= 3
+        for index in gt["misaligned_sessions"]:
+            session, before = result.scene.sessions[index - 1], result.scene.sessions[index - 2]
+            assert session.misalignment is not None
+            assert session.placements == before.placements
+            assert not [e for e in gt["events"] if e["session"] == index]
+            t = session.misalignment.translation_m
+            assert 0.5 <= math.hypot(t[0], t[1]) <= 0.81
+            shift = session.misalignment
+            offsets = [math.dist(apply_misalignment(shift, p.position), p.position) for p in before.placements]
+            assert min(offsets) > 0.3
+            # what the session reports is, on average, that far off the truth
+            truth = placements_by_object(session)
+            doc = result.sessions[index - 1]
+            error = [math.dist(o["centroid"], truth[gt["observations"][o["id"]]].position) for o in doc["observations"]]
+            assert float(np.median(error)) > 0.3
+
+
+def test_objects_outside_the_coverage_produce_no_observation(labs: list[SimulationResult]) -> None:
+    partial = 0
+    for result in labs:
+        for s in result.scene.sessions:
+            seen = Counter(_observed_objects(result, s.index))
+            for p in s.placements:
+                assert seen[p.object_id] == (1 if observed(s, p.position) else 0)
+            assert sum(seen.values()) == sum(1 for p in s.placements if observed(s, p.position))
+            doc = result.sessions[s.index - 1]
+            assert [tuple(b) for b in doc["coverage"]["boxes"]] == [tuple(b) for b in s.coverage]
+            hidden = [p for p in s.placements if not observed(s, p.position)]
+            partial += bool(hidden)
+            assert s.index > 1 or not hidden, "session 1 observes everything"
+    assert partial >= 3, "some sessions leave objects unobserved"
+
+
+def test_no_change_is_scripted_where_the_session_could_not_see_it(labs: list[SimulationResult]) -> None:
+    for result in labs:
+        for e in result.ground_truth["events"]:
+            session = result.scene.sessions[e["session"] - 1]
+            for key in ("position", "previous_position"):
+                if e[key] is not None:
+                    assert observed(session, tuple(e[key])), (e, key)
+
+
+def test_twins_share_a_label_and_a_look_and_stay_two_metres_apart(labs: list[SimulationResult]) -> None:
+    for result in labs:
+        by_label: dict[str, list[Any]] = {}
+        for o in result.scene.objects:
+            by_label.setdefault(o.label, []).append(o)
+        twins = [
+            group
+            for group in by_label.values()
+            if len(group) == 2 and float(np.dot(group[0].appearance, group[1].appearance)) > 0.98
+        ]
+        assert len(twins) == 1
+        a, b = twins[0]
+        for s in result.scene.sessions:
+            now = placements_by_object(s)
+            if a.id in now and b.id in now:
+                assert math.dist(now[a.id].position[:2], now[b.id].position[:2]) >= 2.0
+
+
+def test_appearance_follows_the_cosine_design(lab: SimulationResult) -> None:
+    objects = {o.id: np.asarray(o.appearance) for o in lab.scene.objects}
+    truth = lab.ground_truth["observations"]
+    cos = [
+        float(np.dot(o["embedding"], objects[truth[o["id"]]]) / np.linalg.norm(o["embedding"]))
+        for d in lab.sessions
+        for o in d["observations"]
+    ]
+    assert 0.93 <= float(np.mean(cos)) <= 0.97
+    labels = Counter(o.label for o in lab.scene.objects)
+    shared = [
+        float(np.dot(objects[a.id], objects[b.id]))
+        for a in lab.scene.objects
+        for b in lab.scene.objects
+        if a.id < b.id and a.label == b.label
+    ]
+    assert any(0.5 <= c <= 0.85 for c in shared), "two different objects of one label"
+    assert max(labels.values()) == 2
+
+
+def test_position_noise_grows_with_object_size(labs: list[SimulationResult]) -> None:
+    small: list[float] = []
+    large: list[float] = []
+    for result in labs:
+        objects = {o.id: o for o in result.scene.objects}
+        for s, doc in zip(result.scene.sessions, result.sessions, strict=True):
+            if s.misalignment is not None:
+                continue
+            truth = placements_by_object(s)
+            for o in doc["observations"]:
+                oid = result.ground_truth["observations"][o["id"]]
+                err = math.dist(o["centroid"][:2], truth[oid].position[:2])
+                size = max(objects[oid].size_m)
+                (large if size >= 1.5 else small if size < 0.5 else []).append(err)
+    assert float(np.median(small)) < 0.06
+    assert float(np.median(large)) > 2.5 * float(np.median(small))
+
+
+def test_noise_zero_observes_the_true_positions_exactly() -> None:
+    result = simulate(2, noise=0.0, misaligned=0)
+    for s, doc in zip(result.scene.sessions, result.sessions, strict=True):
+        truth = placements_by_object(s)
+        for o in doc["observations"]:
+            oid = result.ground_truth["observations"][o["id"]]
+            assert o["centroid"] == pytest.approx(truth[oid].position, abs=1e-4)
+
+
+def test_qa_covers_every_lab_type_with_answers_in_the_right_shape(labs: list[SimulationResult]) -> None:
+    counts: Counter[str] = Counter()
+    for result in labs:
+        qa = result.ground_truth["qa"]
+        assert len(qa) >= 40
+        assert len({q["id"] for q in qa}) == len(qa)
+        counts.update(q["type"] for q in qa)
+        for q in qa:
+            _check_answer_shape(q["type"], q["answer"], result.ground_truth["sessions"])
+            for alt in q.get("accept", []):
+                _check_answer_shape(q["type"], alt, result.ground_truth["sessions"])
+    assert set(LAB_TYPES) <= set(counts)
+
+
+def _check_answer_shape(qtype: str, answer: dict[str, Any], sessions: int) -> None:
+    def vec(v: Any) -> bool:
+        return isinstance(v, list) and len(v) == 3 and all(isinstance(x, float | int) for x in v)
+
+    if qtype in ("first_appearance", "last_move", "busiest_session", "quietest_session"):
+        assert set(answer) == {"session"} and (answer["session"] is None or 1 <= answer["session"] <= sessions)
+    elif qtype == "event_at":
+        assert set(answer) == {"session", "event", "from", "to"}
+        assert answer["event"] in ("APPEAR", "DISAPPEAR", "MOVE", "NONE", "REAPPEAR")
+        assert all(answer[k] is None or vec(answer[k]) for k in ("from", "to"))
+        if answer["event"] in ("MOVE", "REAPPEAR"):
+            assert vec(answer["from"]) and vec(answer["to"])
+    elif qtype in ("moved_at", "present_at", "reappeared_at", "stayed_at", "same_location", "landmark"):
+        assert set(answer) == {"value"} and isinstance(answer["value"], bool)
+    elif qtype == "move_count":
+        assert set(answer) == {"count"} and isinstance(answer["count"], int)
+    elif qtype in ("most_moved", "most_stable"):
+        assert set(answer) == {"object", "track_id", "count"} and answer["track_id"] is None
+    elif qtype == "current_location":
+        assert set(answer) == {"position", "as_of_session"} and vec(answer["position"])
+    elif qtype == "trajectory":
+        rows = answer["positions"]
+        assert [r["session"] for r in rows] == list(range(1, sessions + 1))
+        assert all(r["present"] == (r["position"] is not None) for r in rows)
+    else:
+        raise AssertionError(qtype)
+
+
+def test_qa_answers_agree_with_the_ground_truth(labs: list[SimulationResult]) -> None:
+    for result in labs:
+        gt = result.ground_truth
+        label_of = {o["id"]: o["label"] for o in gt["objects"]}
+        unique = {label for label, n in Counter(label_of.values()).items() if n == 1}
+        events = {(label_of[e["object"]], e["session"]): e["type"] for e in gt["events"]}
+        moves = Counter(label_of[e["object"]] for e in gt["events"] if e["type"] == "MOVE")
+        object_moves = Counter(e["object"] for e in gt["events"] if e["type"] == "MOVE")
+        for q in gt["qa"]:
+            named = [label for label in unique if f"the {label}" in q["question"]]
+            if q["type"] not in ("most_moved", "most_stable"):
+                assert named, f"asks about an object with a unique label: {q['question']}"
+            assert not set(_sessions_in(q["question"])) & set(gt["misaligned_sessions"])
+            if q["type"] == "moved_at":
+                label, t = max(named, key=len), _sessions_in(q["question"])[0]
+                assert q["answer"]["value"] == (events.get((label, t)) == "MOVE")
+            if q["type"] == "move_count":
+                assert q["answer"]["count"] == moves[max(named, key=len)]
+            if q["type"] == "most_moved":
+                top = object_moves.most_common(2)
+                assert q["answer"] == {"object": label_of[top[0][0]], "track_id": None, "count": top[0][1]}
+                assert len(top) == 1 or top[1][1] < top[0][1]
+
+
+def _sessions_in(question: str) -> list[int]:
+    return [int(n) for n in re.findall(r"(?:Session |S)(\d+)", question)]
+
+
+def test_parking_occupancy_varies_with_day_and_time_and_has_one_busiest_and_one_quietest(
+    parking: SimulationResult,
+) -> None:
+    gt = parking.ground_truth
+    assert gt["environment"] == "parking" and gt["misaligned_sessions"] == []
+    counts = [len(s.placements) for s in parking.scene.sessions]
+    assert max(counts) - min(counts) >= 8
+    assert {o["label"] for o in gt["objects"]} == {"car"}
+    assert sorted(counts).count(max(counts)) == 1 and sorted(counts).count(min(counts)) == 1
+    answers = {q["type"]: q["answer"]["session"] for q in gt["qa"]}
+    assert counts[answers["busiest_session"] - 1] == max(counts)
+    assert counts[answers["quietest_session"] - 1] == min(counts)
+    assert any("find a parking spot" in q["question"] for q in gt["qa"])
+    weekday_morning = [
+        n
+        for n, s in zip(counts, parking.scene.sessions, strict=True)
+        if s.metadata["weekday"] not in ("Sat", "Sun") and s.metadata["time_of_day"] == "morning"
+    ]
+    evening = [n for n, s in zip(counts, parking.scene.sessions, strict=True) if s.metadata["time_of_day"] == "evening"]
+    if weekday_morning and evening:
+        assert max(weekday_morning) > min(evening)
+
+
+def test_parameters_change_the_difficulty() -> None:
+    easy = simulate(4, misaligned=0, twins=0, occlusion=0.0, objects=8, sessions=6)
+    assert len(easy.scene.objects) == 8 and len(easy.sessions) == 6
+    assert easy.ground_truth["misaligned_sessions"] == []
+    assert all(len(s.coverage) == 1 for s in easy.scene.sessions)
+    hard = simulate(4, misaligned=2, twins=2, objects=16, sessions=12)
+    assert len(hard.ground_truth["misaligned_sessions"]) == 2
+    assert len(hard.scene.objects) == 16
+    assert len(hard.sessions[0]["observations"][0]["embedding"]) == 32
+    assert len(simulate(4, embedding_dim=64).sessions[0]["observations"][0]["embedding"]) == 64
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [{"scene": "office"}, {"sessions": 0}, {"noise": -1.0}, {"sessions": 2}, {"objects": 2}, {"twins": 9}],
+)
+def test_impossible_parameters_raise_a_clear_input_error(kwargs: dict[str, Any]) -> None:
+    with pytest.raises(InputError):
+        simulate(1, **kwargs)
+
+
+def test_cli_writes_the_files_and_prints_a_summary(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["simulate", "--seed", "3", "--out", str(tmp_path / "run"), "--sessions", "8"]) == 0
+    out = capsys.readouterr().out
+    assert "8 sessions" in out and "events:" in out and "QA:" in out
+    files = sorted(p.name for p in (tmp_path / "run" / "sessions").iterdir())
+    assert files == [f"lab-sim-s{i:02d}.json" for i in range(1, 9)]
+    gt = json.loads((tmp_path / "run" / "ground_truth.json").read_text())
+    assert gt["schema"] == "ltmem.groundtruth/v1" and gt["sessions"] == 8
+    # a shorter run into the same folder leaves no stale session files behind
+    assert main(["simulate", "--seed", "3", "--out", str(tmp_path / "run"), "--sessions", "5"]) == 0
+    assert len(list((tmp_path / "run" / "sessions").iterdir())) == 5
+
+
+def test_cli_parking_scene_and_bad_input(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["simulate", "--seed", "1", "--out", str(tmp_path / "p"), "--scene", "parking"]) == 0
+    assert (tmp_path / "p" / "sessions" / "parking-s01.json").is_file()
+    assert main(["simulate", "--seed", "1", "--out", str(tmp_path / "x"), "--sessions", "2"]) == 1
+    assert "misaligned" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["simulate", "--seed", "1", "--out", str(tmp_path / "y"), "--noise", "-2"])
+
+
+def test_cli_render_without_a_renderer_fails_clearly(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import sys
+
+    monkeypatch.setitem(sys.modules, "ltmem.perception.render", None)
+    assert main(["simulate", "--seed", "1", "--out", str(tmp_path / "r"), "--render"]) == 1
+    assert "ltmem.perception.render" in capsys.readouterr().err
+    assert not (tmp_path / "r").exists()
+
+
+def test_simulate_is_listed_in_the_cli_help(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit):
+        main(["--help"])
+    assert "simulate" in capsys.readouterr().out
