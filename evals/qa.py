@@ -113,8 +113,8 @@ TEMPLATES: dict[str, tuple[str, ...]] = {
     ),
     "trajectory": (
         "Where has the {obj} been across all sessions?",
-        "Trace the {obj}'s positions over every session.",
-        "Give the history of where the {obj} was, session by session.",
+        "Trace the positions of the {obj} over every session.",
+        "Give the location history of the {obj}, session by session.",
     ),
     "busiest_session": (
         "When is it hardest to find a place to park?",

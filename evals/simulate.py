@@ -667,6 +667,25 @@ def session_filename(environment: str, index: int, total: int) -> str:
     return f"{environment}-s{index:0{max(2, len(str(total)))}d}.json"
 
 
+def readable_json(document: dict[str, Any]) -> str:
+    """JSON with one line per top-level field, list item or mapping entry: diffable and easy to skim."""
+
+    def compact(value: Any) -> str:
+        return json.dumps(value, separators=(", ", ": "), ensure_ascii=False)
+
+    lines = []
+    for key, value in document.items():
+        if isinstance(value, list) and any(isinstance(v, list | dict) for v in value):
+            body = ",\n".join(f"  {compact(v)}" for v in value)
+            lines.append(f"{compact(key)}: [\n{body}\n ]")
+        elif isinstance(value, dict) and value:
+            body = ",\n".join(f"  {compact(k)}: {compact(v)}" for k, v in value.items())
+            lines.append(f"{compact(key)}: {{\n{body}\n }}")
+        else:
+            lines.append(f"{compact(key)}: {compact(value)}")
+    return "{\n " + ",\n ".join(lines) + "\n}\n"
+
+
 def write_simulation(result: SimulationResult, out_dir: str | Path) -> list[Path]:
     """Write `out_dir/sessions/<env>-sNN.json` and `out_dir/ground_truth.json`; returns the paths written.
 
@@ -687,7 +706,7 @@ def write_simulation(result: SimulationResult, out_dir: str | Path) -> list[Path
         if pattern.match(stale.name) and stale not in written:
             stale.unlink()
     gt = out / "ground_truth.json"
-    gt.write_text(json.dumps(result.ground_truth, indent=1) + "\n", encoding="utf-8")
+    gt.write_text(readable_json(result.ground_truth), encoding="utf-8")
     written.append(gt)
     return written
 
