@@ -67,9 +67,11 @@ class AlignmentConfig:
     """Structural integrity check."""
 
     tau_align_m: float = 0.3
-    """Mean anchor displacement above which the whole session is held (paper: 0.3 m)."""
-    anchor_max_volatility: float = 0.35
-    """Tracks at or below this volatility, seen in the previous session, serve as anchors."""
+    """Anchor displacement (the consensus frame shift) above which the whole session is held (paper: 0.3 m)."""
+    anchor_max_volatility: float = 0.5
+    """Tracks at or below this volatility, seen in the previous applied session, serve as anchors."""
+    consensus_radius_m: float = 0.3
+    """Anchor offsets within this distance of each other agree on one frame shift."""
     anchor_min_feature: float = 0.8
     """An anchor's match must rest on appearance (E3) at least this strong, not on position."""
     min_anchors: int = 3
@@ -80,11 +82,11 @@ class AlignmentConfig:
 class ChangeConfig:
     """Change detection and the update policy."""
 
-    tolerance_static_m: float = 0.8
+    tolerance_static_m: float = 1.0
     """Motion tolerance of a fully static track (V = 0): larger, since noise explains more."""
-    tolerance_volatile_m: float = 0.35
+    tolerance_volatile_m: float = 0.5
     """Motion tolerance of a fully volatile track (V = 1)."""
-    multi_hypothesis_below: float = 0.5
+    multi_hypothesis_below: float = 0.3
     """A displaced track with V below this becomes MULTI_HYPOTHESIS instead of being overwritten."""
     promotion_margin: float = 0.2
     """Delta: a hypothesis is promoted when its confidence beats every other by this margin..."""

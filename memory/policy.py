@@ -160,6 +160,13 @@ class Policy:
         tol = self.tolerance(track)
         dists = [distance(here, h.position) for h in hyps]
         j = min(range(len(hyps)), key=lambda k: dists[k])
+        if dists[j] > tol and len(hyps) > 1:
+            # Displaced again, somewhere new: the object is on the move, not a noisy sighting. Commit the
+            # latest displaced place (its MOVE dated to its first sighting) and judge this one afresh.
+            latest = max(range(1, len(hyps)), key=lambda k: hyps[k].first_session)
+            self._settle(track, latest)
+            self.observed(track, obs)
+            return
         if dists[j] > tol:
             if len(hyps) >= c.max_hypotheses:
                 weakest = min(range(1, len(hyps)), key=lambda k: hyps[k].weight)

@@ -1,0 +1,144 @@
+"""Change detection, the update policy and the structural integrity check."""
+
+from support.scenes import look, obs, session
+
+from ltmem.config import Config
+from ltmem.memory.engine import process_session
+from ltmem.memory.state import EnvironmentState
+from ltmem.models import Action, EventType, Status
+
+ROOM = [[-10, -10, -10, 10, 10, 10]]
+LEFT_HALF = [[-10, -10, -10, 0, 10, 10]]
+
+
+def run(*sessions, config=None):  # type: ignore[no-untyped-def]
+    state = EnvironmentState("room")
+    outs = []
+    for s in sessions:
+        out = process_session(state, s, config=config or Config())
+        state = out.state
+        outs.append(out)
+    return state, outs
+
+
+def events_of(outs, track_id):  # type: ignore[no-untyped-def]
+    return [(e.session, e.type) for o in outs for e in o.events if e.track_id == track_id]
+
+
+def only_track(state, label):  # type: ignore[no-untyped-def]
+    (t,) = [t for t in state.tracks.values() if t.label == label]
+    return t
+
+
+def test_not_seen_where_the_session_looked_is_a_disappearance() -> None:
+    mug = look(1)
+    state, outs = run(
+        session(1, [obs("m1", "mug", (2, 0, 0), mug)], coverage=ROOM),
+        session(2, [], coverage=ROOM),
+    )
+    t = only_track(state, "mug")
+    assert events_of(outs, t.track_id) == [(1, EventType.APPEAR), (2, EventType.DISAPPEAR)]
+    assert t.status is Status.ABSENT
+
+
+def test_not_seen_where_the_session_did_not_look_is_unobserved_not_gone() -> None:
+    mug = look(1)
+    state, outs = run(
+        session(1, [obs("m1", "mug", (2, 0, 0), mug)], coverage=ROOM),
+        session(2, [], coverage=LEFT_HALF),
+        session(3, [obs("m3", "mug", (2.02, 0, 0), mug)], coverage=ROOM),
+    )
+    t = only_track(state, "mug")
+    assert outs[1].state.tracks[t.track_id].status is Status.UNOBSERVED
+    assert outs[1].actions[t.track_id] is Action.HOLD
+    assert events_of(outs, t.track_id) == [(1, EventType.APPEAR), (3, EventType.NONE)]
+
+
+def test_a_return_after_disappearance_is_a_reappear_wherever_it_is() -> None:
+    bag = look(2)
+    state, outs = run(
+        session(1, [obs("b1", "tote bag", (1, 1, 0), bag)]),
+        session(2, []),
+        session(3, [obs("b3", "tote bag", (4, 2, 0), bag)]),
+    )
+    t = only_track(state, "tote bag")
+    assert events_of(outs, t.track_id)[-1] == (3, EventType.REAPPEAR)
+    assert t.position == (4, 2, 0)
+
+
+def test_noise_within_the_tolerance_of_a_static_object_is_no_change_but_a_volatile_object_moves() -> None:
+    fridge, mug = look(3), look(4)
+    s = [session(1, [obs("f1", "fridge", (0, 0, 1), fridge), obs("m1", "mug", (3, 0, 1), mug)])]
+    s.append(session(2, [obs("f2", "fridge", (0.7, 0, 1), fridge), obs("m2", "mug", (3.7, 0, 1), mug)]))
+    state, outs = run(*s)
+    assert events_of(outs, only_track(state, "fridge").track_id)[-1] == (2, EventType.NONE)
+    assert events_of(outs, only_track(state, "mug").track_id)[-1] == (2, EventType.MOVE)
+
+
+def test_a_fixed_threshold_cannot_tell_the_two_apart() -> None:
+    fridge, mug = look(3), look(4)
+    s = [session(1, [obs("f1", "fridge", (0, 0, 1), fridge), obs("m1", "mug", (3, 0, 1), mug)])]
+    s.append(session(2, [obs("f2", "fridge", (0.7, 0, 1), fridge), obs("m2", "mug", (3.7, 0, 1), mug)]))
+    state, outs = run(*s, config=Config(use_volatility=False))
+    assert events_of(outs, only_track(state, "fridge").track_id)[-1] == (2, EventType.MOVE)
+
+
+def test_a_static_object_seen_far_away_once_is_multi_hypothesis_then_noise() -> None:
+    printer = look(5)
+    state, outs = run(
+        session(1, [obs("p1", "printer", (0, 0, 0), printer)]),
+        session(2, [obs("p2", "printer", (1.5, 0, 0), printer)]),
+        session(3, [obs("p3", "printer", (0.05, 0, 0), printer)]),
+    )
+    t = only_track(state, "printer")
+    assert outs[1].actions[t.track_id] is Action.MULTI_HYPOTHESIS
+    assert len(outs[1].state.tracks[t.track_id].hypotheses) == 2
+    assert outs[1].events == []  # the decision waits
+    assert events_of(outs, t.track_id) == [(1, EventType.APPEAR), (2, EventType.NONE), (3, EventType.NONE)]
+    assert t.move_count == 0 and not t.hypotheses
+
+
+def test_a_static_object_that_stays_in_its_new_place_is_promoted_and_the_move_dated_to_its_first_sighting() -> None:
+    printer = look(5)
+    state, outs = run(
+        session(1, [obs("p1", "printer", (0, 0, 0), printer)]),
+        session(2, [obs("p2", "printer", (2.0, 0, 0), printer)]),
+        session(3, [obs("p3", "printer", (2.05, 0, 0), printer)]),
+    )
+    t = only_track(state, "printer")
+    moves = [e for o in outs for e in o.events if e.type is EventType.MOVE]
+    assert [(e.session, e.decided_session) for e in moves] == [(2, 3)]
+    assert t.move_count == 1
+    assert abs(t.position[0] - 2.025) < 1e-6
+
+
+def test_a_misaligned_session_is_held_whole_and_changes_nothing_else() -> None:
+    names = ["fridge", "sofa", "printer", "shelf"]
+    looks = {n: look(10 + i) for i, n in enumerate(names)}
+    places = {n: (float(i), float(i % 2), 0.5) for i, n in enumerate(names)}
+    s1 = session(1, [obs(f"{n}1", n, places[n], looks[n]) for n in names])
+    s2 = session(2, [obs(f"{n}2", n, places[n], looks[n]) for n in names])
+    shifted = {n: (p[0] + 0.6, p[1] + 0.3, p[2]) for n, p in places.items()}
+    s3 = session(3, [obs(f"{n}3", n, shifted[n], looks[n]) for n in names] + [obs("new3", "mug", (5, 5, 0), look(99))])
+    s4 = session(4, [obs(f"{n}4", n, places[n], looks[n]) for n in names])
+    state, outs = run(s1, s2, s3, s4)
+    held = outs[2]
+    assert held.record.held and held.record.anchor_displacement_m > 0.3
+    assert [e.type for e in held.events] == [EventType.ALIGNMENT_FAILURE]
+    assert held.state.tracks.keys() == outs[1].state.tracks.keys()
+    for tid, t in held.state.tracks.items():
+        before = outs[1].state.tracks[tid]
+        assert (t.position, t.volatility, t.status) == (before.position, before.volatility, before.status)
+    assert all(o.track_id is None for o in held.observations)
+    assert {e.type for e in outs[3].events} == {EventType.NONE}
+
+
+def test_one_anchor_that_really_moved_does_not_hold_the_session() -> None:
+    names = ["fridge", "sofa", "printer", "shelf", "desk"]
+    looks = {n: look(20 + i) for i, n in enumerate(names)}
+    places = {n: (float(i), 0.0, 0.5) for i, n in enumerate(names)}
+    s1 = session(1, [obs(f"{n}1", n, places[n], looks[n]) for n in names])
+    moved = dict(places, sofa=(1.0, 3.0, 0.5))
+    s2 = session(2, [obs(f"{n}2", n, moved[n], looks[n]) for n in names])
+    _, outs = run(s1, s2)
+    assert not outs[1].record.held

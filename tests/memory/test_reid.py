@@ -1,0 +1,92 @@
+"""Cross-session re-identification rules, on hand-made scenes."""
+
+from support.scenes import look, obs, session
+
+from ltmem.memory.engine import process_session
+from ltmem.memory.state import EnvironmentState
+from ltmem.models import EventType
+
+
+def run(*sessions):  # type: ignore[no-untyped-def]
+    state = EnvironmentState("room")
+    outcomes = []
+    for s in sessions:
+        out = process_session(state, s)
+        state = out.state
+        outcomes.append(out)
+    return state, outcomes
+
+
+def track_of(outcome, oid):  # type: ignore[no-untyped-def]
+    return next(o.track_id for o in outcome.observations if o.observation_id == oid)
+
+
+def test_twins_with_the_same_label_and_look_keep_their_identities() -> None:
+    twin = look(1)
+    s1 = session(1, [obs("a1", "chair", (0, 0, 0.4), twin), obs("b1", "chair", (3, 0, 0.4), twin)])
+    # Listed in the other order, with noise: identity must follow place, not file order.
+    s2 = session(2, [obs("b2", "chair", (3.05, 0.02, 0.4), twin), obs("a2", "chair", (0.03, -0.04, 0.4), twin)])
+    state, (o1, o2) = run(s1, s2)
+    assert track_of(o2, "a2") == track_of(o1, "a1")
+    assert track_of(o2, "b2") == track_of(o1, "b1")
+    assert {e.type for e in o2.events} == {EventType.NONE}
+
+
+def test_an_object_moves_while_another_of_its_label_appears_in_its_old_place() -> None:
+    red, blue = look(2), look(3)
+    s1 = session(1, [obs("red1", "chair", (0, 0, 0.4), red)])
+    s2 = session(2, [obs("blue2", "chair", (0, 0.05, 0.4), blue), obs("red2", "chair", (2.5, 1.0, 0.4), red)])
+    _, (o1, o2) = run(s1, s2)
+    red_track = track_of(o1, "red1")
+    assert track_of(o2, "red2") == red_track
+    assert track_of(o2, "blue2") != red_track
+    types = {(e.track_id, e.type) for e in o2.events}
+    assert (red_track, EventType.MOVE) in types or (red_track, EventType.NONE) not in types
+    assert (track_of(o2, "blue2"), EventType.APPEAR) in types
+
+
+def test_assignment_is_globally_consistent_not_first_come() -> None:
+    # o_x is listed first and fits A fairly; o_y fits A far better. First-come matching would give A to
+    # o_x and make o_y a new track; the one-to-one assignment maximises the total and gives A to o_y.
+    a, b = look(4), look(5)
+    mid = look(6, like=a, cos=0.85)
+    s1 = session(1, [obs("A1", "box", (0, 0, 0), a), obs("B1", "box", (1, 0, 0), b)])
+    s2 = session(2, [obs("x2", "box", (0.5, 0, 0), look(7, like=mid, cos=0.99)),
+                     obs("y2", "box", (0.02, 0, 0), a)])
+    _, (o1, o2) = run(s1, s2)
+    assert track_of(o2, "y2") == track_of(o1, "A1")
+    assert track_of(o2, "x2") != track_of(o1, "A1")
+
+
+def test_a_different_label_is_never_matched() -> None:
+    v = look(8)
+    _, (o1, o2) = run(session(1, [obs("a", "mug", (0, 0, 0), v)]), session(2, [obs("b", "cup holder", (0, 0, 0), v)]))
+    assert track_of(o2, "b") != track_of(o1, "a")
+    assert sorted(e.type for e in o2.events) == [EventType.APPEAR, EventType.DISAPPEAR]
+
+
+def test_a_different_look_in_the_same_place_is_a_new_track() -> None:
+    _, (o1, o2) = run(
+        session(1, [obs("a", "bag", (1, 1, 0), look(9))]),
+        session(2, [obs("b", "bag", (1, 1, 0), look(10))]),
+    )
+    assert track_of(o2, "b") != track_of(o1, "a")
+
+
+def test_without_embeddings_label_and_geometry_decide() -> None:
+    _, (o1, o2) = run(
+        session(1, [obs("a", "printer", (0, 0, 0)), obs("b", "plant", (2, 0, 0))]),
+        session(2, [obs("c", "plant", (2.1, 0, 0)), obs("d", "printer", (0.05, 0, 0))]),
+    )
+    assert track_of(o2, "d") == track_of(o1, "a")
+    assert track_of(o2, "c") == track_of(o1, "b")
+
+
+def test_evidence_is_stored_with_each_decision() -> None:
+    v = look(11)
+    _, (_, o2) = run(session(1, [obs("a", "mug", (0, 0, 0), v)]), session(2, [obs("b", "mug", (0.1, 0, 0), v)]))
+    rec = o2.observations[0]
+    cand = rec.evidence["candidates"][0]
+    assert set(cand) >= {"E1", "E2", "E3", "E4", "E5", "score"}
+    assert rec.evidence["rule"] == "clear evidence"
+    assert abs(cand["score"] - rec.score) < 1e-6
