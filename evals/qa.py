@@ -354,6 +354,8 @@ def parking_questions(rng: np.random.Generator, scene: Scene) -> list[dict[str, 
     """Spatial statistics: the busiest and the quietest session, each in several wordings."""
     counts = {s.index: len(s.placements) for s in scene.sessions}
     out: list[dict[str, Any]] = []
+    if len(counts) < 2:
+        return out
     pick: dict[str, Callable[[], int]] = {
         "busiest_session": lambda: max(counts, key=lambda t: (counts[t], -t)),
         "quietest_session": lambda: min(counts, key=lambda t: (counts[t], t)),

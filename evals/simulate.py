@@ -304,7 +304,7 @@ class _LabBuilder:
 
     def _margin(self, oid: str) -> float:
         """Clearance an object's centre keeps from the boundary of an unobserved region."""
-        return 0.3 + 2.5 * catalog.position_sigma_m(self.plans[oid].obj.size_m, self.noise)
+        return 0.3 + min(0.9, 2.5 * catalog.position_sigma_m(self.plans[oid].obj.size_m, self.noise))
 
     def _free(
         self,
@@ -391,7 +391,7 @@ class _LabBuilder:
         rng = self.rng
         X, Y, _ = self.room
         far = 100.0
-        for _ in range(40):
+        for _ in range(60):
             fx, fy = rng.uniform(0.25, 0.45), rng.uniform(0.3, 0.6)
             side = int(rng.integers(6))
             if side == 0:

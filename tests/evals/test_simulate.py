@@ -403,3 +403,23 @@ def test_simulate_is_listed_in_the_cli_help(capsys: pytest.CaptureFixture[str]) 
     with pytest.raises(SystemExit):
         main(["--help"])
     assert "simulate" in capsys.readouterr().out
+
+
+def test_cli_render_hands_the_scene_to_the_renderer(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import sys
+    import types
+
+    calls: list[tuple[Any, Path, int]] = []
+    fake = types.ModuleType("ltmem.perception.render")
+    fake.render_scene = lambda scene, out, seed: calls.append((scene, out, seed))  # type: ignore[attr-defined]
+    monkeypatch.setitem(sys.modules, "ltmem.perception.render", fake)
+    assert main(["simulate", "--seed", "9", "--out", str(tmp_path / "r"), "--render", "--sessions", "4"]) == 0
+    (scene, out, seed), = calls
+    assert seed == 9 and out == tmp_path / "r" / "recordings"
+    assert scene.environment == "lab-sim" and len(scene.sessions) == 4
+
+
+def test_a_single_session_parking_lot_asks_no_busiest_or_quietest_question() -> None:
+    assert simulate(1, scene="parking", sessions=1).ground_truth["qa"] == []
