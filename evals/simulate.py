@@ -287,7 +287,10 @@ class _LabBuilder:
         candidates = [
             o
             for o, p in self.plans.items()
-            if p.obj.volatility_class != "static" and p.twin is None and not p.most_moved
+            if p.obj.volatility_class != "static"
+            and p.twin is None
+            and not p.most_moved
+            and p.forced_disappear is None
         ]
         n_late = min(len(candidates), max(1, round(0.15 * len(self.plans)))) if T >= 3 else 0
         scissors = [o for o in candidates if self.plans[o].obj.label == "scissors"]
@@ -296,9 +299,12 @@ class _LabBuilder:
         for oid in (scissors + rest)[:n_late]:
             plan = self.plans[oid]
             plan.appear_session = int(rng.integers(2, max(3, T // 2 + 1) + 1))
-            plan.move_sessions = [t for t in plan.move_sessions if t > plan.appear_session]
-            if plan.forced_disappear is not None and plan.forced_disappear <= plan.appear_session:
-                plan.forced_disappear = plan.forced_reappear = None
+            later = list(range(plan.appear_session + 1, T + 1))
+            if plan.move_sessions and later:
+                k = min(len(later), len(plan.move_sessions))
+                plan.move_sessions = sorted(int(x) for x in rng.choice(later, size=k, replace=False))
+            else:
+                plan.move_sessions = []
 
     # -- geometry -----------------------------------------------------------------------------
 
@@ -419,7 +425,6 @@ class _LabBuilder:
         calendar = session_calendar(rng, T)
         truths: list[SessionTruth] = []
         state: dict[str, Placement] = {}
-        pending_moves: dict[str, int] = {}
         for t in range(1, T + 1):
             recorded_at, metadata = calendar[t - 1]
             if t in misaligned:
@@ -449,7 +454,7 @@ class _LabBuilder:
             else:
                 for i in rng.permutation(len(self.plans)):
                     oid = sorted(self.plans)[int(i)]
-                    self._step(oid, t, state, region, pending_moves)
+                    self._step(oid, t, state, region)
             truths.append(
                 SessionTruth(
                     index=t,
@@ -463,9 +468,7 @@ class _LabBuilder:
         objects = [self.plans[o].obj for o in sorted(self.plans)]
         return Scene(environment=LAB_ENVIRONMENT, room_size_m=self.room, objects=objects, sessions=truths)
 
-    def _step(
-        self, oid: str, t: int, state: dict[str, Placement], region: _Region | None, pending: dict[str, int]
-    ) -> None:
+    def _step(self, oid: str, t: int, state: dict[str, Placement], region: _Region | None) -> None:
         rng = self.rng
         plan = self.plans[oid]
         cls = plan.obj.volatility_class
@@ -476,9 +479,10 @@ class _LabBuilder:
         if cls == "static":
             return
         if cls == "semi-static" or plan.most_moved:
-            pending[oid] = pending.get(oid, 0) + sum(1 for s in plan.move_sessions if s == t)
-            if pending[oid] and self._observable(oid, state[oid].position, region) and self._move(oid, state, region):
-                pending[oid] -= 1
+            # scheduled moves not yet made (one that met an unobservable or misaligned session comes later)
+            due = sum(1 for s in plan.move_sessions if s <= t) - self.moves.get(oid, 0)
+            if due > 0 and self._observable(oid, state[oid].position, region):
+                self._move(oid, state, region)
             return
         if oid in state:  # volatile, present
             here = self._observable(oid, state[oid].position, region)

@@ -132,6 +132,7 @@ def test_default_lab_scenes_script_every_event_type_and_late_appearances(labs: l
 
 
 def test_semi_static_objects_move_once_or_twice_and_static_ones_never(labs: list[SimulationResult]) -> None:
+    semi: list[int] = []
     for result in labs:
         moves = Counter(e["object"] for e in result.ground_truth["events"] if e["type"] == "MOVE")
         for o in result.scene.objects:
@@ -139,6 +140,9 @@ def test_semi_static_objects_move_once_or_twice_and_static_ones_never(labs: list
                 assert moves[o.id] == 0
             elif o.volatility_class == "semi-static":
                 assert moves[o.id] <= 2
+                semi.append(moves[o.id])
+    # a move scheduled for the last session may find no feasible place and lapse, rarely
+    assert sum(1 for n in semi if n >= 1) >= 0.9 * len(semi)
 
 
 def test_misaligned_sessions_repeat_the_previous_placements_through_an_offset(labs: list[SimulationResult]) -> None:
