@@ -21,7 +21,7 @@ MAX_MOVE_M: dict[VolatilityClass, float] = {"static": 0.0, "semi-static": 2.5, "
 
 LABEL_COS = 0.7
 """Cosine between the true appearance vectors of two different objects that share a label."""
-TWIN_COS = 0.99
+TWIN_COS = 0.995
 """Cosine between the appearance vectors of twins (identical objects)."""
 OBSERVATION_COS = 0.95
 """Typical cosine between a session's observed embedding and the object's true one (noise = 1)."""

@@ -239,7 +239,7 @@ class _LabBuilder:
             oid = f"obj{n:02d}"
             shared = label_vec.setdefault(entry.label, catalog.random_unit(rng, self.dim))
             if twin and twin in twin_vec:
-                appearance = catalog.perturb(rng, twin_vec[twin], catalog.TWIN_COS)
+                appearance = catalog.mix_appearance(rng, twin_vec[twin], catalog.TWIN_COS**2)  # cosine exactly TWIN_COS
             else:
                 appearance = catalog.mix_appearance(rng, shared, catalog.LABEL_COS)
                 if twin:
