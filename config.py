@@ -87,6 +87,9 @@ class ChangeConfig:
     tolerance_volatile_m: float = 0.5
     """Motion tolerance of a fully volatile track (V = 1)."""
     multi_hypothesis_below: float = 0.3
+    multi_hypothesis_max_ratio: float = 1.4
+    """...and only while its displacement is at most this multiple of its tolerance: a sighting far beyond
+    what noise explains is a move (or another object), not a noisy sighting to wait on."""
     """A displaced track with V below this becomes MULTI_HYPOTHESIS instead of being overwritten."""
     promotion_margin: float = 0.2
     """Delta: a hypothesis is promoted when its confidence beats every other by this margin..."""

@@ -6,8 +6,9 @@ session):
                     not seen where the session did not look -> unobserved, nothing changes (HOLD)
   return            seen again after a DISAPPEAR -> REAPPEAR (OVERWRITE, wherever it is)
   motion            displacement within the volatility-conditioned tolerance -> NONE;
-                    beyond it: a volatile track is overwritten (MOVE); a stable one becomes
-                    MULTI_HYPOTHESIS and waits for the next sessions before a MOVE is committed
+                    beyond it: a volatile track is overwritten (MOVE); a stable one seen a little
+                    beyond it becomes MULTI_HYPOTHESIS and waits for the next sessions before a MOVE
+                    is committed; far beyond (what noise cannot explain) it is overwritten too
 
 Under MULTI_HYPOTHESIS each session's observation supports the nearest hypothesis (or founds a new
 one); unsupported ones decay. A hypothesis is promoted when its confidence beats every other by the
@@ -104,7 +105,11 @@ class Policy:
                 track.position = mean_vec3(track.position, here, 1.0 / track.support)
                 self._record(track, self.session, EventType.NONE, obs.id, here, previous)
                 self.actions[track.track_id] = Action.OVERWRITE
-            elif self.config.use_volatility and track.volatility < self.config.change.multi_hypothesis_below:
+            elif (
+                self.config.use_volatility
+                and track.volatility < self.config.change.multi_hypothesis_below
+                and d <= tol * self.config.change.multi_hypothesis_max_ratio
+            ):
                 track.hypotheses = [
                     Hypothesis(
                         position=track.position,

@@ -87,7 +87,7 @@ def test_a_static_object_seen_far_away_once_is_multi_hypothesis_then_noise() -> 
     printer = look(5)
     state, outs = run(
         session(1, [obs("p1", "printer", (0, 0, 0), printer)]),
-        session(2, [obs("p2", "printer", (1.5, 0, 0), printer)]),
+        session(2, [obs("p2", "printer", (1.2, 0, 0), printer)]),
         session(3, [obs("p3", "printer", (0.05, 0, 0), printer)]),
     )
     t = only_track(state, "printer")
@@ -102,14 +102,14 @@ def test_a_static_object_that_stays_in_its_new_place_is_promoted_and_the_move_da
     printer = look(5)
     state, outs = run(
         session(1, [obs("p1", "printer", (0, 0, 0), printer)]),
-        session(2, [obs("p2", "printer", (2.0, 0, 0), printer)]),
-        session(3, [obs("p3", "printer", (2.05, 0, 0), printer)]),
+        session(2, [obs("p2", "printer", (1.3, 0, 0), printer)]),
+        session(3, [obs("p3", "printer", (1.35, 0, 0), printer)]),
     )
     t = only_track(state, "printer")
     moves = [e for o in outs for e in o.events if e.type is EventType.MOVE]
     assert [(e.session, e.decided_session) for e in moves] == [(2, 3)]
     assert t.move_count == 1
-    assert abs(t.position[0] - 2.025) < 1e-6
+    assert abs(t.position[0] - 1.325) < 1e-6
 
 
 def test_a_misaligned_session_is_held_whole_and_changes_nothing_else() -> None:
@@ -142,3 +142,14 @@ def test_one_anchor_that_really_moved_does_not_hold_the_session() -> None:
     s2 = session(2, [obs(f"{n}2", n, moved[n], looks[n]) for n in names])
     _, outs = run(s1, s2)
     assert not outs[1].record.held
+
+
+def test_a_static_object_seen_far_beyond_what_noise_explains_moves_at_once() -> None:
+    printer = look(5)
+    state, outs = run(
+        session(1, [obs("p1", "printer", (0, 0, 0), printer)]),
+        session(2, [obs("p2", "printer", (3.0, 0, 0), printer)]),
+    )
+    t = only_track(state, "printer")
+    assert events_of(outs, t.track_id) == [(1, EventType.APPEAR), (2, EventType.MOVE)]
+    assert outs[1].actions[t.track_id] is Action.OVERWRITE
