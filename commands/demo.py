@@ -66,7 +66,8 @@ def run(args: argparse.Namespace) -> int:
     score = event_score(export, result.ground_truth)
     ident = identity_scores(export, result.ground_truth)
     print(
-        f"  sessions held by the integrity check: {held or 'none'} (truth: {result.ground_truth['misaligned_sessions']})"
+        f"  sessions held by the integrity check: {held or 'none'}"
+        f" (truth: {result.ground_truth['misaligned_sessions']})"
     )
     print(
         f"  against the simulator's truth: event F1 {score.f1:.3f} (precision {score.precision:.3f}, "
