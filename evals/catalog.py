@@ -90,13 +90,27 @@ def footprint_radius_m(size_m: Vec3) -> float:
     return 0.5 * max(size_m[0], size_m[1])
 
 
+def _wander_m(extent_m: float) -> float:
+    if extent_m >= 0.5:
+        return 0.04 + 0.08 * min(extent_m, 2.5)
+    return 0.02 + 0.04 * extent_m
+
+
 def position_sigma_m(size_m: Vec3, noise: float = 1.0) -> float:
-    """Horizontal standard deviation of an observed centroid: the centroid of a partial view of a large
-    object wanders (0.04 m + 0.08 x largest extent, capped at 2.5 m of extent); small objects (largest
-    extent < 0.5 m) stay within 0.02-0.04 m. The vertical deviation is half of it."""
-    largest = max(size_m)
-    sigma = 0.04 + 0.08 * min(largest, 2.5) if largest >= 0.5 else 0.02 + 0.04 * largest
-    return noise * sigma
+    """Horizontal standard deviation (per axis) of an observed centroid. The centroid of a partial view of a
+    large object wanders: 0.04 m + 0.08 x its largest horizontal extent (capped at 2.5 m), so 0.2 m for a 2 m
+    sofa; objects under 0.5 m stay within 0.02-0.04 m. `noise` scales it."""
+    return noise * _wander_m(max(size_m[0], size_m[1]))
+
+
+def vertical_sigma_m(size_m: Vec3, noise: float = 1.0) -> float:
+    """Vertical standard deviation of an observed centroid: half the wander of the object's height."""
+    return noise * 0.5 * _wander_m(size_m[2])
+
+
+POSITION_QA_SIGMA_M = 0.1
+"""Questions whose answers hold positions (compared within 0.3 m) are asked only about objects whose horizontal
+sigma is at most this: one observation of them lands within 0.3 m with near certainty."""
 
 
 def unit(v: np.ndarray) -> np.ndarray:

@@ -7,13 +7,15 @@ Answer schemas by `type` (the same shapes `ltmem ask --json` returns):
   MOVE, REAPPEAR); for NONE both are the current position, or null when absent.
 - `moved_at`, `present_at`, `reappeared_at`, `stayed_at`, `same_location`, `landmark`: {"value": bool}
 - `move_count`: {"count": int}
-- `most_moved`, `most_stable`: {"object": label, "track_id": null, "count": int} (count: moves, resp. state
-  changes other than the first appearance; an item with ties lists the other correct answers in `accept`)
+- `most_moved`, `most_stable`: {"object": label, "track_id": null, "count": int}. most_moved counts MOVEs and
+  is asked only when one object leads; most_stable counts state changes among the objects present in the last
+  session (a late APPEAR, MOVE, DISAPPEAR, REAPPEAR) and lists tied objects' answers in the item's `accept`.
 - `current_location`: {"position": [x,y,z], "as_of_session": int} (the last session that observed it)
 - `trajectory`: {"positions": [{"session": int, "present": bool, "position": [x,y,z] | null}]} (every session)
-Positions are true positions rounded to 2 decimals. Per-object questions name only objects whose label is
-unique in the scene, never a misaligned session, and never a session in which the object was present but
-outside the coverage (no memory could know).
+Positions are true positions rounded to 2 decimals, asked only about objects that one observation locates
+within 0.3 m (see lab_questions). Per-object questions name only objects whose label is unique in the scene,
+never a misaligned session, and never a session in which the object was present but outside the coverage
+(no memory could know).
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from ltmem.evals import catalog
 from ltmem.evals.groundtruth import observed, placements_by_object
 from ltmem.evals.scene import Scene, Vec3
 
@@ -218,10 +221,19 @@ def _balanced(rng: np.random.Generator, yes: list[Any], no: list[Any], k: int) -
     return a + b
 
 
-def lab_questions(rng: np.random.Generator, scene: Scene, events: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """About QUOTAS' worth of questions over every per-object and frequency type."""
+def lab_questions(
+    rng: np.random.Generator, scene: Scene, events: list[dict[str, Any]], *, noise: float = 1.0
+) -> list[dict[str, Any]]:
+    """About QUOTAS' worth of questions over every per-object and frequency type.
+
+    Answers holding positions (event_at, current_location, trajectory) are compared within 0.3 m, so they are
+    asked only about objects that one observation locates that well at this `noise`
+    (catalog.POSITION_QA_SIGMA_M); large objects still get every yes/no and count question."""
     f = _Facts(scene, events)
     out: list[dict[str, Any]] = []
+    precise = {
+        o.id for o in scene.objects if catalog.position_sigma_m(o.size_m, noise) <= catalog.POSITION_QA_SIGMA_M
+    }
 
     def ask(qtype: str, answer: dict[str, Any], accept: list[dict[str, Any]] | None = None, **slots: Any) -> None:
         wording = TEMPLATES[qtype][int(rng.integers(len(TEMPLATES[qtype])))]
@@ -251,8 +263,12 @@ def lab_questions(rng: np.random.Generator, scene: Scene, events: list[dict[str,
         return {"session": t, "event": kind, "from": r2(e["previous_position"]), "to": r2(e["position"])}
 
     first_seen = {o: f.first(o) for o in U}
-    with_event = [(o, t) for o, t in pairs if f.event(o, t) != "NONE"]
-    quiet = [(o, t) for o, t in pairs if f.event(o, t) == "NONE" and (first_seen[o] or f.T + 1) <= t]
+    with_event = [(o, t) for o, t in pairs if f.event(o, t) != "NONE" and o in precise]
+    quiet = [
+        (o, t)
+        for o, t in pairs
+        if f.event(o, t) == "NONE" and (first_seen[o] or f.T + 1) <= t and (o in precise or f.pos[o][t] is None)
+    ]
     n_none = 2
     for o, t in _pick(rng, with_event, QUOTAS["event_at"] - n_none) + _pick(rng, quiet, n_none):
         ask("event_at", event_answer(o, t), obj=o, t=t)
@@ -330,7 +346,7 @@ def lab_questions(rng: np.random.Generator, scene: Scene, events: list[dict[str,
     for o in _pick(rng, movers, QUOTAS["last_move"] - 1) + _pick(rng, still, 1):
         ask("last_move", {"session": max(f.moves(o), default=None)}, obj=o)
 
-    located = [o for o in U if f.pos[o][last] is not None and any(f.seen[o].values())]
+    located = [o for o in U if f.pos[o][last] is not None and any(f.seen[o].values()) and o in precise]
     for o in _pick(rng, located, QUOTAS["current_location"]):
         as_of = max(t for t, seen in f.seen[o].items() if seen)
         ask("current_location", {"position": r2(f.pos[o][last]), "as_of_session": as_of}, obj=o)
@@ -338,7 +354,8 @@ def lab_questions(rng: np.random.Generator, scene: Scene, events: list[dict[str,
     def always_seen(o: str) -> bool:
         return all(f.seen[o][t] for t in f.regular if f.pos[o][t] is not None)
 
-    mobile = [o for o in U if f.changes(o) > 0 and always_seen(o)] or [o for o in U if f.changes(o) > 0]
+    moving = [o for o in U if f.changes(o) > 0 and o in precise]
+    mobile = [o for o in moving if always_seen(o)] or moving
     for o in _pick(rng, mobile, QUOTAS["trajectory"]):
         rows = [
             {"session": t, "present": f.pos[o][t] is not None, "position": r2(f.pos[o][t])} for t in range(1, last + 1)

@@ -8,9 +8,10 @@ ltmem.evals.groundtruth) with its QA pairs (ltmem.evals.qa). Everything comes fr
 The lab scene (environment "lab-sim", room 8 x 6 x 3 m, larger for many objects):
 - static objects never move; semi-static ones move 1-2 times by 1.0-2.5 m; volatile ones move often
   (0.6-3 m), disappear and reappear (in place or elsewhere); some objects appear late.
-- Position noise grows with size (`catalog.position_sigma_m`), with rare 0.3-0.5 m offsets of large static
-  objects; embeddings have cosine ~0.95 to the truth, ~0.7 between different objects of one label and > 0.98
-  between twins, which stay >= 2 m apart.
+- Position noise grows with size (`catalog.position_sigma_m`: 0.04 m + 0.08 x the largest horizontal extent,
+  0.02-0.04 m for objects under 0.5 m), with rare 0.3-0.5 m offsets of large static objects.
+- Embeddings have cosine ~0.95 to the truth, ~0.7 between different objects of one label and 0.995 between
+  twins, which stay >= 2 m apart.
 - Some sessions leave a region of the room unobserved (`coverage` lists what was observed); nothing inside it is
   observed, and no change is ever scripted where it could not be seen.
 - Misaligned sessions (never session 1 or 2) repeat the previous placements, observed through a rigid offset
@@ -580,9 +581,9 @@ def _observation(
     noise: float,
     obs_cos: float,
 ) -> dict[str, Any]:
-    sigma = catalog.position_sigma_m(obj.size_m, noise)
+    sigma, sigma_z = catalog.position_sigma_m(obj.size_m, noise), catalog.vertical_sigma_m(obj.size_m, noise)
     dx, dy = rng.normal(0.0, sigma, size=2) if sigma > 0 else (0.0, 0.0)
-    dz = float(rng.normal(0.0, sigma / 2)) if sigma > 0 else 0.0
+    dz = float(rng.normal(0.0, sigma_z)) if sigma_z > 0 else 0.0
     if obj.volatility_class == "static" and max(obj.size_m) >= 1.0 and rng.random() < P_LARGE_OFFSET * min(noise, 1):
         angle, d = rng.uniform(-math.pi, math.pi), noise * rng.uniform(0.3, 0.5)
         dx, dy = dx + d * math.cos(angle), dy + d * math.sin(angle)
@@ -662,7 +663,7 @@ def simulate(
         built = builder.build(misaligned)
         docs, obs_truth = observe_scene(rng, built, noise)
         events = derive_events(built)
-        qa = lab_questions(rng, built, events)
+        qa = lab_questions(rng, built, events, noise=noise)
     truth = build_ground_truth(built, obs_truth, events, qa)
     return SimulationResult(scene=built, sessions=docs, ground_truth=truth, seed=seed)
 

@@ -15,7 +15,7 @@ import pytest
 
 from ltmem.cli import main
 from ltmem.errors import InputError
-from ltmem.evals.catalog import MIN_MOVE_M
+from ltmem.evals.catalog import MIN_MOVE_M, position_sigma_m
 from ltmem.evals.groundtruth import observed, placements_by_object
 from ltmem.evals.qa import QA_TYPES
 from ltmem.evals.simulate import SimulationResult, apply_misalignment, simulate, write_simulation
@@ -320,6 +320,23 @@ def test_qa_answers_agree_with_the_ground_truth(labs: list[SimulationResult]) ->
                 top = object_moves.most_common(2)
                 assert q["answer"] == {"object": label_of[top[0][0]], "track_id": None, "count": top[0][1]}
                 assert len(top) == 1 or top[1][1] < top[0][1]
+
+
+def test_answers_with_positions_concern_only_objects_located_within_the_tolerance(
+    labs: list[SimulationResult],
+) -> None:
+    for result in labs:
+        labels = {o.label: o for o in result.scene.objects}
+        asked = 0
+        for q in result.ground_truth["qa"]:
+            if q["type"] in ("current_location", "trajectory") or (
+                q["type"] == "event_at" and (q["answer"]["from"] or q["answer"]["to"])
+            ):
+                named = [o for label, o in labels.items() if f"the {label}" in q["question"]]
+                obj = max(named, key=lambda o: len(o.label))
+                assert position_sigma_m(obj.size_m) <= 0.1, q["question"]
+                asked += 1
+        assert asked >= 8
 
 
 def _sessions_in(question: str) -> list[int]:
