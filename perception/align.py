@@ -54,14 +54,21 @@ class AlignConfig:
     """Alignment parameters; distances in nominal metres (local units divided by the session's unit)."""
 
     voxel_m: float = 0.08
-    """Voxel of the clouds used for FPFH and ICP."""
+    """Voxel of the clouds used for ICP."""
+    fpfh_voxel_m: float = 0.16
+    """Voxel of the coarser clouds used for FPFH features and RANSAC."""
+    skip_fpfh_fitness: float = 0.8
+    """When the object hypothesis already refines to this fitness, FPFH registration is skipped."""
     fpfh_radius_voxels: float = 5.0
     normal_radius_voxels: float = 2.5
     ransac_iterations: int = 60000
     ransac_confidence: float = 0.999
     icp_distance_voxels: float = 1.5
-    min_fitness: float = 0.45
-    """Fraction of the source cloud within `icp_distance_voxels` of the target after refinement."""
+    min_fitness: float = 0.75
+    """Fit (the larger of the fractions of source and target clouds within `icp_distance_voxels` of the
+    other after refinement) that accepts a pair on geometry alone ..."""
+    min_fitness_with_objects: float = 0.45
+    """... or this fit when at least `min_object_inliers` same-label objects also agree."""
     max_rmse_voxels: float = 0.9
     object_inlier_m: float = 0.35
     """An object correspondence is an inlier when its centroids agree within this distance."""
@@ -69,6 +76,10 @@ class AlignConfig:
     max_residual_m: float = 0.05
     """A session whose factor residual exceeds this (or `max_residual_deg`) is `inconsistent`."""
     max_residual_deg: float = 2.0
+    prune_residual_m: float = 0.15
+    """After optimisation, the worst pair beyond this (or `prune_residual_deg`) is dropped and the graph
+    re-optimised, until every remaining pair agrees."""
+    prune_residual_deg: float = 5.0
     huber_k: float = 1.345
     seed: int = 0
 
@@ -154,25 +165,37 @@ class _Geom:
     index: int
     unit: float
     cloud: Any
-    fpfh: Any
     labels: list[str]
     centroids: np.ndarray
     """Object centroids (mean of points), normalised local frame."""
+    cfg: AlignConfig
+    _coarse: tuple[Any, Any] | None = None
+
+    def coarse(self) -> tuple[Any, Any]:
+        """The coarse cloud and its FPFH features, computed on first use."""
+        if self._coarse is None:
+            import open3d as o3d
+
+            reg: Any = o3d.pipelines.registration
+            v = self.cfg.fpfh_voxel_m
+            pcd = self.cloud.voxel_down_sample(v)
+            pcd.estimate_normals(
+                o3d.geometry.KDTreeSearchParamHybrid(radius=v * self.cfg.normal_radius_voxels, max_nn=30)
+            )
+            param = o3d.geometry.KDTreeSearchParamHybrid(radius=v * self.cfg.fpfh_radius_voxels, max_nn=100)
+            self._coarse = (pcd, reg.compute_fpfh_feature(pcd, param))
+        return self._coarse
 
 
 def _prepare(lifted: LiftedSession, cfg: AlignConfig) -> _Geom:
     import open3d as o3d
 
-    reg: Any = o3d.pipelines.registration
     pts = lifted.scene_points.astype(np.float64) / lifted.unit
     pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts))
     pcd = pcd.voxel_down_sample(cfg.voxel_m)
     pcd.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=cfg.voxel_m * cfg.normal_radius_voxels, max_nn=30))
-    fpfh = reg.compute_fpfh_feature(
-        pcd, o3d.geometry.KDTreeSearchParamHybrid(radius=cfg.voxel_m * cfg.fpfh_radius_voxels, max_nn=100)
-    )
     cents = np.array([o.points_local.mean(0) / lifted.unit for o in lifted.objects]).reshape(-1, 3)
-    return _Geom(lifted.recording.index, lifted.unit, pcd, fpfh, [o.label for o in lifted.objects], cents)
+    return _Geom(lifted.recording.index, lifted.unit, pcd, [o.label for o in lifted.objects], cents, cfg)
 
 
 def _object_hypothesis(src: _Geom, dst: _Geom, cfg: AlignConfig, rng: np.random.Generator) -> tuple[np.ndarray, int]:
@@ -242,26 +265,27 @@ def _refine(src: _Geom, dst: _Geom, init: np.ndarray, cfg: AlignConfig) -> tuple
     if not 0.2 < scale_of(t2) < 5.0:
         t2 = t1
     ev = reg.evaluate_registration(src.cloud, dst.cloud, dist, t2)
-    return t2, float(ev.fitness), float(ev.inlier_rmse)
+    back = reg.evaluate_registration(dst.cloud, src.cloud, dist * scale_of(t2) ** -1, inverse(t2))
+    return t2, max(float(ev.fitness), float(back.fitness)), float(ev.inlier_rmse)
 
 
 def _fpfh_hypothesis(src: _Geom, dst: _Geom, init_scale: float, cfg: AlignConfig) -> np.ndarray:
     import open3d as o3d
 
     reg = o3d.pipelines.registration
+    src_cloud, src_fpfh = src.coarse()
+    dst_cloud, dst_fpfh = dst.coarse()
     if abs(init_scale - 1.0) > 1e-6:
         # rescaled copy; FPFH descriptors are ratios of angles, stable under mild rescaling
-        src_cloud = o3d.geometry.PointCloud(src.cloud)
+        src_cloud = o3d.geometry.PointCloud(src_cloud)
         src_cloud.scale(init_scale, center=np.zeros(3))
-    else:
-        src_cloud = src.cloud
-    dist = cfg.voxel_m * 1.5
+    dist = cfg.fpfh_voxel_m * 1.5
     o3d.utility.random.seed(cfg.seed)
     res = reg.registration_ransac_based_on_feature_matching(
         src_cloud,
-        dst.cloud,
-        src.fpfh,
-        dst.fpfh,
+        dst_cloud,
+        src_fpfh,
+        dst_fpfh,
         True,
         dist,
         reg.TransformationEstimationPointToPoint(False),
@@ -275,23 +299,22 @@ def _fpfh_hypothesis(src: _Geom, dst: _Geom, init_scale: float, cfg: AlignConfig
 def _register_geoms(src: _Geom, dst: _Geom, cfg: AlignConfig) -> PairResult:
     start = time.perf_counter()
     rng = np.random.default_rng(cfg.seed + 1000 * src.index + dst.index)
-    hyps: list[tuple[str, np.ndarray]] = []
+    candidates: list[tuple[float, float, str, np.ndarray]] = []
     t_obj, n_obj = _object_hypothesis(src, dst, cfg, rng)
     if n_obj >= cfg.min_object_inliers:
-        hyps.append(("objects", t_obj))
-    init_scale = scale_of(t_obj) if n_obj >= cfg.min_object_inliers else 1.0
-    hyps.append(("fpfh", _fpfh_hypothesis(src, dst, init_scale, cfg)))
-    best: tuple[float, float, str, np.ndarray] | None = None
-    for method, h in hyps:
-        t, fit, rmse = _refine(src, dst, h, cfg)
-        if best is None or fit > best[0] + 1e-9 or (abs(fit - best[0]) <= 1e-9 and rmse < best[1]):
-            best = (fit, rmse, method, t)
-    assert best is not None
-    fit, rmse, method, t = best
+        t, fit, rmse = _refine(src, dst, t_obj, cfg)
+        candidates.append((fit, -rmse, "objects", t))
+    if not candidates or candidates[0][0] < cfg.skip_fpfh_fitness:
+        init_scale = scale_of(t_obj) if n_obj >= cfg.min_object_inliers else 1.0
+        t, fit, rmse = _refine(src, dst, _fpfh_hypothesis(src, dst, init_scale, cfg), cfg)
+        candidates.append((fit, -rmse, "fpfh", t))
+    fit, neg_rmse, method, t = max(candidates, key=lambda c: (c[0], c[1]))
+    rmse = -neg_rmse
     inl = _count_object_inliers(src, dst, t, cfg)
     reasons = []
-    if fit < cfg.min_fitness:
-        reasons.append(f"fitness {fit:.2f} < {cfg.min_fitness}")
+    if fit < cfg.min_fitness and not (fit >= cfg.min_fitness_with_objects and inl >= cfg.min_object_inliers):
+        need = f"{cfg.min_fitness} (or {cfg.min_fitness_with_objects} with {cfg.min_object_inliers} objects agreeing)"
+        reasons.append(f"fitness {fit:.2f} < {need}, {inl} objects agree")
     if rmse > cfg.max_rmse_voxels * cfg.voxel_m:
         reasons.append(f"rmse {rmse:.3f} m too large")
     if not 0.2 < scale_of(t) < 5.0:
@@ -356,6 +379,9 @@ def align_sessions(
 ) -> AlignmentResult:
     """Anchors for all sessions (by recording index); `progress(n)` is called per registration."""
     cfg = config or AlignConfig()
+    import open3d as o3d
+
+    o3d.utility.set_verbosity_level(o3d.utility.VerbosityLevel.Error)
     start = time.perf_counter()
     by_index = {s.recording.index: s for s in sessions}
     if len(by_index) != len(sessions):
@@ -388,7 +414,31 @@ def align_sessions(
                 if (min(other, idx), max(other, idx)) not in done and reg(other, idx).accepted:
                     break
 
-    # initial anchors: breadth-first over accepted pairs from the gauge
+    optimised, residuals = _solve(indices, gauge, pairs, geoms, cfg)
+    accepted = [p for p in pairs if p.accepted]
+    out: dict[int, SessionAlignment] = {}
+    for idx in indices:
+        if idx not in optimised:
+            # best guess for a flagged session: its best rejected registration to a placed session, else identity
+            cands = [p for p in pairs if p.source == idx and p.target in optimised]
+            guess = np.eye(4)
+            if cands:
+                bestp = max(cands, key=lambda p: p.fitness)
+                guess = optimised[bestp.target] @ bestp.transform
+            out[idx] = SessionAlignment(idx, guess, "unregistered", scale=scale_of(guess))
+            continue
+        mine = [residuals[id(p)] for p in accepted if idx in (p.target, p.source) and id(p) in residuals]
+        res_m = max((r[0] for r in mine), default=0.0)
+        res_deg = max((r[1] for r in mine), default=0.0)
+        status = "gauge" if idx == gauge else "registered"
+        if idx != gauge and (res_m > cfg.max_residual_m or res_deg > cfg.max_residual_deg):
+            status = "inconsistent"
+        out[idx] = SessionAlignment(idx, optimised[idx], status, res_m, res_deg, scale_of(optimised[idx]), len(mine))
+    return AlignmentResult(sessions=out, pairs=pairs, gauge=gauge, seconds=time.perf_counter() - start)
+
+
+def _initial(gauge: int, pairs: list[PairResult]) -> dict[int, np.ndarray]:
+    """Initial anchors: breadth-first over accepted pairs from the gauge."""
     initial: dict[int, np.ndarray] = {gauge: np.eye(4)}
     accepted = [p for p in pairs if p.accepted]
     changed = True
@@ -401,35 +451,42 @@ def align_sessions(
             elif p.source in initial and p.target not in initial:
                 initial[p.target] = initial[p.source] @ inverse(p.transform)
                 changed = True
-    optimised = _optimise(indices, gauge, pairs, initial, cfg) if len(initial) > 1 else dict(initial)
+    return initial
 
-    out: dict[int, SessionAlignment] = {}
-    for idx in indices:
-        if idx not in optimised:
-            # best guess for a flagged session: its best rejected registration to a placed session, else identity
-            cands = [p for p in pairs if p.source == idx and p.target in optimised]
-            guess = np.eye(4)
-            if cands:
-                bestp = max(cands, key=lambda p: p.fitness)
-                guess = optimised[bestp.target] @ bestp.transform
-            out[idx] = SessionAlignment(idx, guess, "unregistered", scale=scale_of(guess))
-            continue
-        a = optimised[idx]
-        res_m, res_deg, edges = 0.0, 0.0, 0
-        for p in accepted:
-            if idx not in (p.target, p.source) or p.target not in optimised or p.source not in optimised:
-                continue
-            rel = inverse(optimised[p.target]) @ optimised[p.source]
-            err = inverse(p.transform) @ rel
-            # translation error in world metres: map a point cloud-centre through both
-            centre = geoms[p.source].cloud.get_center() * geoms[p.source].unit
-            d_world = np.linalg.norm(apply(optimised[p.target] @ rel, centre[None]) - apply(
-                optimised[p.target] @ p.transform, centre[None]))  # fmt: skip
-            res_m = max(res_m, float(d_world))
-            res_deg = max(res_deg, rotation_angle_deg(err[:3, :3] / scale_of(err)))
-            edges += 1
-        status = "gauge" if idx == gauge else "registered"
-        if idx != gauge and (res_m > cfg.max_residual_m or res_deg > cfg.max_residual_deg):
-            status = "inconsistent"
-        out[idx] = SessionAlignment(idx, a, status, res_m, res_deg, scale_of(a), edges)
-    return AlignmentResult(sessions=out, pairs=pairs, gauge=gauge, seconds=time.perf_counter() - start)
+
+def _edge_residual(p: PairResult, anchors: dict[int, np.ndarray], geoms: dict[int, _Geom]) -> tuple[float, float]:
+    """How far the optimised anchors disagree with one pair: world metres at the source cloud's centre, and
+    degrees."""
+    rel = inverse(anchors[p.target]) @ anchors[p.source]
+    err = inverse(p.transform) @ rel
+    centre = np.asarray(geoms[p.source].cloud.get_center()) * geoms[p.source].unit
+    d = np.linalg.norm(
+        apply(anchors[p.target] @ rel, centre[None]) - apply(anchors[p.target] @ p.transform, centre[None])
+    )
+    return float(d), rotation_angle_deg(err[:3, :3] / scale_of(err))
+
+
+def _solve(
+    indices: list[int], gauge: int, pairs: list[PairResult], geoms: dict[int, _Geom], cfg: AlignConfig
+) -> tuple[dict[int, np.ndarray], dict[int, tuple[float, float]]]:
+    """Optimise; drop the worst disagreeing pair and re-optimise until all remaining pairs agree."""
+    while True:
+        initial = _initial(gauge, pairs)
+        anchors = _optimise(indices, gauge, pairs, initial, cfg) if len(initial) > 1 else dict(initial)
+        residuals = {
+            id(p): _edge_residual(p, anchors, geoms)
+            for p in pairs
+            if p.accepted and p.target in anchors and p.source in anchors
+        }
+        worst = max(
+            (p for p in pairs if id(p) in residuals),
+            key=lambda p: residuals[id(p)][0] / cfg.prune_residual_m + residuals[id(p)][1] / cfg.prune_residual_deg,
+            default=None,
+        )
+        if worst is None:
+            return anchors, residuals
+        r_m, r_deg = residuals[id(worst)]
+        if r_m <= cfg.prune_residual_m and r_deg <= cfg.prune_residual_deg:
+            return anchors, residuals
+        worst.accepted = False
+        worst.reason = f"disagrees with the other pairs by {r_m:.2f} m, {r_deg:.1f} deg"

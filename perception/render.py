@@ -366,6 +366,8 @@ def render_session(
     objects = []
     for pl in truth.placements:
         rec = seen.get(pl.object_id, {"frames_visible": 0, "max_pixels": 0})
+        verts, _ = _object_mesh(scene.object(pl.object_id), pl.position, pl.yaw_rad)
+        clipped = bool(boxes) and not all(any(_inside_boxes(v[None], [b], 0.0)[0] for b in boxes) for v in verts)
         objects.append(
             {
                 "object_id": pl.object_id,
@@ -373,6 +375,7 @@ def render_session(
                 "position": list(pl.position),
                 "local_position": apply(local_from_world, np.array([pl.position]))[0].tolist(),
                 **rec,
+                "clipped": clipped,
             }
         )
     return {
