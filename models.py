@@ -22,6 +22,17 @@ class EventType(StrEnum):
     REAPPEAR = "REAPPEAR"
     ALIGNMENT_FAILURE = "ALIGNMENT_FAILURE"
 
+    @classmethod
+    def _missing_(cls, value: object) -> EventType | None:
+        # Accept the paper's spellings on input: "RE-APPEAR", "re-appear", "Move", "alignment failure".
+        if isinstance(value, str):
+            key = value.strip().upper().replace("-", "").replace(" ", "_")
+            key = "REAPPEAR" if key == "REAPPEAR" else key
+            for member in cls:
+                if member.value.replace("_", "") == key.replace("_", ""):
+                    return member
+        return None
+
 
 STATE_CHANGES = (EventType.APPEAR, EventType.DISAPPEAR, EventType.MOVE, EventType.REAPPEAR)
 """The event types that Event F1 scores (NONE and alignment failures are left out)."""
@@ -257,6 +268,8 @@ class ObjectState(_ToolModel):
     last_seen_session: int | None = None
     volatility: float
     stability: Stability
+    move_count: int | None = None
+    change_count: int | None = None
 
 
 class LiveResult(_ToolModel):
@@ -312,6 +325,7 @@ class VolatilityEntry(_ToolModel):
 
 class VolatilityRank(_ToolModel):
     environment: str
+    by: str
     order: str
     tracks: list[VolatilityEntry]
 

@@ -41,7 +41,7 @@ def test_an_object_moves_while_another_of_its_label_appears_in_its_old_place() -
     assert track_of(o2, "red2") == red_track
     assert track_of(o2, "blue2") != red_track
     types = {(e.track_id, e.type) for e in o2.events}
-    assert (red_track, EventType.MOVE) in types or (red_track, EventType.NONE) not in types
+    assert (red_track, EventType.MOVE) in types
     assert (track_of(o2, "blue2"), EventType.APPEAR) in types
 
 

@@ -37,3 +37,10 @@ def test_stability_classes() -> None:
     assert stability(0.05) is Stability.STATIC
     assert stability(0.4) is Stability.SEMI_STATIC
     assert stability(0.9) is Stability.VOLATILE
+
+
+def test_event_types_accept_the_papers_spellings() -> None:
+    assert EventType("RE-APPEAR") is EventType.REAPPEAR
+    assert EventType("re-appear") is EventType.REAPPEAR
+    assert EventType("move") is EventType.MOVE
+    assert EventType("alignment failure") is EventType.ALIGNMENT_FAILURE
