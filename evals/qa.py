@@ -20,6 +20,7 @@ never a misaligned session, and never a session in which the object was present 
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from typing import Any
 
@@ -304,12 +305,16 @@ def lab_questions(
         if f.seen[o][a] and f.seen[o][b]
     ]
 
-    def same(o: str, a: int, b: int) -> bool:
+    def apart(o: str, a: int, b: int) -> float:
         pa, pb = f.pos[o][a], f.pos[o][b]
-        return pa is not None and pb is not None and max(abs(x - y) for x, y in zip(pa, pb, strict=True)) < 1e-6
+        return math.inf if pa is None or pb is None else math.dist(pa, pb)
 
+    def same(o: str, a: int, b: int) -> bool:
+        return apart(o, a, b) < 1e-6
+
+    # an object that left and came back near (not exactly to) its old place is no fair question
     same_yes = [s for s in spans if same(*s)]
-    same_no = [s for s in spans if not same(*s)]
+    same_no = [s for s in spans if apart(*s) >= catalog.MIN_MOVE_M["volatile"]]
     for o, a, b in _balanced(rng, same_no, same_yes, QUOTAS["same_location"]):
         ask("same_location", {"value": same(o, a, b)}, obj=o, a=a, b=b)
 
