@@ -169,10 +169,28 @@ def count_of(events: Iterable[EventLike], event_type: EventType) -> int:
 
 def rank_by_volatility(tracks: Iterable[TrackLike], *, most: bool = True, label: str | None = None) -> list[Any]:
     """Tracks ordered most (or least) volatile first; ties by move count, change count, then track id."""
-    pool = [t for t in tracks if label is None or normalise(t.label) == normalise(label)]
+    pool = [t for t in tracks if label is None or label_key(t.label) == label_key(label)]
     if most:
         return sorted(pool, key=lambda t: (-t.volatility, -t.move_count, -t.change_count, t.track_id))
     return sorted(pool, key=lambda t: (t.volatility, t.move_count, t.change_count, t.track_id))
+
+
+def rank_tracks(
+    tracks: Iterable[TrackLike], *, by: str = "volatility", most: bool = True, label: str | None = None
+) -> list[Any]:
+    """Tracks ordered by `by` ("volatility", "moves" or "changes"), largest first when `most`; ties are broken
+    by the other two keys (in the same direction) and then by track id."""
+    keys = {
+        "volatility": lambda t: (t.volatility, t.move_count, t.change_count),
+        "moves": lambda t: (t.move_count, t.change_count, t.volatility),
+        "changes": lambda t: (t.change_count, t.move_count, t.volatility),
+    }
+    if by not in keys:
+        raise ValueError(f"unknown rank key {by!r}")
+    key = keys[by]
+    pool = [t for t in tracks if label is None or label_key(t.label) == label_key(label)]
+    sign = -1 if most else 1
+    return sorted(pool, key=lambda t: (*(sign * v for v in key(t)), t.track_id))
 
 
 def most_moved(tracks: Iterable[TrackLike]) -> Any | None:

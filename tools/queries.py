@@ -45,6 +45,14 @@ OptionalSession = Annotated[int | None, Field(ge=1, description="session index (
 Cursor = Annotated[str | None, Field(description="next_cursor of the previous page", max_length=100)]
 
 
+def event_id(event: Any) -> int:
+    """An event's position in the Delta log (the store keeps it in `details["id"]`)."""
+    value = getattr(event, "id", None)
+    if value is None:
+        value = event.details["id"]
+    return int(value)
+
+
 def _r(value: float | None, digits: int = 3) -> float | None:
     return None if value is None else round(float(value), digits) + 0.0
 
@@ -61,6 +69,8 @@ def _state(memory: Memory, track: Any) -> ObjectState:
         last_seen_session=track.last_seen_session,
         volatility=round(track.volatility, 3),
         stability=q.stability(track.volatility, memory.config.volatility),
+        move_count=track.move_count,
+        change_count=track.change_count,
     )
 
 
@@ -165,7 +175,7 @@ def list_events(
     events = events[:limit]
     views = [
         EventView(
-            id=e.id,
+            id=event_id(e),
             session=e.session,
             type=e.type,
             track_id=e.track_id,
@@ -176,7 +186,7 @@ def list_events(
         )
         for e in events
     ]
-    next_cursor = f"e:{events[-1].id}" if more and events else None
+    next_cursor = f"e:{event_id(events[-1])}" if more and events else None
     return EventPage(environment=snap.environment, events=views, next_cursor=next_cursor)
 
 
@@ -203,13 +213,16 @@ def volatility_rank(
     order: Literal["most", "least"] = "most",
     label: Annotated[str | None, Field(description="only tracks with this label", max_length=200)] = None,
     environment: Environment = None,
+    by: Annotated[Literal["volatility", "moves", "changes"], Field(description="rank key")] = "volatility",
+    status: Annotated[Status | None, Field(description="only tracks with this current status")] = None,
 ) -> VolatilityRank:
-    """Meta memory: objects ranked by volatility (0 never moves, 1 moves every visit), with move and change
-    counts and a stability class (static / semi-static / volatile)."""
+    """Meta memory: objects ranked by volatility (0 never moves, 1 moves every visit), move count or change
+    count, with a stability class (static / semi-static / volatile)."""
     snap = memory.snapshot(environment)
-    ranked = q.rank_by_volatility(snap.tracks, most=order == "most", label=label)
+    pool = [t for t in snap.tracks if status is None or Status(t.status) is status]
+    ranked = q.rank_tracks(pool, by=by, most=order == "most", label=label)
     return VolatilityRank(
-        environment=snap.environment, order=order, tracks=[_entry(memory, t) for t in ranked[:top_n]]
+        environment=snap.environment, by=by, order=order, tracks=[_entry(memory, t) for t in ranked[:top_n]]
     )
 
 

@@ -6,11 +6,12 @@ import json
 from collections.abc import Iterator
 
 import pytest
+from support.openai_stub import OpenAIStub, Reply
+
 from ltmem.memory.judge import CandidateEvidence, JudgeCase
 from ltmem.models import Decision
 from ltmem.tools.llm import LlmClient, LlmConfig
 from ltmem.tools.llm_judge import LlmJudge, LlmPrior
-from support.openai_stub import OpenAIStub, Reply
 
 
 @pytest.fixture

@@ -1,0 +1,64 @@
+"""`ltmem ask "question"`: question -> tool calls -> a typed answer (deterministic router or an LLM agent)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from pathlib import Path
+
+HELP = "answer a question from the memory (deterministic router, or an LLM agent with --llm openai)"
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("question", help='e.g. "When did the scissors first appear?"')
+    parser.add_argument(
+        "--memory",
+        "-m",
+        type=Path,
+        default=Path(os.environ.get("LTMEM_MEMORY", ".ltmem")),
+        metavar="DIR",
+        help="memory folder; default $LTMEM_MEMORY or .ltmem",
+    )
+    parser.add_argument("--environment", "-e", metavar="E", help="environment name (default: the only one)")
+    parser.add_argument("--json", action="store_true", help="print question, type, answer, text, tool_calls, tokens")
+    parser.add_argument(
+        "--llm",
+        choices=("none", "openai"),
+        default="none",
+        help="none: deterministic router (default); openai: agent loop against an OpenAI-compatible endpoint "
+        "($LTMEM_LLM_BASE_URL, $LTMEM_LLM_MODEL, $LTMEM_LLM_API_KEY)",
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    from ltmem.errors import LtMemError, NotFoundError
+    from ltmem.tools.ask import ask
+    from ltmem.tools.memory import Memory
+
+    if not args.memory.exists():
+        raise NotFoundError(f"no memory at {args.memory}: run `ltmem ingest --memory {args.memory} ...` first")
+    from ltmem.store.sqlite import SqliteStore
+
+    store = SqliteStore(args.memory, read_only=True)
+    try:
+        try:
+            result = ask(Memory(store), args.question, environment=args.environment, llm=args.llm)
+        except LtMemError as exc:
+            if not args.json:
+                raise
+            doc = {"question": args.question, "type": None, "answer": None, "text": f"error: {exc}",
+                   "tool_calls": [], "tokens": {"prompt": 0, "completion": 0}}
+            print(json.dumps(doc, ensure_ascii=False))
+            print(f"ltmem ask: error: {exc}", file=sys.stderr)
+            return 1
+    finally:
+        close = getattr(store, "close", None)
+        if callable(close):
+            close()
+    if args.json:
+        print(json.dumps(result.model_dump(mode="json"), ensure_ascii=False))
+    else:
+        print(result.text)
+    return 0 if result.answer is not None else 1

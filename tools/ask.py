@@ -1,0 +1,206 @@
+"""`ltmem ask`: question -> tool calls -> typed answer, by the deterministic router (no network) or by an LLM
+agent loop over the same tools. Either way the answer itself is computed from memory by `answers.Composer`;
+the LLM only routes (picks tools, the query type, the object and sessions) and the text is composed here.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import re
+from typing import Any
+
+import jsonschema
+
+from ltmem import prompts
+from ltmem.errors import AmbiguousError, InputError, LtMemError, NotFoundError
+from ltmem.models import AskResult, AskTokens, AskToolCall
+from ltmem.tools import registry
+from ltmem.tools.answers import ANSWER_SCHEMAS, NEEDS_OBJECT, QA_TYPES, Composer
+from ltmem.tools.llm import LlmClient, LlmError
+from ltmem.tools.memory import Memory
+from ltmem.tools.router import OBJECT_MIN_SCORE, find_object, mask_sessions, route
+
+log = logging.getLogger(__name__)
+
+MAX_TOOL_RESULT_CHARS = 6000
+"""Tool results fed back to the LLM are cut here (they are compact JSON and usually far smaller)."""
+
+SUBMIT_TOOL: dict[str, Any] = {
+    "type": "function",
+    "function": {
+        "name": "submit_answer",
+        "description": "Finish: the question's type, its object (label or track id) and session numbers. "
+        "The memory computes the exact answer.",
+        "parameters": {
+            "type": "object",
+            "properties": {
+                "type": {"type": "string", "enum": list(QA_TYPES)},
+                "object": {"type": ["string", "null"]},
+                "sessions": {"type": "array", "items": {"type": "integer", "minimum": 1}, "maxItems": 2},
+            },
+            "required": ["type", "object", "sessions"],
+            "additionalProperties": False,
+        },
+    },
+}
+_SUBMIT_VALIDATOR = jsonschema.Draft202012Validator(SUBMIT_TOOL["function"]["parameters"])
+
+
+def _check_answer(qtype: str, answer: dict[str, Any]) -> None:
+    jsonschema.validate(answer, ANSWER_SCHEMAS[qtype])
+
+
+def choose_environment(memory: Memory, question: str, environment: str | None) -> str:
+    """The environment a question is about: the named one, the only one, or the one whose name or labels the
+    question mentions."""
+    if environment is not None:
+        return memory.environment(environment)
+    envs = memory.store.environments()
+    if len(envs) == 1:
+        return envs[0]
+    if not envs:
+        raise NotFoundError("the memory holds no environments yet")
+    words = set(re.findall(r"[a-z0-9]+", question.lower()))
+    named = [
+        e
+        for e in envs
+        if any(w in words or (len(w) > 3 and w in question.lower()) for w in re.findall(r"[a-z0-9]+", e.lower()))
+    ]
+    if len(named) == 1:
+        return named[0]
+    scores = {}
+    for e in envs:
+        _, _, score = find_object(mask_sessions(question), memory.snapshot(e).labels, memory.embedder())
+        scores[e] = score
+    best = max(scores.values())
+    leaders = [e for e, v in scores.items() if v == best]
+    if best >= OBJECT_MIN_SCORE and len(leaders) == 1:
+        return leaders[0]
+    if any(w in words for w in ("park", "parking", "parked", "cars", "car")):
+        parking = [e for e in envs if "park" in e.lower()]
+        if len(parking) == 1:
+            return parking[0]
+    raise AmbiguousError(f"which environment? the memory holds {', '.join(envs)}: pass --environment")
+
+
+def ask(
+    memory: Memory,
+    question: str,
+    *,
+    environment: str | None = None,
+    llm: str = "none",
+    client: LlmClient | None = None,
+) -> AskResult:
+    """Answer one question. Raises LtMemError (unknown object, session, environment; LLM failure)."""
+    question = question.strip()
+    if not question:
+        raise InputError("the question is empty", field="question")
+    if len(question) > 2000:
+        raise InputError("the question is longer than 2000 characters", field="question")
+    env = choose_environment(memory, question, environment)
+    if llm == "none":
+        return _ask_router(memory, question, env)
+    if llm == "openai":
+        return _ask_agent(memory, question, env, client or LlmClient.from_env())
+    raise InputError(f"unknown --llm {llm!r}: none or openai", field="--llm")
+
+
+def _ask_router(memory: Memory, question: str, env: str) -> AskResult:
+    snap = memory.snapshot(env)
+    shared = {tracks[0].label for tracks in snap.by_key.values() if len(tracks) > 1}
+    routed = route(question, snap.labels, snap.last_session, memory.embedder(), set(snap.by_id), shared)
+    if routed.type in NEEDS_OBJECT and routed.object is None:
+        raise NotFoundError(
+            f"the question names no known object in environment '{env}'; known labels: " + ", ".join(snap.labels[:25])
+        )
+    composer = Composer(memory, env)
+    answer, text = composer.answer(routed.type, routed.object, routed.sessions)
+    _check_answer(routed.type, answer)
+    return AskResult(
+        question=question, type=routed.type, answer=answer, text=text, tool_calls=composer.calls, tokens=AskTokens()
+    )
+
+
+def _ask_agent(memory: Memory, question: str, env: str, client: LlmClient, max_turns: int = 6) -> AskResult:
+    snap = memory.snapshot(env)
+    system = prompts.load("agent") + (
+        f"\n\nEnvironment: {json.dumps(env)}; sessions {snap.session_indices[:1]}..{snap.session_indices[-1:]}; "
+        f"{len(snap.tracks)} objects."
+    )
+    messages: list[dict[str, Any]] = [{"role": "system", "content": system}, {"role": "user", "content": question}]
+    tools = [*registry.openai_tools(), SUBMIT_TOOL]
+    calls: list[AskToolCall] = []
+    tokens = AskTokens()
+    retried = False
+    for _ in range(max_turns):
+        try:
+            reply = client.chat(messages, tools=tools, max_tokens=400)
+        except LlmError as exc:
+            raise LlmError(f"the LLM endpoint failed: {exc}") from exc
+        tokens.prompt += reply.tokens_prompt
+        tokens.completion += reply.tokens_completion
+        if not reply.tool_calls:
+            if retried:
+                raise LlmError("the LLM answered without calling submit_answer")
+            retried = True
+            messages.append({"role": "assistant", "content": reply.content or ""})
+            messages.append({"role": "user", "content": "Call submit_answer with the type, object and sessions."})
+            continue
+        messages.append({**reply.raw_message, "role": "assistant"})
+        for call in reply.tool_calls:
+            try:
+                args = json.loads(call.arguments or "{}")
+                if not isinstance(args, dict):
+                    raise ValueError("arguments are not an object")
+            except ValueError as exc:
+                messages.append(_tool_msg(call.id, f"error: arguments are not a JSON object ({exc})"))
+                continue
+            if call.name == "submit_answer":
+                result = _submit(memory, env, question, args, calls, tokens)
+                if result is not None:
+                    return result
+                messages.append(_tool_msg(call.id, "error: invalid submit_answer arguments"))
+                continue
+            calls.append(AskToolCall(name=call.name, args=args))
+            try:
+                spec = registry.get(call.name)
+                args.setdefault("environment", env)
+                content = registry.compact_json(spec(memory, args))
+            except LtMemError as exc:
+                content = f"error: {exc}"
+            messages.append(_tool_msg(call.id, content[:MAX_TOOL_RESULT_CHARS]))
+    raise LlmError(f"the LLM did not finish within {max_turns} turns")
+
+
+def _submit(
+    memory: Memory, env: str, question: str, args: dict[str, Any], calls: list[AskToolCall], tokens: AskTokens
+) -> AskResult | None:
+    if next(_SUBMIT_VALIDATOR.iter_errors(args), None) is not None:
+        return None
+    composer = Composer(memory, env)
+    try:
+        answer, text = composer.answer(args["type"], args.get("object"), args.get("sessions") or [])
+    except LtMemError as exc:
+        log.info("submit_answer failed: %s", exc)
+        return AskResult(
+            question=question,
+            type=args["type"],
+            answer=None,
+            text=f"error: {exc}",
+            tool_calls=[*calls, *composer.calls],
+            tokens=tokens,
+        )
+    _check_answer(args["type"], answer)
+    return AskResult(
+        question=question,
+        type=args["type"],
+        answer=answer,
+        text=text,
+        tool_calls=[*calls, *composer.calls],
+        tokens=tokens,
+    )
+
+
+def _tool_msg(call_id: str, content: str) -> dict[str, Any]:
+    return {"role": "tool", "tool_call_id": call_id, "content": content}
