@@ -16,6 +16,7 @@ unknown scale (pointmaps without `"metric": true` in session.json), they are mul
 
 from __future__ import annotations
 
+import heapq
 import logging
 import math
 from collections.abc import Callable
@@ -50,8 +51,10 @@ class LiftConfig:
     """... but never closer to the median than this."""
     max_depth_m: float = 8.0
     """Points farther from the camera are ignored (unreliable depth)."""
-    voxel_m: float = 0.02
-    """Voxel size of an object's pooled cloud before clustering."""
+    voxel_m: float = 0.025
+    """Voxel size of an object's pooled cloud."""
+    cluster_voxel_m: float = 0.04
+    """Coarser voxel on which DBSCAN runs (fine points take the cluster of their nearest coarse point)."""
     dbscan_eps_m: float = 0.08
     """DBSCAN neighbourhood radius for merging fragments."""
     dbscan_min_points: int = 6
@@ -82,6 +85,11 @@ class Fragment:
     points: np.ndarray
     """N x 3 float32, session-local frame."""
     touches_border: bool = False
+    bbox: tuple[int, int, int, int] = (0, 0, 0, 0)
+    """Pixel box (y0, y1, x0, x1) of the mask, end-exclusive."""
+    crop: tuple[np.ndarray, np.ndarray] | None = field(default=None, repr=False)
+    """(colour crop, instance-id crop) over the box of all same-label masks of the frame, kept for the
+    few largest fragments of each label so that embedding needs no second pass over the images."""
 
 
 @dataclass
@@ -185,9 +193,11 @@ def lift_frame(
     if flat_ids.size == 0:
         return fragments, scene, rays, trans.astype(np.float64)
     flat_pts = pts_cam[sel]
+    ys, xs = np.nonzero(sel)
     order = np.argsort(flat_ids, kind="stable")
     flat_ids = flat_ids[order]
     flat_pts = flat_pts[order]
+    ys, xs = ys[order], xs[order]
     uniq, starts, counts = np.unique(flat_ids, return_index=True, return_counts=True)
     raw = frame.instance_ids
     border = set(np.unique(np.concatenate([raw[0], raw[-1], raw[:, 0], raw[:, -1]])).tolist())
@@ -197,6 +207,8 @@ def lift_frame(
         if det is None or det.score < config.min_score or count < config.min_pixels:
             continue
         p = flat_pts[start : start + count]
+        fy, fx = ys[start : start + count], xs[start : start + count]
+        bbox = (int(fy.min()), int(fy.max()) + 1, int(fx.min()), int(fx.max()) + 1)
         zz = p[:, 2]
         med = float(np.median(zz))
         mad = float(np.median(np.abs(zz - med))) * 1.4826
@@ -216,6 +228,7 @@ def lift_frame(
                 pixels=int(count),
                 points=(p @ rot.T + trans).astype(np.float32),
                 touches_border=int(iid) in border,
+                bbox=bbox,
             )
         )
     return fragments, scene, rays, trans.astype(np.float64)
@@ -236,19 +249,18 @@ def merge_fragments(fragments: list[Fragment], config: LiftConfig, unit: float =
         pooled = _voxel_down(np.concatenate([f.points for f in frags]).astype(np.float64), config.voxel_m * unit)
         if len(pooled) < config.min_object_points:
             continue
-        pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pooled.astype(np.float64)))
-        labels = np.asarray(
-            pcd.cluster_dbscan(
-                eps=config.dbscan_eps_m * unit, min_points=config.dbscan_min_points, print_progress=False
-            )
-        )
-        if labels.size == 0 or labels.max() < 0:
+        coarse = _voxel_down(pooled.astype(np.float64), config.cluster_voxel_m * unit)
+        pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(coarse.astype(np.float64)))
+        eps = config.dbscan_eps_m * unit
+        coarse_labels = np.asarray(pcd.cluster_dbscan(eps=eps, min_points=config.dbscan_min_points))
+        if coarse_labels.size == 0 or coarse_labels.max() < 0:
             continue
-        tree = cKDTree(pooled)
+        tree = cKDTree(coarse)
+        labels = coarse_labels[tree.query(pooled, k=1)[1]]
         members: dict[int, list[Fragment]] = {}
         for frag in frags:
-            _, idx = tree.query(frag.points, k=1)
-            lab = labels[idx]
+            _, idx = tree.query(frag.points[:: max(1, len(frag.points) // 200)], k=1)
+            lab = coarse_labels[idx]
             lab = lab[lab >= 0]
             if lab.size == 0:
                 continue
@@ -291,7 +303,7 @@ def embed_objects(recording: Recording, objects: list[LiftedObject], embedder: E
         return cache[n]
 
     for obj in objects:
-        ranked = sorted(obj.fragments, key=lambda f: (f.touches_border, -f.pixels, f.frame))
+        ranked = sorted(obj.fragments, key=lambda f: (f.crop is None, f.touches_border, -f.pixels, f.frame))
         # one view per frame; fragments of a split mask are combined into one mask
         chosen: list[int] = []
         for f in ranked:
@@ -301,14 +313,25 @@ def embed_objects(recording: Recording, objects: list[LiftedObject], embedder: E
                 break
         vecs = []
         for n in chosen:
-            rgb, ids = load(n)
-            if ids is None:
-                continue
             iids = [f.instance_id for f in obj.fragments if f.frame == n]
-            vecs.append(embedder.embed(rgb, np.isin(ids, iids)))
+            crop = next((f.crop for f in obj.fragments if f.frame == n and f.crop is not None), None)
+            if crop is not None:
+                vecs.append(embedder.embed(crop[0], np.isin(crop[1], iids)))
+                continue
+            rgb, ids = load(n)
+            if ids is not None:
+                vecs.append(embedder.embed(rgb, np.isin(ids, iids)))
         if vecs:
             v = np.mean(vecs, axis=0)
             obj.embedding = (v / max(float(np.linalg.norm(v)), 1e-12)).astype(np.float32)
+
+
+def _keep_crop(frame: Frame, frag: Fragment, frags: list[Fragment]) -> None:
+    same = [f.bbox for f in frags if f.label == frag.label]
+    y0, y1 = min(b[0] for b in same), max(b[1] for b in same)
+    x0, x1 = min(b[2] for b in same), max(b[3] for b in same)
+    assert frame.instance_ids is not None
+    frag.crop = (frame.rgb_bgr[y0:y1, x0:x1].copy(), frame.instance_ids[y0:y1, x0:x1].copy())
 
 
 def lift_recording(
@@ -331,8 +354,22 @@ def lift_recording(
     ends: list[np.ndarray] = []
     origins: list[np.ndarray] = []
     centres: list[np.ndarray] = []
+    keep = max(1, 2 * cfg.embed_views)
+    best: dict[str, list[tuple[int, int, Fragment]]] = {}  # per label: min-heap of (pixels, serial, fragment)
+    serial = 0
     for frame in recording.frames():
         frags, pts, rays, centre = lift_frame(frame, cfg, unit)
+        for frag in frags:
+            heap = best.setdefault(frag.label, [])
+            item = (frag.pixels - (10**6 if frag.touches_border else 0), serial, frag)
+            serial += 1
+            if len(heap) < keep:
+                heapq.heappush(heap, item)
+            elif item[0] > heap[0][0]:
+                heapq.heapreplace(heap, item)[2].crop = None
+            else:
+                continue
+            _keep_crop(frame, frag, frags)
         fragments.extend(frags)
         scene.append(pts)
         ends.append(rays)

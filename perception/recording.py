@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -83,18 +83,28 @@ class Detection:
 
 @dataclass
 class Frame:
-    """One keyframe, loaded: colour, camera-frame points, pose and instance masks."""
+    """One keyframe: camera-frame points, pose and instance masks; the colour image loads on first use."""
 
     number: int
     timestamp: float
     pose_local_from_camera: np.ndarray
     """4 x 4 rigid transform, camera frame to session-local frame."""
-    rgb_bgr: np.ndarray
     points_camera: np.ndarray
     """H x W x 3 float32 points in the camera frame; NaN where there is no depth."""
     instance_ids: np.ndarray | None
     """H x W uint16, 0 = background; None when the frame has no mask file."""
     detections: dict[int, Detection] = field(default_factory=dict)
+    load_rgb: Callable[[], np.ndarray] | None = field(default=None, repr=False)
+    _rgb: np.ndarray | None = field(default=None, repr=False)
+
+    @property
+    def rgb_bgr(self) -> np.ndarray:
+        """H x W x 3 uint8 colour image (opencv BGR order)."""
+        if self._rgb is None:
+            if self.load_rgb is None:
+                raise ValueError("frame has no colour image")
+            self._rgb = self.load_rgb()
+        return self._rgb
 
 
 def tum_to_matrix(t: np.ndarray, q_xyzw: np.ndarray) -> np.ndarray:
@@ -355,7 +365,7 @@ class Recording:
             number=number,
             timestamp=float(self.timestamps[number]),
             pose_local_from_camera=self.poses[number],
-            rgb_bgr=self.read_rgb(number),
+            load_rgb=lambda: self.read_rgb(number),
             points_camera=self.read_points(number),
             instance_ids=ids,
             detections=dets,
