@@ -51,7 +51,8 @@ TIMES_OF_DAY: dict[str, tuple[int, int]] = {"morning": (8, 11), "afternoon": (13
 P_OCCLUDED_SESSION = 0.35
 """Chance that a session (from session 2 on) leaves a region unobserved, at occlusion = 1."""
 P_LARGE_OFFSET = 0.05
-"""Chance that a large static object's observed centroid is off by 0.3-0.5 m in a session (noise = 1)."""
+"""Chance that the observed centroid of a large static object (footprint >= 1 m) is off by 0.3-0.5 m in a
+session (noise = 1): a partial view of a sofa or a shelf."""
 P_VOLATILE_MOVE = 0.35
 MOST_MOVED_SHARE = 0.6
 """One volatile object (the brown basket when present) never disappears and moves in this share of the sessions;
@@ -584,7 +585,8 @@ def _observation(
     sigma, sigma_z = catalog.position_sigma_m(obj.size_m, noise), catalog.vertical_sigma_m(obj.size_m, noise)
     dx, dy = rng.normal(0.0, sigma, size=2) if sigma > 0 else (0.0, 0.0)
     dz = float(rng.normal(0.0, sigma_z)) if sigma_z > 0 else 0.0
-    if obj.volatility_class == "static" and max(obj.size_m) >= 1.0 and rng.random() < P_LARGE_OFFSET * min(noise, 1):
+    large = max(obj.size_m[0], obj.size_m[1]) >= 1.0
+    if obj.volatility_class == "static" and large and rng.random() < P_LARGE_OFFSET * min(noise, 1):
         angle, d = rng.uniform(-math.pi, math.pi), noise * rng.uniform(0.3, 0.5)
         dx, dy = dx + d * math.cos(angle), dy + d * math.sin(angle)
     p = placement.position
