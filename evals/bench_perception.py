@@ -113,8 +113,10 @@ def bench_lift_speed(seed: int, frames: int, work: Path) -> dict[str, Any]:
     scene = make_scene(objects=20, sessions=1, seed=seed, room_m=(8.0, 7.0, 2.8))
     paths = render_scene(scene, work / "speed", seed=seed, frames_per_session=frames)
     rec = Recording(paths[0])
-    lift_recording(Recording(paths[0]), progress=None) if frames < 0 else None
-    import cv2, open3d, scipy.spatial  # noqa: F401, E401  (one-time imports are not lifting time)
+    # one-time imports are not lifting time
+    import cv2  # noqa: F401
+    import open3d  # noqa: F401
+    import scipy.spatial  # noqa: F401
 
     instances = [len(rec.read_mask(i)[1]) for i in range(len(rec))]
     t0 = time.perf_counter()

@@ -264,6 +264,15 @@ def _refine(src: _Geom, dst: _Geom, init: np.ndarray, cfg: AlignConfig) -> tuple
     t2 = np.asarray(r2.transformation)
     if not 0.2 < scale_of(t2) < 5.0:
         t2 = t1
+    # final rigid point-to-plane pass at the estimated scale, robust to the points of moved objects
+    s2 = scale_of(t2)
+    scaled = o3d.geometry.PointCloud(src.cloud)
+    scaled.scale(s2, center=np.zeros(3))
+    rigid2 = t2.copy()
+    rigid2[:3, :3] /= s2
+    loss = reg.TukeyLoss(k=cfg.voxel_m)
+    r3 = reg.registration_icp(scaled, dst.cloud, dist, rigid2, reg.TransformationEstimationPointToPlane(loss), crit)
+    t2 = compose(np.asarray(r3.transformation), make_sim3(scale=s2))
     ev = reg.evaluate_registration(src.cloud, dst.cloud, dist, t2)
     back = reg.evaluate_registration(dst.cloud, src.cloud, dist * scale_of(t2) ** -1, inverse(t2))
     return t2, max(float(ev.fitness), float(back.fitness)), float(ev.inlier_rmse)
