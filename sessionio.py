@@ -12,12 +12,18 @@ from pathlib import Path
 from typing import Any
 
 import jsonschema
+import numpy as np
+import pydantic
 
 from ltmem.errors import InputError
-from ltmem.models import SessionFile
+from ltmem.models import Observation, SessionFile
 from ltmem.schemas import load_schema
 
 MAX_FILE_BYTES = 512 * 1024 * 1024
+MAX_COORDINATE_M = 1.0e6
+"""Largest magnitude of a coordinate, extent or volume: beyond it distances overflow (and no room is that big)."""
+MAX_EMBEDDING_VALUE = 1.0e15
+"""Largest magnitude of an embedding component: vectors are normalised in float32, where larger squares overflow."""
 
 
 @dataclass(frozen=True)
@@ -52,6 +58,17 @@ def parse_json_strict(text: str, file: str) -> Any:
         raise InputError("invalid JSON: nested too deeply", file=file) from None
 
 
+def _check_unicode(document: Any, file: str) -> None:
+    """Lone surrogates (e.g. an escaped "\\ud800") parse in Python but are not Unicode: SQLite and UTF-8 refuse them."""
+    try:
+        json.dumps(document, ensure_ascii=False).encode("utf-8")
+    except UnicodeEncodeError as exc:
+        bad = exc.object[exc.start : exc.end]
+        raise InputError(f"invalid Unicode: lone surrogate {bad!r} is not a character", file=file) from None
+    except (RecursionError, ValueError):
+        raise InputError("invalid JSON: nested too deeply", file=file) from None
+
+
 def _json_path(path: Any) -> str:
     out = ""
     for part in path:
@@ -68,15 +85,37 @@ def _has_control(text: str) -> bool:
     return any(unicodedata.category(ch) in ("Cc", "Cf") for ch in text)
 
 
+def _check_size(document: Any, file: str, schema: dict[str, Any]) -> None:
+    """Refuse an over-long observation list before full validation, which would spend minutes on it."""
+    limit = int(schema["properties"]["observations"]["maxItems"])
+    observations = document.get("observations") if isinstance(document, dict) else None
+    if isinstance(observations, list) and len(observations) > limit:
+        raise InputError(
+            f"{len(observations)} observations, more than the {limit} allowed", file=file, field="observations"
+        )
+
+
+def _model_input(document: dict[str, Any]) -> dict[str, Any]:
+    """The document without the observations' extra fields, which the schema allows and the model does not keep."""
+    known = set(Observation.model_fields)
+    return {**document, "observations": [{k: v for k, v in o.items() if k in known} for o in document["observations"]]}
+
+
 def validate_document(document: Any, file: str, base_dir: Path | None = None) -> SessionFile:
     """Validate a parsed document; raises InputError naming the file and field."""
-    validator = jsonschema.Draft202012Validator(load_schema("session.v1"))
+    schema = load_schema("session.v1")
+    _check_size(document, file, schema)
+    validator = jsonschema.Draft202012Validator(schema)
     errors = sorted(validator.iter_errors(document), key=lambda e: (len(e.absolute_path), list(e.absolute_path)))
     if errors:
         err = errors[0]
         message = err.message if len(err.message) <= 200 else err.message[:200] + "..."
         raise InputError(message, file=file, field=_json_path(err.absolute_path))
+    _check_unicode(document, file)
 
+    session_id = document["session"].get("id")
+    if session_id is not None and _has_control(session_id):
+        raise InputError("control characters are not allowed", file=file, field="session.id")
     seen: set[str] = set()
     dim: int | None = None
     for i, obs in enumerate(document["observations"]):
@@ -99,17 +138,34 @@ def validate_document(document: Any, file: str, base_dir: Path | None = None) ->
                     file=file,
                     field=f"{where}.embedding",
                 )
-            if not any(emb):
-                raise InputError("embedding is all zeros", file=file, field=f"{where}.embedding")
+            if any(abs(x) > MAX_EMBEDDING_VALUE for x in emb):
+                raise InputError(
+                    f"embedding values must lie within +-{MAX_EMBEDDING_VALUE:g}", file=file, field=f"{where}.embedding"
+                )
+            if not np.any(np.asarray(emb, dtype=np.float64).astype(np.float32)):
+                raise InputError("embedding is all zeros (in float32)", file=file, field=f"{where}.embedding")
+        for key in ("centroid", "extent", "volume"):
+            value = obs.get(key)
+            values = value if isinstance(value, list) else [] if value is None else [value]
+            if any(abs(x) > MAX_COORDINATE_M for x in values):
+                raise InputError(
+                    f"{key} must lie within +-{MAX_COORDINATE_M:g} m", file=file, field=f"{where}.{key}"
+                )
         image = obs.get("image")
         if image is not None:
             p = Path(image)
             if p.is_absolute() or ".." in p.parts:
                 raise InputError("image path must stay inside the session's folder", file=file, field=f"{where}.image")
     for j, box in enumerate((document.get("coverage") or {}).get("boxes", [])):
+        if any(abs(x) > MAX_COORDINATE_M for x in box):
+            raise InputError(f"box must lie within +-{MAX_COORDINATE_M:g} m", file=file, field=f"coverage.boxes[{j}]")
         if any(box[k] > box[k + 3] for k in range(3)):
             raise InputError("box min exceeds max", file=file, field=f"coverage.boxes[{j}]")
-    return SessionFile.model_validate(document)
+    try:
+        return SessionFile.model_validate(_model_input(document))
+    except pydantic.ValidationError as exc:  # the checks above should leave nothing; never a traceback
+        err = exc.errors()[0]
+        raise InputError(err["msg"], file=file, field=_json_path(err["loc"])) from None
 
 
 def load_session(path: str | Path) -> LoadedSession:
