@@ -1,0 +1,159 @@
+"""`ltmem ingest` killed with SIGKILL at random points: after every kill the memory opens, holds whole
+sessions only (its export is exactly the uninterrupted run's export after that many sessions), the vector
+index agrees with SQLite or is repaired, and re-running the ingest ends with the uninterrupted run's export."""
+
+from __future__ import annotations
+
+import os
+import random
+import selectors
+import shutil
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from reliability._helpers import PYTHON, check_consistent, child_env, clear_chroma_cache, reference_exports
+
+from ltmem.cli import main
+from ltmem.evals.simulate import simulate, write_simulation
+from ltmem.ingest import Ingestor
+from ltmem.store.sqlite import SqliteStore
+from ltmem.store.vectors import ChromaIndex
+
+SEED = 20261212
+SESSIONS = 14
+MIN_KILLS = 22
+RUN_TIMEOUT_S = 60.0
+
+
+def start_ingest(mem: Path, files: list[Path]) -> subprocess.Popen[bytes]:
+    return subprocess.Popen(
+        [PYTHON, "-m", "ltmem", "ingest", "--memory", str(mem), *map(str, files)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        env=child_env(),
+    )
+
+
+def run_until_killed(proc: subprocess.Popen[bytes], lines: int, delay_s: float) -> bool:
+    """Wait for `lines` newly ingested sessions (bounded), then `delay_s`, then SIGKILL; False if it finished
+    first. Lines of sessions already in memory ("unchanged") do not count."""
+    assert proc.stdout is not None
+    deadline = time.monotonic() + RUN_TIMEOUT_S
+    seen = 0
+    with selectors.DefaultSelector() as sel:
+        sel.register(proc.stdout, selectors.EVENT_READ)
+        buf = b""
+        while seen < lines:
+            if time.monotonic() > deadline:
+                proc.kill()
+                pytest.fail("ingest produced no output within the time limit")
+            if not sel.select(timeout=0.5):
+                continue
+            chunk = os.read(proc.stdout.fileno(), 65536)
+            if not chunk:
+                break  # finished
+            buf += chunk
+            seen = sum(1 for line in buf.split(b"\n")[:-1] if b"unchanged" not in line)
+    if proc.poll() is None:
+        time.sleep(delay_s)
+    if proc.poll() is not None:
+        proc.wait(RUN_TIMEOUT_S)
+        return False
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(RUN_TIMEOUT_S)
+    return proc.returncode == -signal.SIGKILL
+
+
+def check_index(mem: Path, env: str) -> str:
+    """On a copy of the memory: the index agrees with SQLite, or lags and is repaired; returns which."""
+    if not mem.exists():
+        return "empty"
+    probe = mem.parent / "probe"
+    shutil.rmtree(probe, ignore_errors=True)
+    shutil.copytree(mem, probe)
+    clear_chroma_cache()
+    try:
+        with SqliteStore(probe) as store:
+            if env not in store.environments():
+                return "empty"
+            last, indexed = store.index_status(env)
+            index = ChromaIndex(probe)
+            state = "agrees"
+            if indexed != last:
+                Ingestor(store, index=index).ensure_index(env)
+                state = "repaired"
+            expected = {tid: vec for tid, _, vec in store.appearances(env)}
+            got = index._collection(env).get(include=["embeddings"])
+            vectors = dict(zip(got["ids"], got["embeddings"], strict=True))
+            assert set(vectors) == set(expected), f"index ids differ from SQLite ({state})"
+            for tid, vec in expected.items():
+                np.testing.assert_allclose(np.asarray(vectors[tid]), vec, rtol=1e-6, atol=1e-7)
+            return state
+    finally:
+        clear_chroma_cache()
+        shutil.rmtree(probe, ignore_errors=True)
+
+
+@pytest.mark.slow
+def test_sigkilled_ingest_leaves_whole_sessions_and_resumes_to_the_uninterrupted_export(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    result = simulate(SEED, sessions=SESSIONS)
+    write_simulation(result, tmp_path / "scene")
+    files = sorted((tmp_path / "scene" / "sessions").glob("*.json"))
+    env = result.scene.environment
+    assert len(files) == SESSIONS
+    reference = reference_exports(files, tmp_path / "reference")
+    clear_chroma_cache()
+
+    rng = random.Random(SEED)
+    kills = episodes = 0
+    held_at: list[int] = []
+    index_states: dict[str, int] = {}
+    while kills < MIN_KILLS:
+        episodes += 1
+        mem = tmp_path / f"episode{episodes}" / "mem"
+        for _attempt in range(4 * SESSIONS):
+            # mostly: after 1-2 newly ingested sessions, within the next ones' work and commits; sometimes
+            # at any time from the start (start-up, opening and migrating the store, repairing the index)
+            if rng.random() < 0.75:
+                lines, delay = rng.choice([1, 1, 2]), rng.uniform(0.0, 0.05)
+            else:
+                lines, delay = 0, rng.uniform(0.0, 1.5)
+            proc = start_ingest(mem, files)
+            if not run_until_killed(proc, lines, delay):
+                assert proc.returncode == 0, proc.stderr.read().decode() if proc.stderr else ""
+                break
+            kills += 1
+            k = check_consistent(mem)
+            held_at.append(k)
+            if k:
+                assert main(["export", "--memory", str(mem), "--out", str(mem.parent / "export.json")]) == 0
+                exported = (mem.parent / "export.json").read_text(encoding="utf-8").rstrip("\n")
+                assert exported == reference[k], f"after kill {kills} the memory is not the first {k} sessions"
+            state = check_index(mem, env)
+            index_states[state] = index_states.get(state, 0) + 1
+        else:
+            pytest.fail("ingest never finished")
+        if kills >= MIN_KILLS:  # the last episode's export through a real `ltmem export` process
+            final = subprocess.run(
+                [PYTHON, "-m", "ltmem", "export", "--memory", str(mem)],
+                capture_output=True,
+                env=child_env(),
+                timeout=RUN_TIMEOUT_S,
+                check=True,
+            )
+            text = final.stdout.decode()
+        else:
+            assert main(["export", "--memory", str(mem), "--out", str(mem.parent / "export.json")]) == 0
+            text = (mem.parent / "export.json").read_text(encoding="utf-8")
+        assert text.rstrip("\n") == reference[-1], f"episode {episodes} ended elsewhere"
+    with capsys.disabled():
+        print(
+            f"\ncrash safety: {kills} SIGKILLs over {episodes} resumed ingests of {SESSIONS} sessions;"
+            f" sessions held at kill: {sorted(held_at)}; index after kill: {index_states}"
+        )
