@@ -135,6 +135,10 @@ class Composer:
         need = SESSIONS_NEEDED.get(qtype, 0)
         if len(sessions) < need:
             raise InputError(f"a {qtype} question needs {need} session number(s)", field="session")
+        if sessions:
+            snap = self.memory.snapshot(self.environment)
+            for k in sessions:
+                self.memory.check_session(snap, k)
         handler = getattr(self, f"_{qtype}")
         return handler(obj, list(sessions))  # type: ignore[no-any-return]
 

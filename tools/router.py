@@ -18,6 +18,7 @@ import numpy as np
 from ltmem.memory import queries as q
 from ltmem.tools.answers import NEEDS_OBJECT, QA_TYPES, SESSIONS_NEEDED
 from ltmem.tools.embedding import TextEmbedder
+from ltmem.tools.memory import SEMANTIC_MARGIN
 
 PROTOTYPES: dict[str, tuple[str, ...]] = {
     "first_appearance": (
@@ -187,6 +188,9 @@ CUES: dict[str, tuple[tuple[str, float], ...]] = {
         ("never", 2),
         ("fewest", 2),
         ("rarely", 2),
+        ("hardly", 2),
+        ("seldom", 2),
+        ("barely", 2),
         ("stay", 2),
         ("put", 1),
         ("steady", 2),
@@ -202,6 +206,8 @@ CUES: dict[str, tuple[tuple[str, float], ...]] = {
         ("where is", 1),
         ("after all", 2),
         ("at present", 1.5),
+        ("latest position", 3),
+        ("latest location", 3),
     ),
     "trajectory": (
         ("across all", 2),
@@ -422,7 +428,7 @@ def _phrases(words: list[str], max_len: int = 4) -> list[tuple[int, int]]:
     for n in range(max_len, 0, -1):
         for i in range(len(words) - n + 1):
             span = words[i : i + n]
-            if all(w in _STOP for w in span) or span[0] in {"and", "or"}:
+            if span[0] in _STOP or span[-1] in _STOP:
                 continue
             spans.append((i, i + n))
     return spans
@@ -453,6 +459,12 @@ def find_object(
     best = float(sims[row, col])
     if best < OBJECT_MIN_SCORE:
         return None, None, best
+    rivals = [
+        float(v) for c, v in enumerate(sims[row]) if c != col and q.label_key(labels[c]) != q.label_key(labels[col])
+    ]
+    if rivals and max(rivals) >= best - SEMANTIC_MARGIN:
+        # several labels fit the phrase about equally: leave the choice to object resolution, which lists them
+        return texts[row], spans[row], best
     return labels[col], spans[row], best
 
 

@@ -14,7 +14,7 @@ if _TESTS not in sys.path:
 
 
 @pytest.fixture(scope="session")
-def lab_memory(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, Any]]:
-    from support.memories import simulated_memory
+def lab_memory() -> tuple[Path, dict[str, Any]]:
+    from support.memories import shared_memory
 
-    return simulated_memory(tmp_path_factory.mktemp("lab"), seed=7)
+    return shared_memory(seed=7)

@@ -105,10 +105,15 @@ def test_compare_sessions_uses_the_volatility_conditioned_tolerance(memory: Memo
     same = call(memory, "compare_sessions", object="fridge", session_a=1, session_b=10)
     assert same["same_location"] is True and same["distance_m"] == 0.0
     gone = call(memory, "compare_sessions", object="vacuum cleaner", session_a=1, session_b=9)
-    assert gone["same_location"] is False and "distance_m" not in gone and gone["session_b"] == {
-        "session": 9,
-        "present": False,
-    }
+    assert (
+        gone["same_location"] is False
+        and "distance_m" not in gone
+        and gone["session_b"]
+        == {
+            "session": 9,
+            "present": False,
+        }
+    )
 
 
 def test_find_objects_ranks_descriptions_and_relations(memory: Memory) -> None:

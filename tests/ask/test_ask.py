@@ -1,0 +1,300 @@
+"""`ltmem ask`: the taxonomy's question forms, reworded questions the router has never seen, the JSON output,
+an end-to-end run on a simulated memory, and the LLM agent loop against a scripted OpenAI-compatible server."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from collections.abc import Iterator
+from typing import Any
+
+import jsonschema
+import pytest
+from support.fake_store import lab_store
+from support.openai_stub import OpenAIStub, Reply
+
+from ltmem.errors import AmbiguousError, LtMemError, NotFoundError
+from ltmem.store.sqlite import SqliteStore
+from ltmem.tools.answers import ANSWER_SCHEMAS
+from ltmem.tools.ask import ask
+from ltmem.tools.llm import LlmClient, LlmConfig
+from ltmem.tools.memory import Memory
+from ltmem.tools.router import session_refs
+
+TRAJECTORY = [
+    {"session": 1, "present": False, "position": None},
+    {"session": 2, "present": True, "position": [1.0, 7.0, 0.0]},
+    {"session": 3, "present": True, "position": [1.0, 7.0, 0.0]},
+    {"session": 4, "present": True, "position": [3.0, 7.0, 0.0]},
+    {"session": 5, "present": True, "position": [3.0, 7.0, 0.0]},
+    {"session": 6, "present": False, "position": None},
+    *({"session": k, "present": True, "position": [0.0, 6.0, 0.0]} for k in range(7, 11)),
+]
+
+# (question, environment, type, answer): the issue's taxonomy forms over the scripted lab and parking lot.
+TAXONOMY: list[tuple[str, str, str, dict[str, Any]]] = [
+    ("When did the scissors first appear?", "lab", "first_appearance", {"session": 3}),
+    (
+        "What happened to the robot dog at Session 6?",
+        "lab",
+        "event_at",
+        {"session": 6, "event": "MOVE", "from": [0.0, 0.0, 0.0], "to": [2.0, 1.0, 0.0]},
+    ),
+    ("Did the brown basket move at Session 6?", "lab", "moved_at", {"value": True}),
+    ("Was the vacuum in the room at Session 9?", "lab", "present_at", {"value": False}),
+    ("Did the green chair come back at Session 9?", "lab", "reappeared_at", {"value": True}),
+    ("Did the fridge stay in place at Session 4?", "lab", "stayed_at", {"value": True}),
+    ("Where has the blue tote bag been across all sessions?", "lab", "trajectory", {"positions": TRAJECTORY}),
+    ("How many times did the robot dog move?", "lab", "move_count", {"count": 2}),
+    (
+        "Which object moved most frequently?",
+        "lab",
+        "most_moved",
+        {"object": "brown basket", "track_id": "T0003", "count": 4},
+    ),
+    ("Which object is the most stable?", "lab", "most_stable", {"object": "fridge", "track_id": "T0006", "count": 0}),
+    ("When was the last time the white board moved?", "lab", "last_move", {"session": 7}),
+    ("Was the robot dog in the same location in S1 and S10?", "lab", "same_location", {"value": False}),
+    ("Where is the green chair now?", "lab", "current_location", {"position": [2.95, 0.89, 0.25], "as_of_session": 10}),
+    ("Can I use the printer as a navigation landmark?", "lab", "landmark", {"value": True}),
+    ("When should I go if I want to find a parking spot?", "parking", "quietest_session", {"session": 4}),
+    ("When is it hardest to find a place to park?", "parking", "busiest_session", {"session": 5}),
+]
+
+# Reworded questions, written apart from the router's prototypes: (question, environment, type).
+PARAPHRASES: list[tuple[str, str, str]] = [
+    ("Which visit was the first one where the scissors were detected?", "lab", "first_appearance"),
+    ("Since which session have the scissors been around?", "lab", "first_appearance"),
+    ("Tell me what occurred with the robot dog during session 6.", "lab", "event_at"),
+    ("What was going on with the robot dog in S6?", "lab", "event_at"),
+    ("Was the brown basket moved to a new spot in session 6?", "lab", "moved_at"),
+    ("Did the brown basket get relocated during S6?", "lab", "moved_at"),
+    ("Did the vacuum cleaner exist in the room in the ninth session?", "lab", "present_at"),
+    ("Could the robot spot the vacuum at session 9?", "lab", "present_at"),
+    ("Was the green chair back again in session 9?", "lab", "reappeared_at"),
+    ("Did the green chair return in S9?", "lab", "reappeared_at"),
+    ("Did the fridge keep still in Session 4?", "lab", "stayed_at"),
+    ("Was the fridge sitting where it had been in session 4?", "lab", "stayed_at"),
+    ("Was the robot dog at an identical position in session 1 and session 10?", "lab", "same_location"),
+    ("Compare the robot dog's place in S1 with S10: same spot?", "lab", "same_location"),
+    ("Is the printer fixed enough to localize against?", "lab", "landmark"),
+    ("Should the robot trust the printer as a reference for navigation?", "lab", "landmark"),
+    ("How many relocations did the robot dog have?", "lab", "move_count"),
+    ("What's the total number of times the robot dog was moved?", "lab", "move_count"),
+    ("Which item gets moved around the most?", "lab", "most_moved"),
+    ("What is the object with the highest number of moves?", "lab", "most_moved"),
+    ("Which object hardly ever changes?", "lab", "most_stable"),
+    ("What is the least mobile object?", "lab", "most_stable"),
+    ("What was the most recent session in which the white board moved?", "lab", "last_move"),
+    ("When did the white board last get moved?", "lab", "last_move"),
+    ("Where's the green chair at the moment?", "lab", "current_location"),
+    ("Tell me the green chair's latest position.", "lab", "current_location"),
+    ("Show me everywhere the blue tote bag has been, session by session.", "lab", "trajectory"),
+    ("What positions did the blue tote bag occupy over the sessions?", "lab", "trajectory"),
+    ("At which visit was the parking lot packed the most?", "parking", "busiest_session"),
+    ("When was parking the most difficult?", "parking", "busiest_session"),
+    ("When are there the most open parking spaces?", "parking", "quietest_session"),
+    ("Which session was best for finding a free spot to park?", "parking", "quietest_session"),
+]
+
+# A second batch, written after the router's cue words were last changed and never tuned against.
+PARAPHRASES_2: list[tuple[str, str, str]] = [
+    ("In what session did the robot dog make its first appearance?", "lab", "first_appearance"),
+    ("Describe the robot dog's change in session 6.", "lab", "event_at"),
+    ("Did someone carry the brown basket elsewhere in session 6?", "lab", "moved_at"),
+    ("Was the vacuum cleaner still in the lab at S9?", "lab", "present_at"),
+    ("Did the green chair turn up again at session 9?", "lab", "reappeared_at"),
+    ("In session 4, was the fridge left untouched?", "lab", "stayed_at"),
+    ("Between S1 and S10, did the robot dog keep the same position?", "lab", "same_location"),
+    ("Is the printer a good landmark for the robot?", "lab", "landmark"),
+    ("Count how often the white board was relocated.", "lab", "move_count"),
+    ("Name the object that was moved most.", "lab", "most_moved"),
+    ("Which object almost never moves?", "lab", "most_stable"),
+    ("When did the scissors change position for the last time?", "lab", "last_move"),
+    ("Where can I find the fridge right now?", "lab", "current_location"),
+    ("Give me the full position history of the robot dog.", "lab", "trajectory"),
+    ("Which session had the fullest car park?", "parking", "busiest_session"),
+    ("When is the best time to get a parking space?", "parking", "quietest_session"),
+]
+
+
+@pytest.fixture(scope="module")
+def memory() -> Memory:
+    return Memory(lab_store(with_parking=True))
+
+
+@pytest.mark.parametrize(("question", "env", "qtype", "answer"), TAXONOMY, ids=[t[2] for t in TAXONOMY])
+def test_taxonomy_forms_get_exact_typed_answers(
+    memory: Memory, question: str, env: str, qtype: str, answer: dict[str, Any]
+) -> None:
+    result = ask(memory, question, environment=env)
+    assert (result.type, result.answer) == (qtype, answer)
+    jsonschema.validate(result.answer, ANSWER_SCHEMAS[qtype])
+    assert result.text and result.tool_calls and result.tokens.prompt == 0
+
+
+def test_reworded_questions_route_to_the_same_types(memory: Memory) -> None:
+    wrong = []
+    for question, env, qtype in PARAPHRASES:
+        result = ask(memory, question, environment=env)
+        if result.type != qtype:
+            wrong.append((question, qtype, result.type))
+    assert len(wrong) <= 2, wrong  # at least 30 of 32 unseen wordings
+
+
+def test_a_second_batch_of_reworded_questions(memory: Memory) -> None:
+    wrong = [(q, t, ask(memory, q, environment=e).type) for q, e, t in PARAPHRASES_2]
+    wrong = [w for w in wrong if w[1] != w[2]]
+    assert len(wrong) <= 2, wrong  # at least 14 of 16
+
+
+def test_session_references_in_their_usual_forms() -> None:
+    assert session_refs("in S1 and S10", 10) == [1, 10]
+    assert session_refs("at Session 6", 10) == [6]
+    assert session_refs("between sessions 3 and 5", 10) == [3, 5]
+    assert session_refs("in the ninth session", 10) == [9]
+    assert session_refs("in the last session", 12) == [12]
+    assert session_refs("across all sessions", 10) == []
+
+
+def test_the_environment_is_inferred_from_the_object_or_required(memory: Memory) -> None:
+    assert ask(memory, "Where is the fridge now?").answer == {"position": [9.0, 9.0, 0.9], "as_of_session": 10}
+    with pytest.raises(AmbiguousError, match="--environment"):
+        ask(memory, "Which object is the most stable?")
+
+
+def test_unknown_or_ambiguous_objects_are_clear_errors(memory: Memory) -> None:
+    with pytest.raises(NotFoundError, match="known labels: robot dog"):
+        ask(memory, "When did the spaceship first appear?", environment="lab")
+    with pytest.raises(AmbiguousError, match="T0005"):
+        ask(memory, "Where is the chair now?", environment="lab")
+    with pytest.raises(NotFoundError, match="session 12"):
+        ask(memory, "Did the fridge move at session 12?", environment="lab")
+
+
+# -- a real memory: simulated scenes, ingested, asked their own ground-truth questions -------------------
+
+
+def _close(a: Any, b: Any, tol: float = 0.35) -> bool:
+    if a is None or b is None:
+        return a is None and b is None
+    return max(abs(x - y) for x, y in zip(a, b, strict=True)) <= tol
+
+
+def _matches(qtype: str, got: dict[str, Any] | None, expected: dict[str, Any]) -> bool:
+    if got is None:
+        return False
+    if qtype == "event_at":
+        return (got["session"], got["event"]) == (expected["session"], expected["event"]) and all(
+            _close(got[k], expected[k]) for k in ("from", "to")
+        )
+    if qtype == "current_location":
+        return got["as_of_session"] == expected["as_of_session"] and _close(got["position"], expected["position"])
+    if qtype == "trajectory":
+        rows = list(zip(got["positions"], expected["positions"], strict=False))
+        return len(got["positions"]) == len(expected["positions"]) and all(
+            a["present"] == b["present"] and _close(a["position"], b["position"]) for a, b in rows
+        )
+    if qtype in ("most_moved", "most_stable"):
+        return (got["object"], got["count"]) == (expected["object"], expected["count"])
+    return got == expected
+
+
+@pytest.fixture(scope="module")
+def simulated() -> Iterator[list[tuple[Memory, dict[str, Any]]]]:
+    from support.memories import shared_memory
+
+    out, stores = [], []
+    for seed, scene in ((7, "lab"), (3, "parking")):
+        mem, truth = shared_memory(seed=seed, scene=scene)
+        stores.append(SqliteStore(mem, read_only=True))
+        out.append((Memory(stores[-1]), truth))
+    yield out
+    for s in stores:
+        s.close()
+
+
+def test_ground_truth_questions_on_simulated_memories(simulated: list[tuple[Memory, dict[str, Any]]]) -> None:
+    total = right = 0
+    misses = []
+    for memory, truth in simulated:
+        for item in truth["qa"]:
+            total += 1
+            try:
+                result = ask(memory, item["question"])
+            except LtMemError as exc:
+                misses.append((item["question"], str(exc)))
+                continue
+            accepted = [item["answer"], *item.get("accept", [])]
+            if result.type == item["type"] and any(_matches(item["type"], result.answer, a) for a in accepted):
+                right += 1
+            else:
+                misses.append((item["question"], result.type, result.answer))
+    assert total >= 40
+    assert right / total >= 0.9, misses
+
+
+def test_cli_json_output_has_exactly_the_documented_fields() -> None:
+    from support.memories import shared_memory
+
+    mem, truth = shared_memory(seed=7)
+    item = next(i for i in truth["qa"] if i["type"] == "first_appearance")
+    cmd = [sys.executable, "-m", "ltmem", "ask", "--memory", str(mem), "--json", item["question"]]
+    out = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    doc = json.loads(out.stdout)
+    assert list(doc) == ["question", "type", "answer", "text", "tool_calls", "tokens"]
+    assert doc["type"] == "first_appearance" and doc["answer"] == item["answer"]
+    assert doc["tokens"] == {"prompt": 0, "completion": 0}
+    assert all(set(c) == {"name", "args"} for c in doc["tool_calls"])
+    bad = subprocess.run([*cmd[:-1], "--environment", "attic", "Q?"], capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 1 and json.loads(bad.stdout)["answer"] is None and "attic" in bad.stderr
+
+
+# -- the LLM agent loop against a scripted OpenAI-compatible server ------------------------------------------
+
+
+@pytest.fixture
+def stub() -> Iterator[OpenAIStub]:
+    with OpenAIStub() as s:
+        yield s
+
+
+def _client(stub: OpenAIStub) -> LlmClient:
+    return LlmClient(LlmConfig(base_url=stub.base_url, model="stub", timeout_s=5))
+
+
+def test_agent_loop_routes_with_tools_and_the_memory_computes_the_answer(memory: Memory, stub: OpenAIStub) -> None:
+    stub.push(
+        Reply.call("find_objects", {"query": "robotic dog"}, prompt_tokens=700, completion_tokens=20),
+        Reply.call("submit_answer", {"type": "event_at", "object": "T0001", "sessions": [6]}, prompt_tokens=900),
+    )
+    result = ask(
+        memory, "What happened to the robot dog at Session 6?", environment="lab", llm="openai", client=_client(stub)
+    )
+    assert result.type == "event_at"
+    assert result.answer == {"session": 6, "event": "MOVE", "from": [0.0, 0.0, 0.0], "to": [2.0, 1.0, 0.0]}
+    assert (result.tokens.prompt, result.tokens.completion) == (1600, 30)
+    assert result.tool_calls[0].name == "find_objects"
+    first, second = stub.requests
+    assert {t["function"]["name"] for t in first["tools"]} >= {"get_live", "submit_answer"}
+    tool_msg = second["messages"][-1]
+    assert tool_msg["role"] == "tool" and json.loads(tool_msg["content"])["candidates"][0]["track_id"] == "T0001"
+
+
+def test_agent_loop_recovers_from_bad_arguments_and_fails_clearly(memory: Memory, stub: OpenAIStub) -> None:
+    stub.push(
+        Reply.call("get_live", "{broken json"),
+        Reply.call("submit_answer", {"type": "nonsense", "object": None, "sessions": []}),
+        Reply.call("submit_answer", {"type": "move_count", "object": "robot dog", "sessions": []}),
+    )
+    result = ask(memory, "How often did the robot dog move?", environment="lab", llm="openai", client=_client(stub))
+    assert result.answer == {"count": 2}
+    assert stub.requests[1]["messages"][-1]["content"].startswith("error: arguments are not a JSON object")
+    stub.push(Reply(status=500))
+    with pytest.raises(LtMemError, match="LLM endpoint failed"):
+        ask(memory, "How often did the robot dog move?", environment="lab", llm="openai", client=_client(stub))
+    stub.push(Reply(content="It moved twice."), Reply(content="Twice, really."))
+    with pytest.raises(LtMemError, match="without calling submit_answer"):
+        ask(memory, "How often did the robot dog move?", environment="lab", llm="openai", client=_client(stub))
