@@ -413,6 +413,14 @@ class MemorySummary(_ToolModel):
     most_stable: list[VolatilityEntry]
 
 
+class QueryAnswer(_ToolModel):
+    """A typed answer computed from memory (the `answer` schema depends on `type`; see `ltmem ask`)."""
+
+    type: str
+    answer: dict[str, Any]
+    text: str
+
+
 class AskToolCall(_ToolModel):
     name: str
     args: dict[str, Any]

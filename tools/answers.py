@@ -12,11 +12,12 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Annotated, Any, Literal
+
+from pydantic import Field
 
 from ltmem.errors import InputError
-from ltmem.models import AskToolCall, EventType, Stability
-from ltmem.tools import registry
+from ltmem.models import AskToolCall, EventType, QueryAnswer, Stability
 from ltmem.tools.memory import Memory
 
 QA_TYPES: tuple[str, ...] = (
@@ -124,6 +125,8 @@ class Composer:
         if self.environment is not None:
             args.setdefault("environment", self.environment)
         self.calls.append(AskToolCall(name=name, args=args))
+        from ltmem.tools import registry
+
         return registry.compact(registry.get(name)(self.memory, args))
 
     def answer(self, qtype: str, obj: str | None = None, sessions: Sequence[int] = ()) -> tuple[dict[str, Any], str]:
@@ -344,3 +347,39 @@ class Composer:
 
     def _quietest_session(self, obj: str | None, s: list[int]) -> tuple[dict[str, Any], str]:
         return self._session_pick(busiest=False)
+
+
+QueryType = Literal[
+    "first_appearance",
+    "event_at",
+    "moved_at",
+    "present_at",
+    "reappeared_at",
+    "stayed_at",
+    "same_location",
+    "landmark",
+    "move_count",
+    "most_moved",
+    "most_stable",
+    "last_move",
+    "current_location",
+    "trajectory",
+    "busiest_session",
+    "quietest_session",
+]
+
+
+def answer_query(
+    memory: Memory,
+    type: QueryType,
+    object: Annotated[str | None, Field(description="label or track id; omit for most_*/busiest/quietest")] = None,
+    sessions: Annotated[list[Annotated[int, Field(ge=1)]] | None, Field(max_length=2)] = None,
+    environment: Annotated[str | None, Field(description="environment; omit when there is one")] = None,
+) -> QueryAnswer:
+    """The exact typed answer to a question of one type (first_appearance, last_move, event_at, moved_at,
+    present_at, reappeared_at, stayed_at, move_count, trajectory, same_location (two sessions),
+    current_location, landmark, most_moved, most_stable, busiest_session, quietest_session), computed from
+    memory."""
+    composer = Composer(memory, environment)
+    answer, text = composer.answer(type, object, sessions or [])
+    return QueryAnswer(type=type, answer=answer, text=text)

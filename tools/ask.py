@@ -16,7 +16,7 @@ from ltmem import prompts
 from ltmem.errors import AmbiguousError, InputError, LtMemError, NotFoundError
 from ltmem.models import AskResult, AskTokens, AskToolCall
 from ltmem.tools import registry
-from ltmem.tools.answers import ANSWER_SCHEMAS, NEEDS_OBJECT, QA_TYPES, Composer
+from ltmem.tools.answers import ANSWER_SCHEMAS, NEEDS_OBJECT, Composer
 from ltmem.tools.llm import LlmClient, LlmError
 from ltmem.tools.memory import Memory
 from ltmem.tools.router import OBJECT_MIN_SCORE, find_object, mask_sessions, route
@@ -26,25 +26,13 @@ log = logging.getLogger(__name__)
 MAX_TOOL_RESULT_CHARS = 6000
 """Tool results fed back to the LLM are cut here (they are compact JSON and usually far smaller)."""
 
-SUBMIT_TOOL: dict[str, Any] = {
-    "type": "function",
-    "function": {
-        "name": "submit_answer",
-        "description": "Finish: the question's type, its object (label or track id) and session numbers. "
-        "The memory computes the exact answer.",
-        "parameters": {
-            "type": "object",
-            "properties": {
-                "type": {"type": "string", "enum": list(QA_TYPES)},
-                "object": {"type": ["string", "null"]},
-                "sessions": {"type": "array", "items": {"type": "integer", "minimum": 1}, "maxItems": 2},
-            },
-            "required": ["type", "object", "sessions"],
-            "additionalProperties": False,
-        },
-    },
-}
-_SUBMIT_VALIDATOR = jsonschema.Draft202012Validator(SUBMIT_TOOL["function"]["parameters"])
+SUBMIT_TOOL: dict[str, Any] = registry.openai_tools((registry.get("answer_query"),), drop=("environment",))[0]
+"""The finishing call of the agent loop: `answer_query` (the same tool MCP clients get)."""
+_SUBMIT_SCHEMA = registry.get("answer_query")
+
+AGENT_TOOLS = tuple(registry.get(n) for n in ("find_objects", "get_live", "list_events", "list_sessions"))
+"""The tools the agent loop offers besides answer_query: enough to resolve names and check facts, few enough
+to keep the tool schemas cheap (the answer itself is computed from memory after answer_query)."""
 
 
 def _check_answer(qtype: str, answer: dict[str, Any]) -> None:
@@ -129,7 +117,7 @@ def _ask_agent(memory: Memory, question: str, env: str, client: LlmClient, max_t
         f"{len(snap.tracks)} objects."
     )
     messages: list[dict[str, Any]] = [{"role": "system", "content": system}, {"role": "user", "content": question}]
-    tools = [*registry.openai_tools(), SUBMIT_TOOL]
+    tools = [*registry.openai_tools(AGENT_TOOLS, drop=("environment",)), SUBMIT_TOOL]
     calls: list[AskToolCall] = []
     tokens = AskTokens()
     retried = False
@@ -142,10 +130,10 @@ def _ask_agent(memory: Memory, question: str, env: str, client: LlmClient, max_t
         tokens.completion += reply.tokens_completion
         if not reply.tool_calls:
             if retried:
-                raise LlmError("the LLM answered without calling submit_answer")
+                raise LlmError("the LLM answered without calling answer_query")
             retried = True
             messages.append({"role": "assistant", "content": reply.content or ""})
-            messages.append({"role": "user", "content": "Call submit_answer with the type, object and sessions."})
+            messages.append({"role": "user", "content": "Call answer_query with the type, object and sessions."})
             continue
         messages.append({**reply.raw_message, "role": "assistant"})
         for call in reply.tool_calls:
@@ -156,11 +144,11 @@ def _ask_agent(memory: Memory, question: str, env: str, client: LlmClient, max_t
             except ValueError as exc:
                 messages.append(_tool_msg(call.id, f"error: arguments are not a JSON object ({exc})"))
                 continue
-            if call.name == "submit_answer":
+            if call.name == "answer_query":
                 result = _submit(memory, env, question, args, calls, tokens)
                 if result is not None:
                     return result
-                messages.append(_tool_msg(call.id, "error: invalid submit_answer arguments"))
+                messages.append(_tool_msg(call.id, "error: invalid answer_query arguments"))
                 continue
             calls.append(AskToolCall(name=call.name, args=args))
             try:
@@ -176,13 +164,15 @@ def _ask_agent(memory: Memory, question: str, env: str, client: LlmClient, max_t
 def _submit(
     memory: Memory, env: str, question: str, args: dict[str, Any], calls: list[AskToolCall], tokens: AskTokens
 ) -> AskResult | None:
-    if next(_SUBMIT_VALIDATOR.iter_errors(args), None) is not None:
+    try:
+        args = _SUBMIT_SCHEMA.validate(args)
+    except InputError:
         return None
     composer = Composer(memory, env)
     try:
         answer, text = composer.answer(args["type"], args.get("object"), args.get("sessions") or [])
     except LtMemError as exc:
-        log.info("submit_answer failed: %s", exc)
+        log.info("answer_query failed: %s", exc)
         return AskResult(
             question=question,
             type=args["type"],

@@ -14,7 +14,7 @@ from typing import Any
 from pydantic import BaseModel, ConfigDict, ValidationError, create_model
 
 from ltmem.errors import InputError, NotFoundError
-from ltmem.tools import queries
+from ltmem.tools import answers, queries
 from ltmem.tools.memory import Memory
 
 
@@ -84,6 +84,7 @@ TOOLS: tuple[ToolSpec, ...] = (
     ToolSpec("session_stats", queries.session_stats, "Counts per session and label"),
     ToolSpec("list_sessions", queries.list_sessions, "Sessions of an environment"),
     ToolSpec("memory_summary", queries.memory_summary, "Overview of the memory"),
+    ToolSpec("answer_query", answers.answer_query, "Typed answer to one query type"),
 )
 
 _BY_NAME = {t.name: t for t in TOOLS}
@@ -106,15 +107,54 @@ def compact_json(result: BaseModel | Mapping[str, Any]) -> str:
     return json.dumps(data, separators=(",", ":"), ensure_ascii=False)
 
 
-def openai_tools(specs: tuple[ToolSpec, ...] = TOOLS) -> list[dict[str, Any]]:
-    """The tools as OpenAI-style function definitions (compact schemas)."""
+def openai_tools(specs: tuple[ToolSpec, ...] = TOOLS, *, drop: tuple[str, ...] = ()) -> list[dict[str, Any]]:
+    """The tools as OpenAI-style function definitions, with lean schemas (agents pay per token): optional
+    fields as their plain type, references inlined, no null defaults or length limits (the server still
+    validates every argument against the full input schema)."""
     return [
         {
             "type": "function",
-            "function": {"name": s.name, "description": s.description, "parameters": s.input_schema},
+            "function": {"name": s.name, "description": s.description, "parameters": _without(s, drop)},
         }
         for s in specs
     ]
+
+
+def _without(spec: ToolSpec, drop: tuple[str, ...]) -> dict[str, Any]:
+    schema = lean_schema(spec.input_schema)
+    for name in drop:
+        schema.get("properties", {}).pop(name, None)
+        if name in schema.get("required", []):
+            schema["required"] = [r for r in schema["required"] if r != name]
+    return schema
+
+
+def lean_schema(schema: dict[str, Any]) -> dict[str, Any]:
+    defs = schema.get("$defs", {})
+
+    def walk(node: Any) -> Any:
+        if isinstance(node, list):
+            return [walk(v) for v in node]
+        if not isinstance(node, dict):
+            return node
+        if "$ref" in node:
+            return walk(defs.get(str(node["$ref"]).rsplit("/", 1)[-1], {}))
+        variants = node.get("anyOf")
+        if isinstance(variants, list):
+            kept = [v for v in variants if v != {"type": "null"}]
+            if len(kept) == 1:
+                merged = {**kept[0], **{k: v for k, v in node.items() if k != "anyOf"}}
+                return walk(merged)
+        out = {}
+        for key, value in node.items():
+            if key in ("$defs", "maxLength", "minLength", "additionalProperties"):
+                continue
+            if key == "default" and value is None:
+                continue
+            out[key] = walk(value)
+        return out
+
+    return walk(schema)  # type: ignore[no-any-return]
 
 
 def _strip_titles(schema: Any) -> Any:

@@ -268,7 +268,7 @@ def _client(stub: OpenAIStub) -> LlmClient:
 def test_agent_loop_routes_with_tools_and_the_memory_computes_the_answer(memory: Memory, stub: OpenAIStub) -> None:
     stub.push(
         Reply.call("find_objects", {"query": "robotic dog"}, prompt_tokens=700, completion_tokens=20),
-        Reply.call("submit_answer", {"type": "event_at", "object": "T0001", "sessions": [6]}, prompt_tokens=900),
+        Reply.call("answer_query", {"type": "event_at", "object": "T0001", "sessions": [6]}, prompt_tokens=900),
     )
     result = ask(
         memory, "What happened to the robot dog at Session 6?", environment="lab", llm="openai", client=_client(stub)
@@ -278,7 +278,7 @@ def test_agent_loop_routes_with_tools_and_the_memory_computes_the_answer(memory:
     assert (result.tokens.prompt, result.tokens.completion) == (1600, 30)
     assert result.tool_calls[0].name == "find_objects"
     first, second = stub.requests
-    assert {t["function"]["name"] for t in first["tools"]} >= {"get_live", "submit_answer"}
+    assert {t["function"]["name"] for t in first["tools"]} >= {"get_live", "answer_query"}
     tool_msg = second["messages"][-1]
     assert tool_msg["role"] == "tool" and json.loads(tool_msg["content"])["candidates"][0]["track_id"] == "T0001"
 
@@ -286,8 +286,8 @@ def test_agent_loop_routes_with_tools_and_the_memory_computes_the_answer(memory:
 def test_agent_loop_recovers_from_bad_arguments_and_fails_clearly(memory: Memory, stub: OpenAIStub) -> None:
     stub.push(
         Reply.call("get_live", "{broken json"),
-        Reply.call("submit_answer", {"type": "nonsense", "object": None, "sessions": []}),
-        Reply.call("submit_answer", {"type": "move_count", "object": "robot dog", "sessions": []}),
+        Reply.call("answer_query", {"type": "nonsense", "object": None, "sessions": []}),
+        Reply.call("answer_query", {"type": "move_count", "object": "robot dog", "sessions": []}),
     )
     result = ask(memory, "How often did the robot dog move?", environment="lab", llm="openai", client=_client(stub))
     assert result.answer == {"count": 2}
@@ -296,5 +296,5 @@ def test_agent_loop_recovers_from_bad_arguments_and_fails_clearly(memory: Memory
     with pytest.raises(LtMemError, match="LLM endpoint failed"):
         ask(memory, "How often did the robot dog move?", environment="lab", llm="openai", client=_client(stub))
     stub.push(Reply(content="It moved twice."), Reply(content="Twice, really."))
-    with pytest.raises(LtMemError, match="without calling submit_answer"):
+    with pytest.raises(LtMemError, match="without calling answer_query"):
         ask(memory, "How often did the robot dog move?", environment="lab", llm="openai", client=_client(stub))

@@ -26,6 +26,7 @@ ARGS: dict[str, dict[str, Any]] = {
     "session_stats": {},
     "list_sessions": {},
     "memory_summary": {},
+    "answer_query": {"type": "first_appearance", "object": "scissors"},
 }
 
 
@@ -105,7 +106,7 @@ def test_a_resource_per_environment_and_the_agent_prompt() -> None:
     uris, text, prompt, prompts = run(go)
     assert uris == ["ltmem://lab/summary", "ltmem://parking/summary"]
     assert json.loads(text)["environment"] == "parking"
-    assert prompts == ["ltmem_agent"] and "submit_answer" in prompt
+    assert prompts == ["ltmem_agent"] and "answer_query" in prompt
 
 
 def test_the_store_is_opened_once_per_server_run_and_closed() -> None:
