@@ -51,6 +51,13 @@ class LiftConfig:
     """... but never closer to the median than this."""
     max_depth_m: float = 8.0
     """Points farther from the camera are ignored (unreliable depth)."""
+    depth_median_px: int = 5
+    """Within masks, each point is moved along its ray to the median depth of this pixel window (3 or 5;
+    0 = off): depth noise grows with distance, and this cuts it by about four."""
+    view_depth_ratio: float = 1.6
+    """An object's fragments seen from farther than this times its nearest view ..."""
+    view_depth_floor_m: float = 3.0
+    """... and farther than this are left out of its cloud (far views only add noise)."""
     voxel_m: float = 0.025
     """Voxel size of an object's pooled cloud."""
     cluster_voxel_m: float = 0.04
@@ -85,6 +92,8 @@ class Fragment:
     points: np.ndarray
     """N x 3 float32, session-local frame."""
     touches_border: bool = False
+    depth: float = 0.0
+    """Median depth of the mask (local units)."""
     bbox: tuple[int, int, int, int] = (0, 0, 0, 0)
     """Pixel box (y0, y1, x0, x1) of the mask, end-exclusive."""
     crop: tuple[np.ndarray, np.ndarray] | None = field(default=None, repr=False)
@@ -103,6 +112,9 @@ class LiftedObject:
     """Mean segmenter score of its fragments."""
     fragments: list[Fragment] = field(default_factory=list, repr=False)
     embedding: np.ndarray | None = None
+    support_local: np.ndarray | None = field(default=None, repr=False)
+    """Points of all its views, far ones included, when they differ from `points_local` (their vertical
+    extent counts: a close view may cut off the top of a tall object)."""
 
     @property
     def confidence(self) -> float:
@@ -193,6 +205,12 @@ def lift_frame(
     if flat_ids.size == 0:
         return fragments, scene, rays, trans.astype(np.float64)
     flat_pts = pts_cam[sel]
+    if config.depth_median_px in (3, 5):
+        import cv2
+
+        z_med = cv2.medianBlur(np.nan_to_num(z, nan=0.0).astype(np.float32), config.depth_median_px)[sel]
+        ratio = np.where(z_med > 0, z_med / flat_pts[:, 2], 1.0).astype(np.float32)
+        flat_pts = flat_pts * ratio[:, None]
     ys, xs = np.nonzero(sel)
     order = np.argsort(flat_ids, kind="stable")
     flat_ids = flat_ids[order]
@@ -228,6 +246,7 @@ def lift_frame(
                 pixels=int(count),
                 points=(p @ rot.T + trans).astype(np.float32),
                 touches_border=int(iid) in border,
+                depth=med,
                 bbox=bbox,
             )
         )
@@ -268,6 +287,13 @@ def merge_fragments(fragments: list[Fragment], config: LiftConfig, unit: float =
         for cluster in sorted(members):
             group = members[cluster]
             pts = pooled[labels == cluster]
+            near = min(f.depth for f in group)
+            limit = max(near * config.view_depth_ratio, config.view_depth_floor_m * unit)
+            close = [f for f in group if f.depth <= limit]
+            support = None
+            if len(close) < len(group):
+                support = pts.astype(np.float32)
+                pts = _voxel_down(np.concatenate([f.points for f in close]).astype(np.float64), config.voxel_m * unit)
             frames = sorted({f.frame for f in group})
             if len(pts) < config.min_object_points or len(frames) < config.min_frames:
                 continue
@@ -286,6 +312,7 @@ def merge_fragments(fragments: list[Fragment], config: LiftConfig, unit: float =
                     frames=frames,
                     score=float(np.mean([f.score for f in group])),
                     fragments=group,
+                    support_local=support,
                 )
             )
     return objects

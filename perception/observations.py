@@ -22,23 +22,88 @@ from ltmem.perception.lift import LiftedObject, LiftedSession
 __all__ = ["coverage_boxes", "object_geometry", "session_document"]
 
 
-def object_geometry(points_world: np.ndarray, trim: float = 0.5) -> tuple[list[float], float, list[float]]:
-    """(centroid, volume, extent) of an object's world-frame points."""
-    import cv2
+def _footprint_angle(xy: np.ndarray, side: np.ndarray) -> float:
+    """Yaw of the footprint rectangle: the orientation at which the side-surface points lie closest to
+    the rectangle's edges (visible faces of a box lie on its boundary; the minimum-area rectangle is
+    ambiguous when two equal faces form a V)."""
+    pts = side if len(side) >= 30 else xy
+    if len(pts) > 1500:
+        pts = pts[:: len(pts) // 1500 + 1]
 
+    def cost(theta: float) -> float:
+        c, s = np.cos(theta), np.sin(theta)
+        u = pts[:, 0] * c + pts[:, 1] * s
+        v = -pts[:, 0] * s + pts[:, 1] * c
+        u0, u1 = np.percentile(u, [1, 99])
+        v0, v1 = np.percentile(v, [1, 99])
+        d = np.minimum(np.minimum(u - u0, u1 - u), np.minimum(v - v0, v1 - v))
+        return float(np.clip(d, 0, None).mean() + 1e-3 * (u1 - u0) * (v1 - v0))
+
+    coarse = np.radians(np.arange(0.0, 90.0, 3.0))
+    best = float(coarse[int(np.argmin([cost(t) for t in coarse]))])
+    fine = best + np.radians(np.arange(-3.0, 3.01, 0.5))
+    return float(fine[int(np.argmin([cost(t) for t in fine]))])
+
+
+def _rect_residual(pts: np.ndarray, theta: float) -> float:
+    c, s = np.cos(theta), np.sin(theta)
+    u = pts[:, 0] * c + pts[:, 1] * s
+    v = -pts[:, 0] * s + pts[:, 1] * c
+    u0, u1 = np.percentile(u, [1, 99])
+    v0, v1 = np.percentile(v, [1, 99])
+    return float(np.clip(np.minimum(np.minimum(u - u0, u1 - u), np.minimum(v - v0, v1 - v)), 0, None).mean())
+
+
+def _circle_fit(pts: np.ndarray) -> tuple[float, float, float, float] | None:
+    """Algebraic (Kasa) circle fit: centre x, centre y, radius, mean absolute residual."""
+    if len(pts) < 30:
+        return None
+    a = np.column_stack([pts[:, 0], pts[:, 1], np.ones(len(pts))])
+    rhs = -(pts[:, 0] ** 2 + pts[:, 1] ** 2)
+    sol, *_ = np.linalg.lstsq(a, rhs, rcond=None)
+    cx, cy = -sol[0] / 2, -sol[1] / 2
+    r2 = cx * cx + cy * cy - sol[2]
+    if not np.isfinite(r2) or r2 <= 0:
+        return None
+    r = float(np.sqrt(r2))
+    res = float(np.abs(np.hypot(pts[:, 0] - cx, pts[:, 1] - cy) - r).mean())
+    return float(cx), float(cy), r, res
+
+
+def object_geometry(
+    points_world: np.ndarray, trim: float = 0.5, support_world: np.ndarray | None = None
+) -> tuple[list[float], float, list[float]]:
+    """(centroid, volume, extent) of an object's world-frame points; `support_world` (points of more
+    distant views) only widens the vertical extent."""
     pts = np.asarray(points_world, dtype=np.float64)
     lo = np.percentile(pts, trim, axis=0)
     hi = np.percentile(pts, 100 - trim, axis=0)
     inner = pts[np.all((pts >= lo) & (pts <= hi), axis=1)]
     if len(inner) < 3:
         inner = pts
-    xy = inner[:, :2].astype(np.float32)
-    (cx, cy), (w, h), _ = cv2.minAreaRect(xy)
     z0, z1 = float(inner[:, 2].min()), float(inner[:, 2].max())
-    centroid = [float(cx), float(cy), (z0 + z1) / 2]
-    volume = float(w * h * (z1 - z0))
+    if support_world is not None and len(support_world) >= 10:
+        sz0, sz1 = np.percentile(np.asarray(support_world, dtype=np.float64)[:, 2], [trim, 100 - trim])
+        z0, z1 = min(z0, float(sz0)), max(z1, float(sz1))
+    side = inner[inner[:, 2] < z1 - max(0.03, 0.1 * (z1 - z0)), :2]
+    theta = _footprint_angle(inner[:, :2], side)
+    c, s = np.cos(theta), np.sin(theta)
+    u = inner[:, 0] * c + inner[:, 1] * s
+    v = -inner[:, 0] * s + inner[:, 1] * c
+    uc, vc = (u.min() + u.max()) / 2, (v.min() + v.max()) / 2
+    centroid = [float(uc * c - vc * s), float(uc * s + vc * c), (z0 + z1) / 2]
+    volume = float((u.max() - u.min()) * (v.max() - v.min()) * (z1 - z0))
+    # a round object (its visible side an arc) is placed by a circle fit, which sees through to the hidden half
+    circle = _circle_fit(side[:: len(side) // 1500 + 1]) if len(side) >= 30 else None
+    if circle is not None:
+        cx, cy, r, res = circle
+        span = max(float(u.max() - u.min()), float(v.max() - v.min()))
+        if res < 0.6 * _rect_residual(side, theta) and 0.3 * span < r < 0.75 * span:
+            centroid[:2] = [cx, cy]
+            volume = float(np.pi * r * r * (z1 - z0))
     extent = (inner.max(0) - inner.min(0)).tolist()
-    return centroid, volume, [float(v) for v in extent]
+    extent[2] = z1 - z0
+    return centroid, volume, [float(e) for e in extent]
 
 
 def coverage_boxes(
@@ -107,7 +172,8 @@ def _box(key: tuple[int, int, int], ys: list[int], voxel: float) -> list[float]:
 
 def observation(obj: LiftedObject, world_from_local: np.ndarray, obs_id: str) -> dict[str, Any]:
     pts = apply(world_from_local, obj.points_local)
-    centroid, volume, extent = object_geometry(pts)
+    support = None if obj.support_local is None else apply(world_from_local, obj.support_local)
+    centroid, volume, extent = object_geometry(pts, support_world=support)
     out: dict[str, Any] = {
         "id": obs_id,
         "label": obj.label,

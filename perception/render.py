@@ -166,32 +166,39 @@ def _look_at(eye: np.ndarray, target: np.ndarray) -> np.ndarray:
 
 
 def _trajectory(scene: Scene, truth: SessionTruth, frames: int, rng: np.random.Generator, cfg: RenderConfig) -> list:
+    """A loop around the room; each keyframe looks at a point of the observed space (the coverage boxes,
+    else the whole room): even frames at a random one (often across the room), odd frames at the nearest
+    of a few candidates, so that objects near the walls are also seen from close by and from the side."""
     x, y, _ = scene.room_size_m
     centre = np.array([x / 2, y / 2])
     phase = rng.uniform(0, 2 * math.pi)
+    lo_room, hi_room = np.array([0.2, 0.2, 0.1]), np.array([x - 0.2, y - 0.2, 1.2])
+    boxes = []
+    for b in truth.coverage or [(0.0, 0.0, 0.0, x, y, 1.0)]:
+        lo = np.maximum(np.asarray(b[:3], dtype=np.float64), lo_room)
+        hi = np.minimum(np.asarray(b[3:], dtype=np.float64), hi_room)
+        if np.all(hi > lo):
+            boxes.append((lo, hi))
+    if not boxes:
+        boxes = [(lo_room, hi_room)]
+    areas = np.array([float(np.prod(hi[:2] - lo[:2])) for lo, hi in boxes])
+    weights = areas / areas.sum()
     poses = []
-    boxes = [np.asarray(b, dtype=np.float64) for b in truth.coverage]
     for i in range(frames):
         a = phase + 2 * math.pi * i / frames
-        h = cfg.camera_height_m + rng.normal(0, 0.05)
-        if boxes:
-            b = boxes[i % len(boxes)]
-            tgt = np.array([(b[0] + b[3]) / 2, (b[1] + b[4]) / 2, max(0.2, min(1.0, (b[2] + b[5]) / 2))])
-            tgt[:2] += rng.uniform(-0.25, 0.25, 2) * (b[3:5] - b[0:2])
-            ang = a
-            dist = max(1.8, 0.6 * max(b[3] - b[0], b[4] - b[1]))
-            eye_xy = tgt[:2] + dist * np.array([math.cos(ang), math.sin(ang)])
-            eye_xy = np.clip(eye_xy, [0.3, 0.3], [x - 0.3, y - 0.3])
-            if np.linalg.norm(eye_xy - tgt[:2]) < 0.8:
-                eye_xy = np.clip(tgt[:2] + 1.5 * (centre - tgt[:2]) / max(np.linalg.norm(centre - tgt[:2]), 1e-6),
-                                 [0.3, 0.3], [x - 0.3, y - 0.3])  # fmt: skip
+        eye = np.array([*(centre + [0.38 * x * math.cos(a), 0.38 * y * math.sin(a)]), cfg.camera_height_m])
+        eye[2] += rng.normal(0, 0.05)
+        picks = rng.choice(len(boxes), size=8, p=weights)
+        cands = np.array([rng.uniform(boxes[k][0], boxes[k][1]) for k in picks])
+        cands[:, 2] = np.clip(cands[:, 2], 0.2, 0.7)
+        dist = np.linalg.norm(cands[:, :2] - eye[:2], axis=1)
+        if i % 2 == 0 or not np.any(dist > 1.2):
+            tgt = cands[0]
         else:
-            eye_xy = centre + np.array([0.38 * x * math.cos(a), 0.38 * y * math.sin(a)])
-            away = a + math.pi + rng.normal(0, 0.35)
-            reach = 0.25 * min(x, y)
-            tgt_xy = centre + reach * np.array([math.cos(away), math.sin(away)]) * rng.uniform(0.0, 1.0)
-            tgt = np.array([tgt_xy[0], tgt_xy[1], rng.uniform(0.2, 0.6)])
-        poses.append(_look_at(np.array([eye_xy[0], eye_xy[1], h]), tgt))
+            tgt = cands[np.where(dist > 1.2)[0][np.argmin(dist[dist > 1.2])]]
+        if np.linalg.norm(tgt[:2] - eye[:2]) < 0.5:
+            tgt = np.array([centre[0], centre[1], 0.4])
+        poses.append(_look_at(eye, tgt))
     return poses
 
 
