@@ -81,6 +81,8 @@ class AlignConfig:
     re-optimised, until every remaining pair agrees."""
     prune_residual_deg: float = 5.0
     huber_k: float = 1.345
+    odometry_sigma: float = 0.01
+    """Sigma (rad, local units, log-scale) of the odometry factors between consecutive keyframes."""
     seed: int = 0
 
 
@@ -124,6 +126,10 @@ class SessionAlignment:
     residual_deg: float = 0.0
     scale: float = 1.0
     edges: int = 0
+    odometry_residual_m: float = 0.0
+    """Largest distance between an optimised keyframe pose and A_t X_i (0 when odometry agrees)."""
+    keyframes_world: np.ndarray | None = field(default=None, repr=False)
+    """K x 4 x 4 optimised world poses of the session's keyframes (None when unregistered)."""
 
     @property
     def flagged(self) -> bool:
@@ -137,6 +143,7 @@ class SessionAlignment:
             "residual_deg": round(self.residual_deg, 3),
             "scale": round(self.scale, 5),
             "edges": self.edges,
+            "odometry_residual_m": round(self.odometry_residual_m, 5),
             "world_from_local": [[round(float(v), 7) for v in row] for row in self.world_from_local],
         }
 
@@ -351,8 +358,16 @@ def register_pair(target: LiftedSession, source: LiftedSession, config: AlignCon
 
 
 def _optimise(
-    indices: list[int], gauge: int, pairs: list[PairResult], initial: dict[int, np.ndarray], cfg: AlignConfig
-) -> dict[int, np.ndarray]:
+    indices: list[int],
+    gauge: int,
+    pairs: list[PairResult],
+    initial: dict[int, np.ndarray],
+    cfg: AlignConfig,
+    keyframes: dict[int, np.ndarray] | None = None,
+) -> tuple[dict[int, np.ndarray], dict[int, np.ndarray]]:
+    """Joint optimisation of anchors A_t and keyframe world poses T_i^t. Factors: a prior fixing the
+    gauge anchor; robust between-factors A_i^-1 A_j = T_ij from accepted pairs; per session, A_t^-1 T_0^t =
+    X_0^t (the first keyframe) and odometry (T_i^t)^-1 T_i+1^t = (X_i^t)^-1 X_i+1^t from the local poses."""
     import gtsam
 
     graph = gtsam.NonlinearFactorGraph()
@@ -373,10 +388,27 @@ def _optimise(
     for idx in indices:
         if idx in initial:
             values.insert(key[idx], to_gtsam(initial[idx]))
+    kf_keys: dict[int, list[int]] = {}
+    for k, idx in enumerate(indices):
+        poses = (keyframes or {}).get(idx)
+        if idx not in initial or poses is None or not len(poses):
+            continue
+        ks = [gtsam.symbol(chr(ord("A") + k // 1000 % 26), 1000 * (k % 1000) + i) for i in range(len(poses))]
+        kf_keys[idx] = ks
+        link = gtsam.noiseModel.Isotropic.Sigma(7, cfg.odometry_sigma / 10)
+        odo = gtsam.noiseModel.Isotropic.Sigma(7, cfg.odometry_sigma)
+        graph.add(gtsam.BetweenFactorSimilarity3(key[idx], ks[0], to_gtsam(poses[0]), link))
+        for i in range(len(poses)):
+            values.insert(ks[i], to_gtsam(initial[idx] @ poses[i]))
+            if i:
+                rel = inverse(poses[i - 1]) @ poses[i]
+                graph.add(gtsam.BetweenFactorSimilarity3(ks[i - 1], ks[i], to_gtsam(rel), odo))
     params = gtsam.LevenbergMarquardtParams()
     params.setMaxIterations(100)
     result = gtsam.LevenbergMarquardtOptimizer(graph, values, params).optimize()
-    return {idx: from_gtsam(result.atSimilarity3(key[idx])) for idx in indices if idx in initial}
+    anchors = {idx: from_gtsam(result.atSimilarity3(key[idx])) for idx in indices if idx in initial}
+    world = {idx: np.stack([from_gtsam(result.atSimilarity3(k)) for k in ks]) for idx, ks in kf_keys.items()}
+    return anchors, world
 
 
 def align_sessions(
@@ -424,6 +456,9 @@ def align_sessions(
                     break
 
     optimised, residuals = _solve(indices, gauge, pairs, geoms, cfg)
+    # final joint optimisation with the keyframes and their odometry
+    keyframes = {i: by_index[i].recording.poses for i in indices}
+    optimised, keyframes_world = _optimise(indices, gauge, pairs, optimised, cfg, keyframes)
     accepted = [p for p in pairs if p.accepted]
     out: dict[int, SessionAlignment] = {}
     for idx in indices:
@@ -442,7 +477,11 @@ def align_sessions(
         status = "gauge" if idx == gauge else "registered"
         if idx != gauge and (res_m > cfg.max_residual_m or res_deg > cfg.max_residual_deg):
             status = "inconsistent"
-        out[idx] = SessionAlignment(idx, optimised[idx], status, res_m, res_deg, scale_of(optimised[idx]), len(mine))
+        kw = keyframes_world[idx]
+        odo = float(np.max(np.linalg.norm(kw[:, :3, 3] - (optimised[idx] @ keyframes[idx])[:, :3, 3], axis=1)))
+        out[idx] = SessionAlignment(
+            idx, optimised[idx], status, res_m, res_deg, scale_of(optimised[idx]), len(mine), odo, kw
+        )
     return AlignmentResult(sessions=out, pairs=pairs, gauge=gauge, seconds=time.perf_counter() - start)
 
 
@@ -481,7 +520,7 @@ def _solve(
     """Optimise; drop the worst disagreeing pair and re-optimise until all remaining pairs agree."""
     while True:
         initial = _initial(gauge, pairs)
-        anchors = _optimise(indices, gauge, pairs, initial, cfg) if len(initial) > 1 else dict(initial)
+        anchors = _optimise(indices, gauge, pairs, initial, cfg)[0] if len(initial) > 1 else dict(initial)
         residuals = {
             id(p): _edge_residual(p, anchors, geoms)
             for p in pairs

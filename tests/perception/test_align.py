@@ -99,3 +99,17 @@ def test_a_chosen_gauge_fixes_the_world_frame(sessions: tuple[list[LiftedSession
     expected = np.linalg.inv(a2) @ a1
     err = sim3_error(result.sessions[1].world_from_local, expected, lifted[0].scene_points[::10])
     assert err["points_mean"] < 0.03
+
+
+def test_keyframe_world_poses_follow_anchor_and_odometry(sessions: tuple[list[LiftedSession], dict]) -> None:
+    lifted, truth = sessions
+    result = align_sessions(lifted[:2])
+    for ls in lifted[:2]:
+        sa = result.sessions[ls.recording.index]
+        assert sa.keyframes_world is not None and len(sa.keyframes_world) == len(ls.recording)
+        assert sa.odometry_residual_m < 1e-3
+        expected = sa.world_from_local @ ls.recording.poses
+        assert np.allclose(sa.keyframes_world[:, :3, 3], expected[:, :3, 3], atol=1e-3)
+        # the camera centres land where the renderer put them, in the world frame
+        true_anchor = np.array(truth["sessions"][ls.recording.index - 1]["world_from_local"])
+        assert np.abs(sa.keyframes_world[:, :3, 3] - (true_anchor @ ls.recording.poses)[:, :3, 3]).max() < 0.05
