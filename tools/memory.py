@@ -72,6 +72,9 @@ class Snapshot:
     _label_matrix: np.ndarray | None = field(default=None, repr=False)
     _counts: dict[int, dict[str, int]] | None = field(default=None, repr=False)
     _event_counts: dict[str, int] | None = field(default=None, repr=False)
+    _arrays: tuple[np.ndarray, np.ndarray, np.ndarray] | None = field(default=None, repr=False)
+    _rankings: dict[tuple[str, bool], list[Any]] = field(default_factory=dict, repr=False)
+    _summary: dict[str, Any] | None = field(default=None, repr=False)
 
     @property
     def session_indices(self) -> list[int]:
@@ -225,26 +228,49 @@ class Memory:
         for lab in snap.labels:
             if q.label_key(lab) == key:
                 score_by_label[lab] = 1.0
-        anchors: list[Any] = []
-        if anchor:
+        label_scores = np.array([score_by_label[lab] for lab in snap.labels], dtype=np.float64)
+        track_label, positions, placed = self._arrays(snap)
+        scores = label_scores[track_label] if len(track_label) else np.zeros(0)
+        candidates = np.flatnonzero(scores >= FIND_MIN_SCORE)
+        if anchor and len(candidates):
             asims = self.label_similarity(snap, anchor)
             best = float(asims.max()) if len(asims) else 0.0
             if best >= SEMANTIC_MIN_SCORE:
-                alabs = {snap.labels[i] for i, s in enumerate(asims) if s >= best - 0.02}
-                anchors = [t for t in snap.tracks if t.label in alabs and _pos(t) is not None]
-        scored: list[tuple[Any, float]] = []
-        for t in snap.tracks:
-            s = score_by_label.get(t.label, 0.0)
-            if s < FIND_MIN_SCORE:
-                continue
-            others = [a for a in anchors if a.track_id != t.track_id]
-            if others:
+                anchor_labels = np.flatnonzero(asims >= best - 0.02)
+                anchors = np.flatnonzero(np.isin(track_label, anchor_labels) & placed)
+                if len(anchors):
+                    factor = np.empty(len(candidates))
+                    for start in range(0, len(candidates), 512):
+                        chunk = candidates[start : start + 512]
+                        d = np.linalg.norm(positions[chunk, None, :] - positions[None, anchors, :], axis=2)
+                        d[chunk[:, None] == anchors[None, :]] = np.inf  # an object is not near itself
+                        d[~placed[chunk]] = np.inf
+                        factor[start : start + len(chunk)] = 0.5 + 0.5 * np.exp(-d.min(axis=1) / NEAR_SCALE_M)
+                    scores = scores.copy()
+                    scores[candidates] *= factor
+        order = sorted(candidates.tolist(), key=lambda i: (-scores[i], snap.tracks[i].track_id))[:top_k]
+        return [(snap.tracks[i], float(scores[i])) for i in order]
+
+    def _arrays(self, snap: Snapshot) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Per track: label index, best position (NaN when never placed) and whether it is placed."""
+        if snap._arrays is None:
+            index = {lab: i for i, lab in enumerate(snap.labels)}
+            track_label = np.array([index[t.label] for t in snap.tracks], dtype=np.int64)
+            positions = np.full((len(snap.tracks), 3), np.nan)
+            for i, t in enumerate(snap.tracks):
                 p = _pos(t)
-                d = min(q.distance_m(p, _pos(a)) for a in others) if p is not None else float("inf")
-                s *= 0.5 + 0.5 * float(np.exp(-d / NEAR_SCALE_M))
-            scored.append((t, s))
-        scored.sort(key=lambda ts: (-ts[1], ts[0].track_id))
-        return scored[:top_k]
+                if p is not None:
+                    positions[i] = p
+            placed = ~np.isnan(positions).any(axis=1)
+            snap._arrays = (track_label, np.nan_to_num(positions), placed)
+        return snap._arrays
+
+    def ranked(self, snap: Snapshot, by: str, most: bool) -> list[Any]:
+        """Tracks ranked by `by` (volatility / moves / changes), cached per snapshot."""
+        key = (by, most)
+        if key not in snap._rankings:
+            snap._rankings[key] = q.rank_tracks(snap.tracks, by=by, most=most)
+        return snap._rankings[key]
 
 
 _RELATION = re.compile(r"\s+(?:near|next to|beside|by|close to|around|at|in front of|behind)\s+(?:the\s+)?", re.I)

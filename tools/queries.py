@@ -103,7 +103,7 @@ def get_live(
     object: OptionalObject = None,
     environment: Environment = None,
     as_of_session: OptionalSession = None,
-    limit: Annotated[int, Field(ge=1, le=500, description="objects per page (all objects)")] = 100,
+    limit: Annotated[int, Field(ge=1, le=500, description="objects per page (all objects)")] = 50,
     cursor: Cursor = None,
 ) -> LiveResult:
     """Current state of one object or of all (status, position, hypotheses, last seen session, volatility);
@@ -219,8 +219,14 @@ def volatility_rank(
     """Meta memory: objects ranked by volatility (0 never moves, 1 moves every visit), move count or change
     count, with a stability class (static / semi-static / volatile)."""
     snap = memory.snapshot(environment)
-    pool = [t for t in snap.tracks if status is None or Status(t.status) is status]
-    ranked = q.rank_tracks(pool, by=by, most=order == "most", label=label)
+    ranked = memory.ranked(snap, by, order == "most")
+    if status is not None or label is not None:
+        key = q.label_key(label) if label is not None else None
+        ranked = [
+            t
+            for t in ranked
+            if (status is None or Status(t.status) is status) and (key is None or q.label_key(t.label) == key)
+        ]
     return VolatilityRank(
         environment=snap.environment, by=by, order=order, tracks=[_entry(memory, t) for t in ranked[:top_n]]
     )
@@ -289,9 +295,10 @@ def session_stats(
     memory: Memory,
     label: Annotated[str | None, Field(description="count only this label", max_length=200)] = None,
     environment: Environment = None,
+    top_labels: Annotated[int, Field(ge=1, le=1000, description="labels listed per session, most seen first")] = 20,
 ) -> SessionStats:
     """Meta memory: per-session observation counts per label with each session's metadata (occupancy over
-    time, e.g. parked cars), plus the busiest and quietest session."""
+    time, e.g. parked cars), plus the busiest and quietest session; `total` counts every label."""
     snap = memory.snapshot(environment)
     counts = memory.label_counts(snap)
     totals = q.session_totals(counts, label)
@@ -309,7 +316,7 @@ def session_stats(
                 metadata=s.metadata or None,
                 held=s.held,
                 total=totals.get(s.index, 0),
-                counts=dict(sorted(per.items())),
+                counts=dict(sorted(per.items(), key=lambda kv: (-kv[1], kv[0]))[:top_labels]),
             )
         )
     usable = {r.session: r.total for r in rows if not r.held}
@@ -345,12 +352,18 @@ def memory_summary(memory: Memory, environment: Environment = None) -> MemorySum
     """Overview of one environment: environments, sessions, tracks per status and label, event counts,
     the most volatile and the most stable objects."""
     snap = memory.snapshot(environment)
-    status_counts: dict[str, int] = {}
-    labels: dict[str, int] = {}
-    for t in snap.tracks:
-        status_counts[str(Status(t.status))] = status_counts.get(str(Status(t.status)), 0) + 1
-        labels[t.label] = labels.get(t.label, 0) + 1
-    event_counts = memory.event_counts(snap)
+    if snap._summary is None:
+        status_counts: dict[str, int] = {}
+        labels: dict[str, int] = {}
+        for t in snap.tracks:
+            status_counts[str(Status(t.status))] = status_counts.get(str(Status(t.status)), 0) + 1
+            labels[t.label] = labels.get(t.label, 0) + 1
+        snap._summary = {
+            "status_counts": status_counts,
+            "labels": dict(sorted(labels.items(), key=lambda kv: (-kv[1], kv[0]))[:50]),
+            "most_volatile": [_entry(memory, t) for t in memory.ranked(snap, "volatility", True)[:3]],
+            "most_stable": [_entry(memory, t) for t in memory.ranked(snap, "volatility", False)[:3]],
+        }
     held = [s.index for s in snap.sessions if s.held]
     return MemorySummary(
         environment=snap.environment,
@@ -360,9 +373,6 @@ def memory_summary(memory: Memory, environment: Environment = None) -> MemorySum
         last_session=snap.last_session,
         held_sessions=held or None,
         tracks=len(snap.tracks),
-        status_counts=status_counts,
-        event_counts=event_counts,
-        labels=dict(sorted(labels.items(), key=lambda kv: (-kv[1], kv[0]))[:50]),
-        most_volatile=[_entry(memory, t) for t in q.rank_by_volatility(snap.tracks, most=True)[:3]],
-        most_stable=[_entry(memory, t) for t in q.rank_by_volatility(snap.tracks, most=False)[:3]],
+        event_counts=memory.event_counts(snap),
+        **snap._summary,
     )

@@ -131,6 +131,8 @@ def test_session_stats_counts_per_label_with_metadata(memory: Memory) -> None:
     assert (res["busiest_session"], res["quietest_session"]) == (5, 4)
     lab = call(memory, "session_stats", label="fridge")
     assert {r["total"] for r in lab["sessions"]} == {1}
+    top = call(memory, "session_stats", top_labels=2)["sessions"][0]
+    assert top["total"] == 8 and len(top["counts"]) == 2
 
 
 def test_list_sessions_and_summary(memory: Memory) -> None:
