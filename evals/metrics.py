@@ -8,6 +8,7 @@ own object; fragmentation: tracks per ground-truth object that has any.
 
 from __future__ import annotations
 
+import math
 from collections import Counter, defaultdict
 from dataclasses import dataclass
 from typing import Any
@@ -73,3 +74,103 @@ def identity_scores(export: dict[str, Any], ground_truth: dict[str, Any]) -> dic
                 tracks_per_object[truth[o]].add(t["track_id"])
     frag = sum(len(v) for v in tracks_per_object.values()) / len(tracks_per_object) if tracks_per_object else 0.0
     return {"purity": pure / total if total else 0.0, "fragmentation": frag}
+
+
+# -- question answering --------------------------------------------------------------------------------------------
+
+QA_EVENT_TYPES = (
+    "first_appearance",
+    "event_at",
+    "moved_at",
+    "present_at",
+    "reappeared_at",
+    "stayed_at",
+    "same_location",
+    "last_move",
+    "trajectory",
+)
+"""Event-history questions (answered from the Delta memory): QA-Event."""
+QA_FREQ_TYPES = ("move_count", "most_moved", "most_stable")
+"""Frequency questions (counts, most moved, most stable; Meta memory): QA-Freq."""
+QA_LIVE_TYPES = ("current_location", "landmark")
+"""Current-state questions (Live memory), reported as QA-Live."""
+QA_STATS_TYPES = ("busiest_session", "quietest_session")
+"""Spatial-statistics questions (per-session counts), reported as QA-Stats."""
+QA_CATEGORIES: dict[str, tuple[str, ...]] = {
+    "qa_event": QA_EVENT_TYPES,
+    "qa_freq": QA_FREQ_TYPES,
+    "qa_live": QA_LIVE_TYPES,
+    "qa_stats": QA_STATS_TYPES,
+}
+POSITION_TOLERANCE_M = 0.3
+"""Two positions match when their Euclidean distance is at most this."""
+IGNORED_KEYS = frozenset({"track_id"})
+"""Answer fields that are not compared: a memory's own track ids (the ground truth has none)."""
+
+
+def qa_category(qtype: str) -> str | None:
+    """The metric a question type counts towards (`qa_event`, `qa_freq`, `qa_live`, `qa_stats`), or None."""
+    for name, types in QA_CATEGORIES.items():
+        if qtype in types:
+            return name
+    return None
+
+
+def _is_position(value: Any) -> bool:
+    return (
+        isinstance(value, list)
+        and len(value) == 3
+        and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
+    )
+
+
+def values_match(got: Any, expected: Any, tolerance_m: float = POSITION_TOLERANCE_M) -> bool:
+    """Exact structural match, except that [x, y, z] positions match within `tolerance_m` (Euclidean) and
+    `track_id` fields are not compared. Booleans never equal numbers; ints and floats compare by value."""
+    if _is_position(expected):
+        if not _is_position(got):
+            return False
+        return math.dist([float(v) for v in got], [float(v) for v in expected]) <= tolerance_m + 1e-9
+    if isinstance(expected, dict):
+        if not isinstance(got, dict):
+            return False
+        keys = (set(expected) | set(got)) - IGNORED_KEYS
+        return all(k in got and k in expected and values_match(got[k], expected[k], tolerance_m) for k in keys)
+    if isinstance(expected, list):
+        return (
+            isinstance(got, list)
+            and len(got) == len(expected)
+            and all(values_match(g, e, tolerance_m) for g, e in zip(got, expected, strict=True))
+        )
+    if isinstance(expected, bool) or isinstance(got, bool):
+        return type(got) is type(expected) and got == expected
+    return bool(got == expected)
+
+
+def answer_correct(got: Any, item: dict[str, Any], tolerance_m: float = POSITION_TOLERANCE_M) -> bool:
+    """Whether an answer matches a ground-truth QA item's `answer` or any answer in its `accept` list."""
+    if got is None:
+        return False
+    return any(values_match(got, a, tolerance_m) for a in [item["answer"], *item.get("accept", [])])
+
+
+@dataclass(frozen=True)
+class QaScore:
+    correct: int
+    total: int
+
+    @property
+    def accuracy(self) -> float | None:
+        return self.correct / self.total if self.total else None
+
+
+def qa_scores(items: list[dict[str, Any]], answers: dict[str, Any]) -> dict[str, QaScore]:
+    """Accuracy per category over ground-truth QA items; `answers` maps item id to the answer (None: wrong)."""
+    counts: dict[str, list[int]] = {name: [0, 0] for name in QA_CATEGORIES}
+    for item in items:
+        cat = qa_category(item["type"])
+        if cat is None:
+            continue
+        counts[cat][1] += 1
+        counts[cat][0] += answer_correct(answers.get(item["id"]), item)
+    return {name: QaScore(c, t) for name, (c, t) in counts.items()}

@@ -1,0 +1,121 @@
+"""`ltmem eval DIR...`: score methods side by side on scenario folders; `--ltmem-demo` replays the authors' data."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+HELP = "evaluate methods (full, baselines, ablations) on scenario folders, or replay the authors' demo data"
+
+
+def _seeds(text: str) -> list[int]:
+    out: list[int] = []
+    for part in text.split(","):
+        part = part.strip()
+        if "-" in part:
+            lo, hi = part.split("-", 1)
+            out += list(range(int(lo), int(hi) + 1))
+        elif part:
+            out.append(int(part))
+    if not out:
+        raise argparse.ArgumentTypeError("no seeds given")
+    return out
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    from ltmem.evals.harness import METHODS
+
+    parser.add_argument(
+        "dirs", nargs="*", type=Path, metavar="DIR", help="scenario folders (sessions/*.json + ground_truth.json)"
+    )
+    parser.add_argument(
+        "--method",
+        action="append",
+        choices=METHODS,
+        metavar="M",
+        help=f"method to run (repeatable; default all): {', '.join(METHODS)}",
+    )
+    parser.add_argument(
+        "--simulate",
+        type=_seeds,
+        metavar="SEEDS",
+        help="also generate lab scenarios at the simulator's default difficulty for these seeds (e.g. 1-10)",
+    )
+    parser.add_argument("--json", type=Path, metavar="OUT", help="write the summary JSON here")
+    parser.add_argument("--plots", type=Path, metavar="DIR", help="write PNG plots into this folder")
+    parser.add_argument(
+        "--ltmem-demo",
+        type=Path,
+        metavar="PATH",
+        help="replay the authors' Lab-S / Lab-L memories in this folder and report agreement with their output",
+    )
+    parser.add_argument("--workdir", type=Path, metavar="DIR", help="keep the memories built here (default: temporary)")
+    parser.add_argument(
+        "--llm-base-url",
+        metavar="URL",
+        help="OpenAI-compatible endpoint for full+llm (default: a scripted endpoint started on 127.0.0.1)",
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    import tempfile
+
+    from tqdm import tqdm
+
+    from ltmem.errors import InputError
+    from ltmem.evals import harness
+
+    dirs: list[Path] = list(args.dirs)
+    if not dirs and not args.simulate and not args.ltmem_demo:
+        raise InputError("give scenario folders, --simulate SEEDS, or --ltmem-demo PATH")
+    out_doc: dict[str, object] = {}
+    with tempfile.TemporaryDirectory(prefix="ltmem-eval-scenarios-") as tmp:
+        if args.simulate:
+            from ltmem.evals.simulate import simulate, write_simulation
+
+            for seed in tqdm(args.simulate, desc="simulate", unit="scene", file=sys.stderr, leave=False):
+                path = Path(tmp) / f"lab-seed{seed:03d}"
+                write_simulation(simulate(seed), path)
+                dirs.append(path)
+        if dirs:
+            methods = args.method or list(harness.METHODS)
+
+            def progress(jobs: list[tuple[harness.Scenario, str]]) -> object:
+                bar = tqdm(jobs, desc="eval", unit="run", file=sys.stderr)
+                for job in bar:
+                    bar.set_postfix_str(f"{job[0].name} {job[1]}")
+                    yield job
+
+            evaluation = harness.evaluate(
+                dirs,
+                methods,
+                args.workdir,
+                progress=progress,  # type: ignore[arg-type]
+                llm_base_url=args.llm_base_url,
+            )
+            print(harness.format_tables(evaluation))
+            out_doc.update(evaluation.to_json())
+            if args.plots:
+                from ltmem.evals import plots
+
+                written = plots.write_plots(evaluation, args.plots)
+                print(f"\nplots: {', '.join(str(p) for p in written)}")
+        if args.ltmem_demo:
+            from ltmem.evals import replay
+
+            report = replay.replay_demo(args.ltmem_demo, progress=lambda xs: tqdm(xs, desc="replay", file=sys.stderr))
+            if dirs:
+                print()
+            print(replay.format_report(report))
+            out_doc["ltmem_demo"] = report
+            if args.plots:
+                from ltmem.evals import plots
+
+                written = plots.write_replay_plots(report, args.plots)
+                print(f"\nplots: {', '.join(str(p) for p in written)}")
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(out_doc, indent=1) + "\n", encoding="utf-8")
+    return 0

@@ -1,0 +1,461 @@
+"""The evaluation harness behind `ltmem eval`: scenarios x methods -> scores (see evals/README-section.md).
+
+A scenario is a folder with `sessions/*.json` (`ltmem.session/v1`) and `ground_truth.json`
+(`ltmem.groundtruth/v1`). Every method builds a fresh memory per scenario in a work folder and is scored with
+`ltmem.evals.metrics`: Event F1 / precision / recall, QA-Event, QA-Freq (plus QA-Live and QA-Stats), identity
+purity and fragmentation, LLM tokens and wall seconds. Figures over several scenarios are pooled: event counts
+(true positives, predicted, actual) and question counts are summed before the ratios are taken.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import shutil
+import time
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from contextlib import ExitStack
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+from ltmem.config import DEFAULT_CONFIG, Config
+from ltmem.errors import InputError, LtMemError
+from ltmem.evals import metrics
+from ltmem.evals.metrics import EventScore, QaScore
+
+log = logging.getLogger(__name__)
+
+METHODS = ("full", "geometric", "no-reid", "no-volatility", "full+llm")
+"""Every method, in the order tables list them."""
+
+PAPER: dict[str, tuple[float | None, float | None, float | None]] = {
+    "full": (0.910, 0.820, 0.600),
+    "full+llm": (0.910, 0.820, 0.600),
+    "geometric": (0.630, None, None),
+    "no-reid": (0.140, 0.120, 0.070),
+    "no-volatility": (0.615, 0.640, 0.130),
+}
+"""The paper's Event F1, QA-Event, QA-Freq (Tables main and ablation; Lab-S and Lab-L combined, Gemini 2.5 Pro)."""
+
+QA_METHODS = frozenset({"full", "no-reid", "no-volatility", "full+llm"})
+"""Methods whose memory answers questions; the geometric baseline keeps no event log (N/A)."""
+
+Progress = Callable[[Iterable[Any]], Iterable[Any]]
+
+
+def method_config(method: str, base: Config = DEFAULT_CONFIG) -> Config:
+    """The reasoning-layer configuration of a memory-based method."""
+    if method in ("full", "full+llm"):
+        return base
+    if method == "no-reid":
+        return replace(base, use_reid=False)
+    if method == "no-volatility":
+        return replace(base, use_volatility=False)
+    raise InputError(f"method {method!r} has no reasoning-layer configuration", field="--method")
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    path: Path
+    session_paths: tuple[Path, ...]
+    ground_truth: dict[str, Any]
+
+    @property
+    def environment(self) -> str:
+        return str(self.ground_truth["environment"])
+
+    @property
+    def kind(self) -> str:
+        """`statistics` when every question is a spatial-statistics one (the parking scene: many look-alike
+        cars, scored by per-session counts, as in the paper's Parking Lot), else `instance` (history tracking)."""
+        qa = self.ground_truth.get("qa") or []
+        if qa and all(q["type"] in metrics.QA_STATS_TYPES for q in qa):
+            return "statistics"
+        return "instance"
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read a scenario folder; InputError names what is missing."""
+    root = Path(path)
+    gt_path = root / "ground_truth.json"
+    if not gt_path.is_file():
+        raise InputError(f"{root}: no ground_truth.json (a scenario holds sessions/*.json and ground_truth.json)")
+    sessions = tuple(sorted((root / "sessions").glob("*.json")))
+    if not sessions:
+        raise InputError(f"{root}: no session files in {root / 'sessions'}")
+    try:
+        truth = json.loads(gt_path.read_text(encoding="utf-8"))
+    except ValueError as exc:
+        raise InputError(f"{gt_path}: not JSON ({exc})", file=str(gt_path)) from None
+    for key in ("environment", "observations", "events"):
+        if key not in truth:
+            raise InputError(f"{gt_path}: missing field {key!r}", file=str(gt_path), field=key)
+    return Scenario(root.name, root, sessions, truth)
+
+
+@dataclass
+class MethodRun:
+    """One method on one scenario."""
+
+    scenario: str
+    method: str
+    events: EventScore
+    identity: dict[str, float]
+    qa: dict[str, QaScore] | None
+    """None where the method answers no questions (geometric)."""
+    tokens: int
+    seconds: float
+    answers: dict[str, Any] = field(default_factory=dict)
+    """Per QA item id: the structured answer (None: no answer or an error)."""
+    export: dict[str, Any] = field(default_factory=dict, repr=False)
+    volatility: dict[str, list[tuple[int, float]]] = field(default_factory=dict, repr=False)
+    """Per track: (session, V after it); session 0 is the prior where the store records it."""
+    label_counts: dict[int, dict[str, int]] = field(default_factory=dict, repr=False)
+    """Per session: observations per label (Meta memory)."""
+
+    def occupancy_error(self, scenario: Scenario) -> float | None:
+        """Mean absolute difference between the memory's observations per session and the true number of
+        objects the session observed (ground truth `session_info[].observed`); None for the geometric baseline."""
+        info = scenario.ground_truth.get("session_info") or []
+        if not info or not self.label_counts:
+            return None
+        diffs = [abs(sum(self.label_counts.get(i["index"], {}).values()) - i["observed"]) for i in info]
+        return sum(diffs) / len(diffs)
+
+    def summary(self) -> dict[str, Any]:
+        out: dict[str, Any] = {
+            "scenario": self.scenario,
+            "method": self.method,
+            "event_f1": self.events.f1,
+            "precision": self.events.precision,
+            "recall": self.events.recall,
+            **{k: (None if self.qa is None else self.qa[k].accuracy) for k in metrics.QA_CATEGORIES},
+            "purity": self.identity["purity"],
+            "fragmentation": self.identity["fragmentation"],
+            "tokens": self.tokens,
+            "seconds": round(self.seconds, 3),
+        }
+        return out
+
+
+def _answer_questions(store: Any, items: list[dict[str, Any]], environment: str) -> tuple[dict[str, Any], int]:
+    from ltmem.tools.ask import ask
+    from ltmem.tools.memory import Memory
+
+    memory = Memory(store)
+    answers: dict[str, Any] = {}
+    tokens = 0
+    for item in items:
+        if metrics.qa_category(item["type"]) is None:
+            continue
+        try:
+            result = ask(memory, item["question"], environment=environment)
+        except LtMemError as exc:
+            log.debug("%s: %s", item["id"], exc)
+            answers[item["id"]] = None
+            continue
+        answers[item["id"]] = result.answer
+        tokens += result.tokens.prompt + result.tokens.completion
+    return answers, tokens
+
+
+def run_method(
+    scenario: Scenario,
+    method: str,
+    workdir: Path,
+    *,
+    llm_base_url: str | None = None,
+    use_chroma: bool = True,
+    questions: bool = True,
+) -> MethodRun:
+    """Build a fresh memory for one method in `workdir` (emptied first) and score it."""
+    if method not in METHODS:
+        raise InputError(f"unknown method {method!r}; methods: {', '.join(METHODS)}", field="--method")
+    started = time.perf_counter()
+    truth = scenario.ground_truth
+    if method == "geometric":
+        from ltmem.evals.baselines import geometric_export
+
+        docs = [json.loads(p.read_text(encoding="utf-8")) for p in scenario.session_paths]
+        export = geometric_export(docs)
+        return MethodRun(
+            scenario.name,
+            method,
+            metrics.event_score(export, truth),
+            metrics.identity_scores(export, truth),
+            None,
+            0,
+            time.perf_counter() - started,
+            export=export,
+        )
+
+    from ltmem.ingest import Ingestor, load_all
+    from ltmem.store.sqlite import SqliteStore
+
+    if workdir.exists():
+        shutil.rmtree(workdir)
+    judge = None
+    with ExitStack() as stack:
+        if method == "full+llm":
+            from ltmem.tools.llm import LlmClient, LlmConfig
+            from ltmem.tools.llm_judge import LlmJudge
+
+            if llm_base_url is None:
+                from ltmem.evals.llm_endpoint import ScriptedJudgeEndpoint
+
+                llm_base_url = stack.enter_context(ScriptedJudgeEndpoint()).base_url
+            client = stack.enter_context(LlmClient(LlmConfig(base_url=llm_base_url, model="scripted")))
+            judge = LlmJudge(client)
+        index = None
+        if use_chroma:
+            from ltmem.store.vectors import ChromaIndex
+
+            index = ChromaIndex(workdir)
+        store = stack.enter_context(SqliteStore(workdir))
+        ingestor = Ingestor(store, index=index, config=method_config(method), judge=judge)
+        summaries = ingestor.ingest(load_all(scenario.session_paths))
+        tokens = sum(s.tokens for s in summaries)
+        export = store.export(scenario.environment).model_dump(mode="json")
+        volatility = store.volatility_history(scenario.environment)
+        label_counts = store.label_counts(scenario.environment)
+        answers: dict[str, Any] = {}
+        qa = None
+        if questions and method in QA_METHODS:
+            answers, qa_tokens = _answer_questions(store, list(truth.get("qa", [])), scenario.environment)
+            tokens += qa_tokens
+            qa = metrics.qa_scores(list(truth.get("qa", [])), answers)
+    return MethodRun(
+        scenario.name,
+        method,
+        metrics.event_score(export, truth),
+        metrics.identity_scores(export, truth),
+        qa,
+        tokens,
+        time.perf_counter() - started,
+        answers=answers,
+        export=export,
+        volatility=volatility,
+        label_counts=label_counts,
+    )
+
+
+# -- pooling and reporting -----------------------------------------------------------------------------------------
+
+
+def pooled(runs: Sequence[MethodRun]) -> dict[str, Any]:
+    """One method's figures over several scenarios: event and question counts summed before the ratios."""
+    tp = sum(r.events.true_positives for r in runs)
+    predicted = sum(r.events.predicted for r in runs)
+    actual = sum(r.events.actual for r in runs)
+    p = tp / predicted if predicted else 1.0
+    rec = tp / actual if actual else 1.0
+    f1 = 2 * p * rec / (p + rec) if p + rec else 0.0
+    out: dict[str, Any] = {"event_f1": f1, "precision": p, "recall": rec}
+    for cat in metrics.QA_CATEGORIES:
+        scored = [r.qa[cat] for r in runs if r.qa is not None]
+        total = sum(s.total for s in scored)
+        out[cat] = sum(s.correct for s in scored) / total if scored and total else None
+        out[f"{cat}_questions"] = total if scored else None
+    observations = [(r.identity["purity"], sum(len(t["observation_ids"]) for t in r.export["tracks"])) for r in runs]
+    weight = sum(n for _, n in observations)
+    out["purity"] = sum(p_ * n for p_, n in observations) / weight if weight else None
+    out["fragmentation"] = sum(r.identity["fragmentation"] for r in runs) / len(runs) if runs else None
+    out["tokens"] = sum(r.tokens for r in runs)
+    out["seconds"] = round(sum(r.seconds for r in runs), 3)
+    out["events"] = {"true_positives": tp, "predicted": predicted, "actual": actual}
+    return out
+
+
+@dataclass
+class Evaluation:
+    scenarios: list[Scenario]
+    methods: list[str]
+    runs: list[MethodRun]
+
+    def runs_of(self, method: str) -> list[MethodRun]:
+        return [r for r in self.runs if r.method == method]
+
+    def instance_scenarios(self) -> set[str]:
+        return {s.name for s in self.scenarios if s.kind == "instance"}
+
+    def figures(self, kind: str = "instance") -> dict[str, dict[str, Any]]:
+        """Pooled figures per method over the scenarios of one kind (`instance` for the main and ablation
+        tables, `statistics` for parking); methods with no such scenario are left out."""
+        names = {s.name for s in self.scenarios if s.kind == kind}
+        out = {}
+        for m in self.methods:
+            runs = [r for r in self.runs_of(m) if r.scenario in names]
+            if runs:
+                out[m] = pooled(runs)
+                if kind == "statistics":
+                    by_name = {s.name: s for s in self.scenarios}
+                    errors = [e for r in runs if (e := r.occupancy_error(by_name[r.scenario])) is not None]
+                    out[m]["occupancy_error"] = sum(errors) / len(errors) if errors else None
+        return out
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "scenarios": [
+                {
+                    "name": s.name,
+                    "path": str(s.path),
+                    "environment": s.environment,
+                    "sessions": len(s.session_paths),
+                    "events": len(s.ground_truth["events"]),
+                    "questions": len(s.ground_truth.get("qa", [])),
+                    "kind": s.kind,
+                    "results": {
+                        r.method: {**r.summary(), "occupancy_error": r.occupancy_error(s)}
+                        for r in self.runs
+                        if r.scenario == s.name
+                    },
+                }
+                for s in self.scenarios
+            ],
+            "methods": self.figures("instance"),
+            "statistics": self.figures("statistics"),
+            "paper": {
+                m: dict(zip(("event_f1", "qa_event", "qa_freq"), v, strict=True)) for m, v in PAPER.items()
+            },
+        }
+
+
+def _unique_names(scenarios: list[Scenario]) -> list[Scenario]:
+    seen: dict[str, int] = {}
+    out = []
+    for s in scenarios:
+        n = seen.get(s.name, 0)
+        seen[s.name] = n + 1
+        out.append(s if n == 0 else replace(s, name=f"{s.name}-{n + 1}"))
+    return out
+
+
+def evaluate(
+    scenario_dirs: Sequence[str | Path],
+    methods: Sequence[str] = METHODS,
+    workdir: Path | None = None,
+    *,
+    progress: Progress | None = None,
+    use_chroma: bool = True,
+    llm_base_url: str | None = None,
+    keep: bool = False,
+) -> Evaluation:
+    """Every method on every scenario; memories go to `workdir/<scenario>/<method>` (a temporary folder when
+    None, removed afterwards unless `keep`)."""
+    import tempfile
+
+    for m in methods:
+        if m not in METHODS:
+            raise InputError(f"unknown method {m!r}; methods: {', '.join(METHODS)}", field="--method")
+    scenarios = _unique_names([load_scenario(d) for d in scenario_dirs])
+    tmp = None
+    if workdir is None:
+        tmp = tempfile.mkdtemp(prefix="ltmem-eval-")
+        workdir = Path(tmp)
+    if any(m in QA_METHODS for m in methods):
+        from ltmem.tools.embedding import get_embedder
+
+        get_embedder()  # load the question embedder once, outside every method's wall time
+    runs: list[MethodRun] = []
+    jobs = [(s, m) for s in scenarios for m in methods]
+    try:
+        steps: Iterable[tuple[Scenario, str]] = progress(jobs) if progress else jobs
+        for scenario, method in steps:
+            mem = workdir / scenario.name / method.replace("+", "-")
+            runs.append(
+                run_method(scenario, method, mem, llm_base_url=llm_base_url, use_chroma=use_chroma)
+            )
+    finally:
+        if tmp is not None and not keep:
+            shutil.rmtree(tmp, ignore_errors=True)
+    return Evaluation(scenarios, list(methods), runs)
+
+
+def _fmt(value: float | None, digits: int = 3) -> str:
+    return "N/A" if value is None else f"{value:.{digits}f}"
+
+
+def _rows(headers: list[str], rows: list[list[str]]) -> Iterator[str]:
+    widths = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(headers)]
+    yield "  ".join(h.ljust(w) if i == 0 else h.rjust(w) for i, (h, w) in enumerate(zip(headers, widths, strict=True)))
+    yield "  ".join("-" * w for w in widths)
+    for r in rows:
+        yield "  ".join(c.ljust(w) if i == 0 else c.rjust(w) for i, (c, w) in enumerate(zip(r, widths, strict=True)))
+
+
+LABELS = {
+    "full": "LT-Mem (full)",
+    "full+llm": "LT-Mem (full, LLM judge)",
+    "geometric": "Geometric only",
+    "no-reid": "w/o Re-ID",
+    "no-volatility": "w/o Volatility",
+}
+
+
+def format_tables(evaluation: Evaluation) -> str:
+    """The paper's main and ablation tables, ours beside the paper's numbers ("paper" columns)."""
+    figures = evaluation.figures()
+    headers = ["Method", "Event F1", "(paper)", "QA-Event", "(paper)", "QA-Freq", "(paper)", "Tokens", "Seconds"]
+
+    def row(m: str) -> list[str]:
+        f, paper = figures[m], PAPER[m]
+        tokens = f"{f['tokens']:,}" if f["tokens"] else "--"
+        return [
+            LABELS[m],
+            _fmt(f["event_f1"]),
+            _fmt(paper[0]),
+            _fmt(f["qa_event"]),
+            _fmt(paper[1]),
+            _fmt(f["qa_freq"]),
+            _fmt(paper[2]),
+            tokens,
+            f"{f['seconds']:.1f}",
+        ]
+
+    main = [m for m in ("geometric", "full", "full+llm") if m in figures]
+    ablation = [m for m in ("no-reid", "no-volatility", "full") if m in figures]
+    n = len(evaluation.instance_scenarios())
+    plural = "s" if n != 1 else ""
+    out = [f"Main results ({n} instance-tracking scenario{plural}; paper: Lab-S and Lab-L combined)", ""]
+    out += list(_rows(headers, [row(m) for m in main])) if main else ["(no main-table method run)"]
+    out += ["", "Ablation", ""]
+    out += list(_rows(headers[:7], [row(m)[:7] for m in ablation])) if ablation else ["(no ablation method run)"]
+    extra_headers = ["Method", "Precision", "Recall", "QA-Live", "QA-Stats", "Purity", "Tracks/object"]
+    extra = [
+        [
+            LABELS[m],
+            _fmt(figures[m]["precision"]),
+            _fmt(figures[m]["recall"]),
+            _fmt(figures[m]["qa_live"]),
+            _fmt(figures[m]["qa_stats"]),
+            _fmt(figures[m]["purity"]),
+            _fmt(figures[m]["fragmentation"], 2),
+        ]
+        for m in evaluation.methods
+        if m in figures
+    ]
+    if extra:
+        out += ["", "Details", ""] + list(_rows(extra_headers, extra))
+    stats = evaluation.figures("statistics")
+    if stats:
+        k = len(evaluation.scenarios) - n
+        out += ["", f"Spatial statistics ({k} parking scenario{'s' if k != 1 else ''}; not pooled above)", ""]
+        out += list(
+            _rows(
+                ["Method", "QA-Stats", "Occupancy error", "Event F1", "Purity", "Tracks/object"],
+                [
+                    [
+                        LABELS[m],
+                        _fmt(f["qa_stats"]),
+                        _fmt(f["occupancy_error"], 2),
+                        _fmt(f["event_f1"]),
+                        _fmt(f["purity"]),
+                        _fmt(f["fragmentation"], 2),
+                    ]
+                    for m, f in stats.items()
+                ],
+            )
+        )
+    return "\n".join(out)
