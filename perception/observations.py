@@ -27,8 +27,8 @@ def _footprint_angle(xy: np.ndarray, side: np.ndarray) -> float:
     the rectangle's edges (visible faces of a box lie on its boundary; the minimum-area rectangle is
     ambiguous when two equal faces form a V)."""
     pts = side if len(side) >= 30 else xy
-    if len(pts) > 1500:
-        pts = pts[:: len(pts) // 1500 + 1]
+    if len(pts) > 800:
+        pts = pts[:: len(pts) // 800 + 1]
 
     def cost(theta: float) -> float:
         c, s = np.cos(theta), np.sin(theta)
@@ -39,9 +39,9 @@ def _footprint_angle(xy: np.ndarray, side: np.ndarray) -> float:
         d = np.minimum(np.minimum(u - u0, u1 - u), np.minimum(v - v0, v1 - v))
         return float(np.clip(d, 0, None).mean() + 1e-3 * (u1 - u0) * (v1 - v0))
 
-    coarse = np.radians(np.arange(0.0, 90.0, 3.0))
+    coarse = np.radians(np.arange(0.0, 90.0, 5.0))
     best = float(coarse[int(np.argmin([cost(t) for t in coarse]))])
-    fine = best + np.radians(np.arange(-3.0, 3.01, 0.5))
+    fine = best + np.radians(np.arange(-4.0, 4.01, 1.0))
     return float(fine[int(np.argmin([cost(t) for t in fine]))])
 
 
@@ -124,13 +124,15 @@ def coverage_boxes(
     length = np.linalg.norm(d, axis=1)
     ok = length > 1e-6
     o, d, length = o[ok], d[ok] / length[ok, None], length[ok]
-    samples = []
+    codes = []
     n_steps = int(np.ceil((length.max() + beyond_m) / step_m)) + 1
+    off, base = 1 << 20, 1 << 21
     for k in range(n_steps):
         dist = np.minimum(k * step_m, length + beyond_m)
-        samples.append(o + d * dist[:, None])
-    pts = np.concatenate(samples)
-    keys = np.unique(np.floor(pts / voxel_m).astype(np.int64), axis=0)
+        v = np.floor((o + d * dist[:, None]) / voxel_m).astype(np.int64) + off
+        codes.append(np.unique((v[:, 0] * base + v[:, 1]) * base + v[:, 2]))
+    flat = np.unique(np.concatenate(codes))
+    keys = np.stack([flat // (base * base), flat // base % base, flat % base], axis=1) - off
     # merge runs along x for each (y, z), then identical x-runs across consecutive y for each z
     runs: dict[tuple[int, int], list[tuple[int, int]]] = {}
     order = np.lexsort((keys[:, 0], keys[:, 1], keys[:, 2]))

@@ -112,8 +112,12 @@ def test_object_geometry_of_a_yawed_box_is_its_centre_and_volume() -> None:
     from ltmem.perception.geometry import rot_z
 
     rng = np.random.default_rng(0)
-    pts = rng.uniform(-0.5, 0.5, (4000, 3)) * [0.8, 0.4, 0.6]
-    pts = pts @ rot_z(0.6).T + [2.0, 1.0, 0.3]
+    pts = rng.uniform(-0.5, 0.5, (4000, 3))
+    face = rng.integers(0, 3, 4000)  # surface points: two visible side faces (x = -0.5, y = -0.5) and the top
+    pts[face == 0, 0] = -0.5
+    pts[face == 1, 1] = -0.5
+    pts[face == 2, 2] = 0.5
+    pts = (pts * [0.8, 0.4, 0.6]) @ rot_z(0.6).T + [2.0, 1.0, 0.3]
     c, v, e = object_geometry(pts)
     assert np.allclose(c, [2.0, 1.0, 0.3], atol=0.01)
     assert abs(v - 0.8 * 0.4 * 0.6) < 0.01
