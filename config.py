@@ -34,7 +34,11 @@ class ReidConfig:
     """Cross-session re-identification."""
 
     weights: EvidenceWeights = field(default_factory=EvidenceWeights)
+    use_retrieval: bool = True
+    """Pre-filter candidates by top-k appearance retrieval; False compares with every track of the label."""
     top_k: int = 5
+    reindex_below_cosine: float = 0.97
+    """A track's vector in the index is refreshed once its running appearance drifts below this cosine."""
     """Candidates retrieved per observation from the vector index (paper: k=5)."""
     retrieval_min_similarity: float = 0.5
     """Below this best cosine similarity retrieval is 'not confident': fall back to all tracks of the label."""
@@ -72,6 +76,8 @@ class AlignmentConfig:
     """Tracks at or below this volatility, seen in the previous applied session, serve as anchors."""
     consensus_radius_m: float = 0.3
     """Anchor offsets within this distance of each other agree on one frame shift."""
+    max_anchors: int = 200
+    """At most this many anchors (evenly spread over the track ids) enter the consensus."""
     anchor_min_feature: float = 0.8
     """An anchor's match must rest on appearance (E3) at least this strong, not on position."""
     min_anchors: int = 3

@@ -145,7 +145,26 @@ class Ingestor:
         if indexed != last or self.index.count(env) != len(items):
             log.warning("vector index of %s is behind the store; rebuilding it from SQLite", env)
             self.index.rebuild(env, items)
-            self.store.set_indexed_session(env, last)
+            self.store.record_indexed(env, items, last, replace_all=True)
+
+    def _index_changes(self, env: str, outcome: SessionOutcome) -> None:
+        """Index new tracks, and tracks whose appearance drifted from their indexed vector.
+
+        Re-writing a vector costs Chroma far more than adding one (about 1.5 ms each here), and a
+        slightly stale vector only pre-filters candidates: scoring always uses the current appearance.
+        """
+        indexed = self.store.indexed_vectors(env)
+        floor = self.config.reid.reindex_below_cosine
+        items = []
+        for tid in sorted(outcome.changed_tracks):
+            t = outcome.state.tracks.get(tid)
+            if t is None or t.appearance is None:
+                continue
+            old = indexed.get(tid)
+            if old is None or float(np.dot(old, t.appearance)) < floor:
+                items.append((t.track_id, t.label, t.appearance))
+        self.index.upsert(env, items)
+        self.store.record_indexed(env, items, outcome.state.last_session)
 
     def ingest(
         self,
@@ -244,15 +263,7 @@ class Ingestor:
         with self.store.transaction() as conn:
             self.store.apply(conn, outcome, ls.document, ls.digest, str(ls.path) if ls.path else None, computed)
         if self.index is not None:
-            self.index.upsert(
-                env,
-                [
-                    (t.track_id, t.label, t.appearance)
-                    for tid in sorted(outcome.changed_tracks)
-                    if (t := outcome.state.tracks.get(tid)) is not None and t.appearance is not None
-                ],
-            )
-            self.store.set_indexed_session(env, outcome.state.last_session)
+            self._index_changes(env, outcome)
         return _summary(env, ls, outcome, "ingested")
 
     def _rederive(
@@ -280,8 +291,9 @@ class Ingestor:
                 state = outcome.state
                 summaries.append(_summary(env, ls, outcome, "ingested" if idx in replaced else "re-derived"))
         if self.index is not None:
-            self.index.rebuild(env, self.store.appearances(env))
-            self.store.set_indexed_session(env, state.last_session)
+            items = self.store.appearances(env)
+            self.index.rebuild(env, items)
+            self.store.record_indexed(env, items, state.last_session, replace_all=True)
         for s in summaries:
             if on_session:
                 on_session(s)

@@ -24,6 +24,6 @@ def run(args: argparse.Namespace) -> int:
         for env in envs:
             items = store.appearances(env)
             index.rebuild(env, items)
-            store.set_indexed_session(env, store.index_status(env)[0])
+            store.record_indexed(env, items, store.index_status(env)[0], replace_all=True)
             print(f"{env}: {len(items)} track vectors indexed")
     return 0

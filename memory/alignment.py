@@ -64,6 +64,10 @@ def _anchor_offsets(
 def check(state: EnvironmentState, assoc: AssociationResult, config: AlignmentConfig) -> AlignmentCheck:
     offsets = _anchor_offsets(state, assoc, config)
     ids = tuple(sorted(offsets))
+    if len(ids) > config.max_anchors:
+        # A deterministic, evenly spread subset: the consensus needs a few hundred anchors, not all.
+        step = len(ids) / config.max_anchors
+        ids = tuple(ids[int(k * step)] for k in range(config.max_anchors))
     n = len(ids)
     if n < config.min_anchors:
         return AlignmentCheck(False, None, n, ids)

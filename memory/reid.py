@@ -22,7 +22,6 @@ from scipy.optimize import linear_sum_assignment
 
 from ltmem.config import Config
 from ltmem.memory import evidence as ev
-from ltmem.memory.geometry import distance
 from ltmem.memory.judge import CandidateEvidence, Judge, JudgeCase
 from ltmem.memory.state import EnvironmentState, TrackState
 from ltmem.memory.volatility import normalise_label
@@ -83,6 +82,26 @@ class AssociationResult:
     pair_evidence: dict[tuple[int, str], ev.Evidence] = field(default_factory=dict)
 
 
+class _LabelGroup:
+    """The tracks of one label with all their reference places as one array, for radius look-ups."""
+
+    def __init__(self, tracks: list[TrackState]) -> None:
+        self.tracks = tracks
+        rows, owners = [], []
+        for k, t in enumerate(tracks):
+            for p in t.reference_positions():
+                rows.append(p)
+                owners.append(k)
+        self.places = np.asarray(rows, dtype=np.float64).reshape(-1, 3)
+        self.owners = np.asarray(owners, dtype=np.int64)
+
+    def near(self, point: Sequence[float], radius: float) -> list[str]:
+        if not len(self.places):
+            return []
+        d = np.linalg.norm(self.places - np.asarray(point, dtype=np.float64), axis=1)
+        return [self.tracks[k].track_id for k in np.unique(self.owners[d <= radius])]
+
+
 def _candidates(
     state: EnvironmentState,
     observations: Sequence[Observation],
@@ -90,9 +109,11 @@ def _candidates(
     config: Config,
     retriever: Retriever | None,
 ) -> list[list[str]]:
-    by_label: dict[str, list[TrackState]] = defaultdict(list)
+    members: dict[str, list[TrackState]] = defaultdict(list)
     for track in state.tracks.values():
-        by_label[normalise_label(track.label)].append(track)
+        members[normalise_label(track.label)].append(track)
+    groups = {label: _LabelGroup(tracks) for label, tracks in members.items()}
+    track_label = {tid: normalise_label(t.label) for tid, t in state.tracks.items()}
 
     with_emb = [i for i, e in enumerate(embeddings) if e is not None]
     retrieved: dict[int, list[tuple[str, float]]] = {}
@@ -104,21 +125,18 @@ def _candidates(
     out: list[list[str]] = []
     for i, obs in enumerate(observations):
         label = normalise_label(obs.label)
-        group = by_label.get(label, [])
-        hits = [(tid, s) for tid, s in retrieved.get(i, []) if tid in state.tracks]
-        compatible = [tid for tid, s in hits if normalise_label(state.tracks[tid].label) == label]
-        confident = bool(compatible) and max(s for tid, s in hits if tid in compatible) >= (
-            config.reid.retrieval_min_similarity
-        )
-        if i in retrieved and confident:
-            chosen = dict.fromkeys(compatible)
-            for track in group:
-                refs = track.reference_positions()
-                if refs and min(distance(obs.centroid, p) for p in refs) <= NEAR_CANDIDATE_RADIUS_M:
-                    chosen[track.track_id] = None
+        group = groups.get(label)
+        if group is None:
+            out.append([])
+            continue
+        compatible = [(tid, s) for tid, s in retrieved.get(i, []) if track_label.get(tid) == label]
+        confident = bool(compatible) and max(s for _, s in compatible) >= config.reid.retrieval_min_similarity
+        if confident:
+            chosen = dict.fromkeys(tid for tid, _ in compatible)
+            chosen.update(dict.fromkeys(group.near(obs.centroid, NEAR_CANDIDATE_RADIUS_M)))
             out.append(list(chosen))
         else:
-            out.append([t.track_id for t in group])
+            out.append([t.track_id for t in group.tracks])
     return out
 
 
@@ -178,7 +196,9 @@ def associate(
         rule = "first observation of the environment" if config.use_reid else "re-identification disabled"
         return AssociationResult([Assignment(o, Decision.NEW_TRACK, rule=rule) for o in observations])
 
-    if retriever is None:
+    if not rc.use_retrieval:
+        retriever = None
+    elif retriever is None:
         retriever = ExactRetriever(list(state.tracks.values()))
     cands = _candidates(state, observations, embeddings, config, retriever)
     fixed_v = None if config.use_volatility else 0.5

@@ -5,8 +5,7 @@ The store loads it before a session and writes back what the engine changed; not
 
 from __future__ import annotations
 
-import copy
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -56,6 +55,13 @@ class TrackState:
             return max(self.hypotheses, key=lambda h: h.confidence).position
         return self.position
 
+    def copy(self) -> TrackState:
+        return replace(
+            self,
+            hypotheses=[h.model_copy() for h in self.hypotheses],
+            pending=[replace(p) for p in self.pending],
+        )
+
     def reference_positions(self) -> list[Vec3]:
         if self.hypotheses:
             return [h.position for h in self.hypotheses]
@@ -79,4 +85,6 @@ class EnvironmentState:
         return track_id
 
     def clone(self) -> EnvironmentState:
-        return copy.deepcopy(self)
+        """A copy the engine may change freely. Appearance arrays are shared: they are replaced, never
+        written in place."""
+        return replace(self, tracks={tid: t.copy() for tid, t in self.tracks.items()})

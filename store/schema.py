@@ -110,6 +110,19 @@ MIGRATIONS: list[tuple[str, str]] = [
         );
         """,
     ),
+    (
+        "index-mirror",
+        """
+        -- The appearance vector each track has in the vector index. Re-indexing a vector is costly in Chroma,
+        -- so a track is re-indexed only when its running appearance has drifted from what the index holds.
+        CREATE TABLE indexed_vectors (
+            environment TEXT NOT NULL,
+            track_id TEXT NOT NULL,
+            vector BLOB NOT NULL,
+            PRIMARY KEY (environment, track_id)
+        );
+        """,
+    ),
 ]
 
 SCHEMA_VERSION = len(MIGRATIONS)

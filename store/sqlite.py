@@ -352,13 +352,9 @@ class SqliteStore:
         )
 
     def delete_environment(self, conn: sqlite3.Connection, env: str) -> None:
-        for table in ("sessions", "tracks", "observations", "events", "volatility", "label_counts"):
+        for table in ("sessions", "tracks", "observations", "events", "volatility", "label_counts", "indexed_vectors"):
             conn.execute(f"DELETE FROM {table} WHERE environment = ?", (env,))
         conn.execute("DELETE FROM environments WHERE name = ?", (env,))
-
-    def set_indexed_session(self, env: str, session: int) -> None:
-        with self.transaction() as conn:
-            conn.execute("UPDATE environments SET indexed_session = ? WHERE name = ?", (session, env))
 
     def index_status(self, env: str) -> tuple[int, int]:
         """(last ingested session, last session whose appearance vectors reached the vector index)."""
@@ -366,6 +362,29 @@ class SqliteStore:
             "SELECT last_session, indexed_session FROM environments WHERE name = ?", (env,)
         ).fetchone()
         return (0, 0) if row is None else (int(row[0]), int(row[1]))
+
+    def indexed_vectors(self, env: str) -> dict[str, np.ndarray]:
+        """What the vector index holds per track (as last recorded by `record_indexed`)."""
+        return {
+            tid: arr
+            for tid, blob in self.conn.execute(
+                "SELECT track_id, vector FROM indexed_vectors WHERE environment = ?", (env,)
+            )
+            if (arr := _unblob(blob)) is not None
+        }
+
+    def record_indexed(
+        self, env: str, items: Sequence[tuple[str, str, np.ndarray]], session: int, *, replace_all: bool = False
+    ) -> None:
+        """After the index accepted `items`: mirror them and mark the index current up to `session`."""
+        with self.transaction() as conn:
+            if replace_all:
+                conn.execute("DELETE FROM indexed_vectors WHERE environment = ?", (env,))
+            conn.executemany(
+                "INSERT OR REPLACE INTO indexed_vectors VALUES (?, ?, ?)",
+                [(env, tid, _blob(vec)) for tid, _, vec in items],
+            )
+            conn.execute("UPDATE environments SET indexed_session = ? WHERE name = ?", (session, env))
 
     def appearances(self, env: str) -> list[tuple[str, str, np.ndarray]]:
         out = []

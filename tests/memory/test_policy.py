@@ -153,3 +153,15 @@ def test_a_static_object_seen_far_beyond_what_noise_explains_moves_at_once() -> 
     t = only_track(state, "printer")
     assert events_of(outs, t.track_id) == [(1, EventType.APPEAR), (2, EventType.MOVE)]
     assert outs[1].actions[t.track_id] is Action.OVERWRITE
+
+
+def test_processing_a_session_leaves_the_given_state_untouched() -> None:
+    printer, mug = look(5), look(6)
+    state, _ = run(
+        session(1, [obs("p1", "printer", (0, 0, 0), printer), obs("m1", "mug", (2, 0, 0), mug)]),
+        session(2, [obs("p2", "printer", (1.2, 0, 0), printer), obs("m2", "mug", (2, 0, 0), mug)]),
+    )
+    before = {tid: (repr(t), [h.model_dump() for h in t.hypotheses]) for tid, t in state.tracks.items()}
+    process_session(state, session(3, [obs("p3", "printer", (1.25, 0, 0), printer)]))
+    after = {tid: (repr(t), [h.model_dump() for h in t.hypotheses]) for tid, t in state.tracks.items()}
+    assert after == before
