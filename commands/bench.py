@@ -19,8 +19,13 @@ def _sizes(text: str) -> list[int]:
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--sizes", type=_sizes, default=[100, 1000, 10000], metavar="N,N,...",
-                        help="observations per session (default 100,1000,10000)")
+    parser.add_argument(
+        "--sizes",
+        type=_sizes,
+        default=[100, 1000, 10000],
+        metavar="N,N,...",
+        help="observations per session (default 100,1000,10000)",
+    )
     parser.add_argument("--json", type=Path, metavar="OUT", help="also write the figures as JSON")
 
 

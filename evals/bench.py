@@ -47,10 +47,18 @@ def synthetic_sessions(n: int, sessions: int = 10, seed: int = 0, dim: int = 32)
             noisy = looks[i] + rng.normal(scale=0.04, size=dim)
             noisy /= np.linalg.norm(noisy)
             c = pos[i] + rng.normal(scale=0.03, size=3)
-            obs.append({"id": f"S{s}/o{i}", "label": LABELS[labels[i]], "centroid": [round(float(v), 4) for v in c],
-                        "embedding": [round(float(v), 4) for v in noisy], "frames": int(rng.integers(3, 30))})
-        docs.append({"schema": "ltmem.session/v1", "environment": "bench", "session": {"index": s},
-                     "observations": obs})
+            obs.append(
+                {
+                    "id": f"S{s}/o{i}",
+                    "label": LABELS[labels[i]],
+                    "centroid": [round(float(v), 4) for v in c],
+                    "embedding": [round(float(v), 4) for v in noisy],
+                    "frames": int(rng.integers(3, 30)),
+                }
+            )
+        docs.append(
+            {"schema": "ltmem.session/v1", "environment": "bench", "session": {"index": s}, "observations": obs}
+        )
     return docs
 
 
@@ -136,11 +144,15 @@ def main(sizes: list[int], out_json: Path | None = None) -> dict[str, Any]:
         for mode in ("top-k", "exhaustive"):
             print(f"running N={n} {mode} ...", file=sys.stderr, flush=True)
             rows.append(run_isolated(n, mode))
-    print(f"\n{'N obs/session':>13} {'mode':>10} {'median s/session':>17} {'max s/session':>14} "
-          f"{'peak RSS MB':>12} {'tracks':>7} {'judge calls':>11}")
+    print(
+        f"\n{'N obs/session':>13} {'mode':>10} {'median s/session':>17} {'max s/session':>14} "
+        f"{'peak RSS MB':>12} {'tracks':>7} {'judge calls':>11}"
+    )
     for r in rows:
-        print(f"{r.n:>13} {r.mode:>10} {float(np.median(r.session_seconds)):>17.3f} {max(r.session_seconds):>14.3f} "
-              f"{r.peak_rss_mb:>12.0f} {r.tracks:>7} {r.judge_calls:>11}")
+        print(
+            f"{r.n:>13} {r.mode:>10} {float(np.median(r.session_seconds)):>17.3f} {max(r.session_seconds):>14.3f} "
+            f"{r.peak_rss_mb:>12.0f} {r.tracks:>7} {r.judge_calls:>11}"
+        )
     by = {(r.n, r.mode): r for r in rows}
     print("\nexhaustive / top-k time per session (same run):")
     for n in sizes:
@@ -148,7 +160,9 @@ def main(sizes: list[int], out_json: Path | None = None) -> dict[str, Any]:
         ratio = float(np.median(b.session_seconds)) / float(np.median(a.session_seconds))
         print(f"  N={n}: {ratio:.1f}x")
     if 1000 in sizes and 10000 in sizes:
-        g = float(np.median(by[(10000, "top-k")].session_seconds)) / float(np.median(by[(1000, "top-k")].session_seconds))
+        g = float(np.median(by[(10000, "top-k")].session_seconds)) / float(
+            np.median(by[(1000, "top-k")].session_seconds)
+        )
         print(f"growth of top-k time per session from 1,000 to 10,000 observations: {g:.1f}x (goal <= 15x)")
     plain, scaled = judge_prompt_sizes()
     print(f"judge prompt characters per session, frames as seen: {plain}")
