@@ -121,7 +121,7 @@ class LlmJudge:
                 reply = self.client.chat(messages, json_schema=VERDICT_SCHEMA, schema_name="verdict", max_tokens=200)
             except LlmError as exc:
                 problems.append(str(exc))
-                log.warning("llm judge attempt %d for %s failed: %s", attempt, case.observation_id, exc)
+                log.info("llm judge attempt %d for %s failed: %s", attempt, case.observation_id, exc)
                 continue
             except Exception as exc:  # a bug in a transport must not fail ingest either
                 problems.append(f"unexpected {type(exc).__name__}")
@@ -133,7 +133,7 @@ class LlmJudge:
                 decision, track_id, reason = parse_verdict(reply.content, case)
             except _Invalid as exc:
                 problems.append(str(exc))
-                log.warning("llm judge attempt %d for %s invalid: %s", attempt, case.observation_id, exc)
+                log.info("llm judge attempt %d for %s invalid: %s", attempt, case.observation_id, exc)
                 continue
             return JudgeVerdict(
                 decision,
@@ -184,13 +184,13 @@ class LlmPrior:
             self.tokens_completion += reply.tokens_completion
             data = json.loads(reply.content or "")
         except (LlmError, ValueError) as exc:
-            log.warning("llm prior for %r failed: %s", label, exc)
+            log.info("llm prior for %r failed: %s", label, exc)
             return None
         except Exception:
             log.exception("llm prior for %r crashed", label)
             return None
         if next(_PRIOR_VALIDATOR.iter_errors(data), None) is not None:
-            log.warning("llm prior for %r invalid: %r", label, str(data)[:100])
+            log.info("llm prior for %r invalid: %r", label, str(data)[:100])
             return None
         value = float(data["volatility"])
         return value if math.isfinite(value) else None

@@ -10,6 +10,7 @@ import logging
 import re
 import threading
 from collections.abc import Callable, Sequence
+from contextlib import AbstractContextManager, nullcontext
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -113,7 +114,11 @@ class Memory:
         snap = self._snapshots.get(env)
         if snap is not None and snap.signature == signature:
             return snap
-        tracks = sorted(self.store.tracks(env), key=lambda t: t.track_id)
+        with self._read_transaction():
+            # sessions and tracks from one committed state, even while another process ingests
+            sessions = sorted(self.store.sessions(env), key=lambda s: s.index)
+            signature = tuple((s.index, s.id, s.held, s.observations, s.recorded_at) for s in sessions)
+            tracks = sorted(self.store.tracks(env), key=lambda t: t.track_id)
         by_key: dict[str, list[Any]] = {}
         labels: dict[str, None] = {}
         for t in tracks:
@@ -123,6 +128,10 @@ class Memory:
         with self._lock:
             self._snapshots[env] = snap
         return snap
+
+    def _read_transaction(self) -> AbstractContextManager[Any]:
+        begin = getattr(self.store, "snapshot", None)
+        return begin() if callable(begin) else nullcontext()
 
     def label_counts(self, snap: Snapshot) -> dict[int, dict[str, int]]:
         if snap._counts is None:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Iterator
+from pathlib import Path
 
 import pytest
 from support.openai_stub import OpenAIStub, Reply
@@ -158,3 +159,23 @@ def test_prior_is_asked_once_per_label_and_cached(stub: OpenAIStub) -> None:
 def test_prior_out_of_range_is_none(stub: OpenAIStub) -> None:
     stub.push(Reply.json({"volatility": 1.7}))
     assert LlmPrior(_client(stub))("chair") is None
+
+
+def test_ingest_with_a_failing_llm_judge_completes_and_records_tokens(tmp_path: Path) -> None:
+    from ltmem.evals.simulate import simulate, write_simulation
+    from ltmem.ingest import Ingestor, load_all
+    from ltmem.store.sqlite import SqliteStore
+    from ltmem.store.vectors import ChromaIndex
+
+    result = simulate(3, noise=2.0)
+    paths = [p for p in write_simulation(result, tmp_path / "scene") if p.parent.name == "sessions"]
+    with OpenAIStub(default=Reply(content="not a verdict")) as stub:
+        client = LlmClient(LlmConfig(base_url=stub.base_url, timeout_s=2))
+        mem = tmp_path / "mem"
+        with SqliteStore(mem) as store:
+            Ingestor(store, index=ChromaIndex(mem), judge=LlmJudge(client)).ingest(load_all(paths))
+            sessions = store.sessions(result.ground_truth["environment"])
+    calls = sum(s.judge_calls for s in sessions)
+    assert len(sessions) == 10 and calls > 0
+    assert len(stub.requests) == 2 * calls  # every case: one retry, then HOLD
+    assert sum(s.tokens_prompt for s in sessions) == 2 * calls * 50
