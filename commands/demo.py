@@ -40,11 +40,11 @@ def run(args: argparse.Namespace) -> int:
     out: Path = args.out
     if out.exists():
         shutil.rmtree(out)
-    print(f"[1/3] simulating a 10-session scene (seed {args.seed}) into {out}/scene")
+    print(f"[1/4] simulating a 10-session scene (seed {args.seed}) into {out}/scene")
     result = simulate(args.seed)
     paths = [p for p in write_simulation(result, out / "scene") if p.parent.name == "sessions"]
     memory = out / "memory"
-    print(f"[2/3] ingesting {len(paths)} sessions into {memory}")
+    print(f"[2/4] ingesting {len(paths)} sessions into {memory}")
     with SqliteStore(memory) as store:
         summaries = Ingestor(store, index=ChromaIndex(memory)).ingest(load_all(paths))
         for s in summaries:
@@ -53,7 +53,7 @@ def run(args: argparse.Namespace) -> int:
         env = store.resolve_environment(None)
         vol = store.volatility_history(env)
 
-    print("[3/3] what the memory holds")
+    print("[3/4] what the memory holds")
     print(f"  {'track':6} {'label':18} {'status':10} {'position (m)':24} {'V':>5} {'moves':>5}  volatility per session")
     for t in export["tracks"]:
         st = t["state"]
@@ -74,6 +74,48 @@ def run(args: argparse.Namespace) -> int:
         f"recall {score.recall:.3f}), identity purity {ident['purity']:.3f}, "
         f"{ident['fragmentation']:.2f} tracks per object"
     )
-    print(f"\nNext: .venv/bin/ltmem export --memory {memory} | less")
+    _questions(memory, result.ground_truth)
+    print(f'\nNext: .venv/bin/ltmem ask --memory {memory} "Which object moved most frequently?"')
+    print(f"      .venv/bin/ltmem export --memory {memory} | less")
     sys.stdout.flush()
     return 0
+
+
+DEMO_TYPES = (
+    "first_appearance",
+    "event_at",
+    "moved_at",
+    "present_at",
+    "trajectory",
+    "move_count",
+    "most_moved",
+    "most_stable",
+    "same_location",
+    "current_location",
+    "landmark",
+    "last_move",
+)
+
+
+def _questions(memory: Path, truth: dict[str, Any]) -> None:
+    """Ask one simulator question of each type through `ltmem ask` and compare with the truth."""
+    from ltmem.evals.metrics import answer_correct
+    from ltmem.store.sqlite import SqliteStore
+    from ltmem.tools.ask import ask
+    from ltmem.tools.memory import Memory
+
+    picked: dict[str, dict[str, Any]] = {}
+    for item in truth["qa"]:
+        picked.setdefault(item["type"], item)
+    print("[4/4] questions, answered deterministically from memory (tool calls in brackets)")
+    with SqliteStore(memory, read_only=True) as store:
+        mem = Memory(store)
+        for qtype in DEMO_TYPES:
+            item = picked.get(qtype)
+            if item is None:
+                continue
+            res = ask(mem, item["question"])
+            ok = answer_correct(res.answer, item)
+            calls = ", ".join(c.name for c in res.tool_calls)
+            print(f"  Q: {item['question']}")
+            print(f"  A: {res.text}  [{calls}]  {'matches the truth' if ok else 'truth: ' + str(item['answer'])}")
