@@ -9,7 +9,8 @@ from __future__ import annotations
 import logging
 import os
 import re
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -24,8 +25,22 @@ def collection_name(env: str) -> str:
     return "ltmem-" + re.sub(r"[^A-Za-z0-9_-]", "-", env) + "-tracks"
 
 
+@contextmanager
+def _guard(where: str, what: str) -> Iterator[None]:
+    """Chroma's own errors (a server gone, a refused request) become one StoreError naming the index."""
+    try:
+        yield
+    except StoreError:
+        raise
+    except Exception as exc:  # chromadb and httpx raise many kinds; all mean "the index failed"
+        raise StoreError(f"vector index at {where}: {what} failed: {type(exc).__name__}: {exc}") from None
+
+
 class ChromaIndex:
-    """Chroma, embedded (a folder beside the SQLite file) or a server (`url`, e.g. http://127.0.0.1:8000)."""
+    """Chroma, embedded (a folder beside the SQLite file) or a server (`url`, e.g. http://127.0.0.1:8000).
+
+    Every failure is a StoreError. The index is written after SQLite commits a session, so a failure there
+    leaves SQLite ahead of the index, which the next ingest (or `ltmem reindex`) rebuilds."""
 
     def __init__(self, memory_dir: str | Path | None = None, *, url: str | None = None) -> None:
         os.environ.setdefault("ANONYMIZED_TELEMETRY", "False")
@@ -46,29 +61,34 @@ class ChromaIndex:
                 self.client = chromadb.PersistentClient(path=str(Path(memory_dir) / "chroma"), settings=settings)
         except Exception as exc:  # chromadb raises many kinds; all mean "no index here"
             raise StoreError(f"cannot open the vector index: {exc}") from None
+        self.where = url or str(Path(memory_dir or ".") / "chroma")
         self._collections: dict[str, Any] = {}
 
     def _collection(self, env: str) -> Any:
         if env not in self._collections:
-            self._collections[env] = self.client.get_or_create_collection(
-                name=collection_name(env), embedding_function=None, configuration={"hnsw": {"space": "cosine"}}
-            )
+            with _guard(self.where, f"opening the collection of {env!r}"):
+                self._collections[env] = self.client.get_or_create_collection(
+                    name=collection_name(env), embedding_function=None, configuration={"hnsw": {"space": "cosine"}}
+                )
         return self._collections[env]
 
     def upsert(self, env: str, items: Sequence[tuple[str, str, np.ndarray]]) -> None:
         if not items:
             return
         col = self._collection(env)
-        for start in range(0, len(items), 4000):
-            chunk = items[start : start + 4000]
-            col.upsert(
-                ids=[tid for tid, _, _ in chunk],
-                embeddings=np.vstack([v for _, _, v in chunk]).astype(np.float32),
-                metadatas=[{"label": label} for _, label, _ in chunk],
-            )
+        with _guard(self.where, f"writing {len(items)} vectors of {env!r} (SQLite has them; run `ltmem reindex`)"):
+            for start in range(0, len(items), 4000):
+                chunk = items[start : start + 4000]
+                col.upsert(
+                    ids=[tid for tid, _, _ in chunk],
+                    embeddings=np.vstack([v for _, _, v in chunk]).astype(np.float32),
+                    metadatas=[{"label": label} for _, label, _ in chunk],
+                )
 
     def count(self, env: str) -> int:
-        return int(self._collection(env).count())
+        col = self._collection(env)
+        with _guard(self.where, f"counting the vectors of {env!r}"):
+            return int(col.count())
 
     def drop(self, env: str) -> None:
         self._collections.pop(env, None)
@@ -94,10 +114,11 @@ class ChromaRetriever:
 
     def query(self, vectors: np.ndarray, k: int) -> list[list[tuple[str, float]]]:
         col = self.index._collection(self.env)
-        n = col.count()
-        if n == 0 or len(vectors) == 0:
-            return [[] for _ in range(len(vectors))]
-        res = col.query(query_embeddings=vectors.astype(np.float32), n_results=min(k, n), include=["distances"])
+        with _guard(self.index.where, f"querying the vectors of {self.env!r}"):
+            n = col.count()
+            if n == 0 or len(vectors) == 0:
+                return [[] for _ in range(len(vectors))]
+            res = col.query(query_embeddings=vectors.astype(np.float32), n_results=min(k, n), include=["distances"])
         # cosine space: distance = 1 - cosine similarity
         return [
             [(tid, 1.0 - float(d)) for tid, d in zip(ids, dists, strict=True)]

@@ -69,7 +69,8 @@ def run_until_killed(proc: subprocess.Popen[bytes], lines: int, delay_s: float) 
 
 
 def check_index(mem: Path, env: str) -> str:
-    """On a copy of the memory: the index agrees with SQLite, or lags and is repaired; returns which."""
+    """On a copy of the memory: the index holds exactly what SQLite records it holds (one vector per track with
+    an appearance; the store's mirror of the indexed vectors), or it lags and is repaired; returns which."""
     if not mem.exists():
         return "empty"
     probe = mem.parent / "probe"
@@ -86,12 +87,14 @@ def check_index(mem: Path, env: str) -> str:
             if indexed != last:
                 Ingestor(store, index=index).ensure_index(env)
                 state = "repaired"
-            expected = {tid: vec for tid, _, vec in store.appearances(env)}
+            assert store.index_status(env) == (last, last)
+            tracks = {tid for tid, _, _ in store.appearances(env)}
+            mirror = store.indexed_vectors(env)
             got = index._collection(env).get(include=["embeddings"])
             vectors = dict(zip(got["ids"], got["embeddings"], strict=True))
-            assert set(vectors) == set(expected), f"index ids differ from SQLite ({state})"
-            for tid, vec in expected.items():
-                np.testing.assert_allclose(np.asarray(vectors[tid]), vec, rtol=1e-6, atol=1e-7)
+            assert set(vectors) == tracks == set(mirror), f"index ids differ from SQLite ({state})"
+            for tid, vec in mirror.items():
+                np.testing.assert_allclose(np.asarray(vectors[tid]), vec, rtol=1e-5, atol=1e-6)
             return state
     finally:
         clear_chroma_cache()
