@@ -170,7 +170,8 @@ def run_method(
     use_chroma: bool = True,
     questions: bool = True,
 ) -> MethodRun:
-    """Build a fresh memory for one method in `workdir` (emptied first) and score it."""
+    """Build a fresh memory for one method in a new folder inside `workdir` and score it. (A new folder each
+    time: Chroma caches its client per path within a process, so a deleted and recreated path breaks it.)"""
     if method not in METHODS:
         raise InputError(f"unknown method {method!r}; methods: {', '.join(METHODS)}", field="--method")
     started = time.perf_counter()
@@ -191,11 +192,13 @@ def run_method(
             export=export,
         )
 
+    import tempfile
+
     from ltmem.ingest import Ingestor, load_all
     from ltmem.store.sqlite import SqliteStore
 
-    if workdir.exists():
-        shutil.rmtree(workdir)
+    workdir.mkdir(parents=True, exist_ok=True)
+    workdir = Path(tempfile.mkdtemp(prefix=method.replace("+", "-") + "-", dir=workdir))
     judge = None
     with ExitStack() as stack:
         if method == "full+llm":
@@ -341,9 +344,10 @@ def evaluate(
     use_chroma: bool = True,
     llm_base_url: str | None = None,
     keep: bool = False,
+    questions: bool = True,
 ) -> Evaluation:
-    """Every method on every scenario; memories go to `workdir/<scenario>/<method>` (a temporary folder when
-    None, removed afterwards unless `keep`)."""
+    """Every method on every scenario; memories go to `workdir/<scenario>/<method>-*` (a temporary folder when
+    None, removed afterwards unless `keep`); `questions=False` skips question answering (QA figures None)."""
     import tempfile
 
     for m in methods:
@@ -354,18 +358,23 @@ def evaluate(
     if workdir is None:
         tmp = tempfile.mkdtemp(prefix="ltmem-eval-")
         workdir = Path(tmp)
-    if any(m in QA_METHODS for m in methods):
-        from ltmem.tools.embedding import get_embedder
-
-        get_embedder()  # load the question embedder once, outside every method's wall time
+    warm = questions and any(m in QA_METHODS for m in methods)
     runs: list[MethodRun] = []
     jobs = [(s, m) for s in scenarios for m in methods]
     try:
         steps: Iterable[tuple[Scenario, str]] = progress(jobs) if progress else jobs
+        warmed: set[str] = set()
         for scenario, method in steps:
-            mem = workdir / scenario.name / method.replace("+", "-")
+            if warm and scenario.name not in warmed:
+                # Untimed: loads the models and fills the text-embedding cache with this scenario's
+                # questions, so that no method's wall time carries one-time costs.
+                run_method(scenario, "full", workdir / "warm-up", use_chroma=use_chroma)
+                warmed.add(scenario.name)
+            mem = workdir / scenario.name
             runs.append(
-                run_method(scenario, method, mem, llm_base_url=llm_base_url, use_chroma=use_chroma)
+                run_method(
+                    scenario, method, mem, llm_base_url=llm_base_url, use_chroma=use_chroma, questions=questions
+                )
             )
     finally:
         if tmp is not None and not keep:
