@@ -55,7 +55,7 @@ class LiftConfig:
     """Within masks, each point is moved along its ray to the median depth of this pixel window (3 or 5;
     0 = off): depth noise grows with distance, and this cuts it by about four."""
     view_depth_ratio: float = 1.6
-    """An object's fragments seen from farther than this times its nearest view ..."""
+    """An object's fragments seen from farther than this times its third-nearest whole view ..."""
     view_depth_floor_m: float = 3.0
     """... and farther than this are left out of its cloud (far views only add noise)."""
     voxel_m: float = 0.025
@@ -65,9 +65,11 @@ class LiftConfig:
     dbscan_eps_m: float = 0.08
     """DBSCAN neighbourhood radius for merging fragments."""
     dbscan_min_points: int = 6
-    min_object_points: int = 40
+    min_object_points: int = 12
     """Clusters with fewer voxels are dropped."""
     min_frames: int = 1
+    merge_gap_m: float = 0.3
+    """A cluster seen in few frames joins a well-seen cluster of its label when this close to it."""
     """Objects seen in fewer frames are dropped."""
     outlier_neighbors: int = 16
     outlier_std_ratio: float = 2.5
@@ -284,16 +286,23 @@ def merge_fragments(fragments: list[Fragment], config: LiftConfig, unit: float =
             if lab.size == 0:
                 continue
             members.setdefault(int(np.bincount(lab).argmax()), []).append(frag)
+        _absorb_minor(members, pooled, labels, config.merge_gap_m * unit)
         for cluster in sorted(members):
             group = members[cluster]
             pts = pooled[labels == cluster]
-            near = min(f.depth for f in group)
+            # reference: the 3rd-nearest whole view (views cut by the image border are partial)
+            whole = sorted(f.depth for f in group if not f.touches_border) or sorted(f.depth for f in group)
+            near = whole[min(2, len(whole) - 1)]
             limit = max(near * config.view_depth_ratio, config.view_depth_floor_m * unit)
             close = [f for f in group if f.depth <= limit]
             support = None
             if len(close) < len(group):
-                support = pts.astype(np.float32)
-                pts = _voxel_down(np.concatenate([f.points for f in close]).astype(np.float64), config.voxel_m * unit)
+                close_pts = _voxel_down(
+                    np.concatenate([f.points for f in close]).astype(np.float64), config.voxel_m * unit
+                )
+                if len(close_pts) >= 2 * config.min_object_points:
+                    support = pts.astype(np.float32)
+                    pts = close_pts
             frames = sorted({f.frame for f in group})
             if len(pts) < config.min_object_points or len(frames) < config.min_frames:
                 continue
@@ -316,6 +325,31 @@ def merge_fragments(fragments: list[Fragment], config: LiftConfig, unit: float =
                 )
             )
     return objects
+
+
+def _absorb_minor(members: dict[int, list[Fragment]], pooled: np.ndarray, labels: np.ndarray, gap: float) -> None:
+    """Clusters seen in far fewer frames than the label's best cluster (a glimpse of an object's end, mask
+    bleed onto the floor) join the nearest well-seen cluster of the label when they nearly touch it."""
+    from scipy.spatial import cKDTree
+
+    nframes = {c: len({f.frame for f in g}) for c, g in members.items()}
+    if len(members) < 2:
+        return
+    top = max(nframes.values())
+    minor = [c for c in members if nframes[c] < max(2, 0.2 * top)]
+    major = [c for c in members if c not in minor]
+    if not major:
+        return
+    trees = {c: cKDTree(pooled[labels == c]) for c in major}
+    for c in minor:
+        pts = pooled[labels == c]
+        if not len(pts):
+            continue
+        dist = {m: float(trees[m].query(pts, k=1)[0].min()) for m in major}
+        best = min(dist, key=lambda m: dist[m])
+        if dist[best] <= gap:
+            members[best].extend(members.pop(c))
+            labels[labels == c] = best
 
 
 def embed_objects(recording: Recording, objects: list[LiftedObject], embedder: Embedder, views: int) -> None:
