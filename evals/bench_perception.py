@@ -9,14 +9,19 @@
 2. Lifting speed: one session of a 20-object scene at 640x480, frames/s including reading the files.
 3. Alignment speed: 10 sessions x 100 keyframes (rendered at 320x240 to keep the benchmark short;
    alignment works on voxelised clouds, so its cost barely depends on the resolution).
-4. Peak memory (max RSS of this process).
-Goals: centroid <= 5 cm, alignment <= 3 cm and <= 1 deg, lifting >= 15 frames/s, alignment <= 60 s.
+4. End to end (`--scene lab` only): the simulator's lab scene (10 sessions, a misaligned one included),
+   rendered, perceived, ingested by the full method; event F1 against the simulator's ground truth, whose
+   observation map is rebuilt for the perceived observations (same label, nearest true position).
+5. Peak memory (max RSS of this process).
+Goals: centroid <= 5 cm, alignment <= 3 cm and <= 1 deg, lifting >= 15 frames/s, alignment <= 60 s,
+event F1 >= 0.9. Wall times depend on what else runs: the load average is printed with them.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import resource
 import statistics
 import sys
@@ -120,8 +125,10 @@ def bench_lift_speed(seed: int, frames: int, work: Path) -> dict[str, Any]:
 
     instances = [len(rec.read_mask(i)[1]) for i in range(len(rec))]
     t0 = time.perf_counter()
+    c0 = time.process_time()
     lifted = lift_recording(rec)
     sec = time.perf_counter() - t0
+    cpu = time.process_time() - c0
     return {
         "frames": frames,
         "resolution": "640x480",
@@ -129,6 +136,8 @@ def bench_lift_speed(seed: int, frames: int, work: Path) -> dict[str, Any]:
         "mean_instances_per_frame": round(float(np.mean(instances)), 1),
         "seconds": round(sec, 2),
         "frames_per_s": round(frames / sec, 1),
+        "cpu_seconds": round(cpu, 2),
+        "load_average_1min": round(os.getloadavg()[0], 2),
         "objects_found": len(lifted.objects),
     }
 
@@ -161,6 +170,57 @@ def bench_align_speed(seed: int, sessions: int, frames: int, work: Path) -> dict
     }
 
 
+def _map_observations(docs: list[dict[str, Any]], truth: dict[str, Any]) -> dict[str, str]:
+    mapping: dict[str, str] = {}
+    by_index = {s["index"]: s for s in truth["sessions"]}
+    for doc in docs:
+        tr = by_index[doc["session"]["index"]]
+        used: set[str] = set()
+        for obs in sorted(doc["observations"], key=lambda o: -o.get("frames", 0)):
+            cands = [o for o in tr["objects"] if o["label"] == obs["label"] and o["object_id"] not in used]
+            if cands:
+                best = min(cands, key=lambda o: float(np.linalg.norm(np.subtract(o["position"], obs["centroid"]))))
+                used.add(best["object_id"])
+                mapping[obs["id"]] = best["object_id"]
+    return mapping
+
+
+def bench_end_to_end(seed: int, frames: int, work: Path) -> dict[str, Any]:
+    import shutil
+
+    from ltmem.evals.harness import load_scenario, run_method
+    from ltmem.evals.simulate import simulate, write_simulation
+    from ltmem.perception.pipeline import perceive
+    from ltmem.perception.render import render_scene
+
+    sim = simulate(seed)
+    write_simulation(sim, work / "e2e-sim")
+    paths = render_scene(sim.scene, work / "e2e-rec", seed=seed, frames_per_session=frames)
+    result = perceive(paths, work / "e2e-out", progress=False)
+    truth = json.loads((work / "e2e-rec" / "anchors.json").read_text())
+    gt = json.loads((work / "e2e-sim" / "ground_truth.json").read_text())
+    gt["observations"] = _map_observations(result.documents, truth)
+    scen = work / "e2e-scenario"
+    (scen / "sessions").mkdir(parents=True)
+    for f in result.files:
+        shutil.copy(f, scen / "sessions" / f.name)
+    (scen / "ground_truth.json").write_text(json.dumps(gt))
+    (work / "e2e-mem").mkdir()
+    direct = run_method(load_scenario(work / "e2e-sim"), "full", work / "e2e-mem", questions=False)
+    run = run_method(load_scenario(scen), "full", work / "e2e-mem", questions=False)
+    flagged = [k for res in result.alignments.values() for k, v in res.sessions.items() if v.flagged]
+    return {
+        "event_f1_from_rendered_frames": round(run.events.f1, 3),
+        "precision": round(run.events.precision, 3),
+        "recall": round(run.events.recall, 3),
+        "missed": [list(m) for m in run.events.missed],
+        "spurious": [list(s) for s in run.events.spurious],
+        "event_f1_from_simulated_observations": round(direct.events.f1, 3),
+        "misaligned_sessions_in_truth": gt.get("misaligned_sessions", []),
+        "flagged_sessions": flagged,
+    }
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scene", choices=("synthetic", "lab"), default="lab")
@@ -179,6 +239,9 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps({"lift_speed": out["lift_speed"]}, indent=1), flush=True)
         out["align_speed"] = bench_align_speed(args.seed, al_sessions, al_frames, work)
         print(json.dumps({"align_speed": out["align_speed"]}, indent=1), flush=True)
+        if args.scene == "lab" and not args.quick:
+            out["end_to_end"] = bench_end_to_end(args.seed, acc_frames, work)
+            print(json.dumps({"end_to_end": out["end_to_end"]}, indent=1), flush=True)
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     acc = out["accuracy"]
     print("\nsummary (goal in brackets)")
@@ -187,12 +250,23 @@ def main(argv: list[str] | None = None) -> int:
     print(
         f"  alignment error, worst session: {acc['alignment_max_cm']} cm, {acc['alignment_max_deg']} deg (<= 3, <= 1)"
     )
-    print(f"  lifting: {out['lift_speed']['frames_per_s']} frames/s at 640x480, 20 objects (>= 15)")
+    ls = out["lift_speed"]
+    print(
+        f"  lifting: {ls['frames_per_s']} frames/s at 640x480, 20 objects (>= 15);"
+        f" {ls['frames'] / max(ls['cpu_seconds'], 1e-9):.1f} frames per CPU-second,"
+        f" load average {ls['load_average_1min']}"
+    )
     al = out["align_speed"]
     print(
         f"  alignment: {al['align_s']} s for {al['sessions']} sessions x {al['keyframes_per_session']} keyframes"
         " (<= 60)"
     )
+    if "end_to_end" in out:
+        e2e = out["end_to_end"]
+        print(
+            f"  event F1 from rendered frames: {e2e['event_f1_from_rendered_frames']} (>= 0.9);"
+            f" from the simulator's own observations: {e2e['event_f1_from_simulated_observations']}"
+        )
     print(f"  peak memory: {peak_mb:.0f} MB")
     return 0
 
