@@ -7,6 +7,7 @@ import json
 import subprocess
 import sys
 from collections.abc import Iterator
+from pathlib import Path
 from typing import Any
 
 import jsonschema
@@ -298,3 +299,19 @@ def test_agent_loop_recovers_from_bad_arguments_and_fails_clearly(memory: Memory
     stub.push(Reply(content="It moved twice."), Reply(content="Twice, really."))
     with pytest.raises(LtMemError, match="without calling answer_query"):
         ask(memory, "How often did the robot dog move?", environment="lab", llm="openai", client=_client(stub))
+
+
+def test_the_papers_facts_through_ask_on_the_authors_lab_l_memory(demo_data: Path, tmp_path: Path) -> None:
+    from ltmem.evals.ltmem_demo import write_sessions
+    from ltmem.ingest import Ingestor, load_all
+    from ltmem.store.vectors import ChromaIndex
+
+    paths = write_sessions("lab-l", tmp_path / "sessions", demo_data)
+    mem = tmp_path / "mem"
+    with SqliteStore(mem) as store:
+        Ingestor(store, index=ChromaIndex(mem)).ingest(load_all(paths))
+    with SqliteStore(mem, read_only=True) as store:
+        memory = Memory(store)
+        assert ask(memory, "When did the scissors first appear?").answer == {"session": 3}
+        assert ask(memory, "Which object moved most frequently?").answer["object"] == "brown basket"  # type: ignore[index]
+        assert ask(memory, "Can I use the printer as a navigation landmark?").answer == {"value": True}
