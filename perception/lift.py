@@ -218,7 +218,9 @@ def lift_frame(
     flat_ids = flat_ids[order]
     flat_pts = flat_pts[order]
     ys, xs = ys[order], xs[order]
-    uniq, starts, counts = np.unique(flat_ids, return_index=True, return_counts=True)
+    starts = np.concatenate([[0], np.flatnonzero(np.diff(flat_ids)) + 1])  # flat_ids is sorted
+    counts = np.diff(np.concatenate([starts, [len(flat_ids)]]))
+    uniq = flat_ids[starts]
     raw = frame.instance_ids
     border = set(np.unique(np.concatenate([raw[0], raw[-1], raw[:, 0], raw[:, -1]])).tolist())
     band = config.depth_min_band_m * unit
