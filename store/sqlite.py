@@ -8,6 +8,7 @@ wholly or not at all.
 from __future__ import annotations
 
 import json
+import os
 import sqlite3
 from collections import defaultdict
 from collections.abc import Iterator, Sequence
@@ -78,8 +79,28 @@ def _unblob(data: bytes | None) -> np.ndarray | None:
     return None if data is None else np.frombuffer(data, dtype=np.float32).copy()
 
 
+def _read_only_file_system(folder: Path) -> bool:
+    try:
+        return bool(os.statvfs(folder).f_flag & os.ST_RDONLY)
+    except OSError:
+        return False
+
+
+def _read_only(folder: Path) -> bool:
+    """The folder cannot be written: a read-only file system, or no write permission."""
+    return _read_only_file_system(folder) or (folder.exists() and not os.access(folder, os.W_OK))
+
+
+def _has_wal(path: Path) -> bool:
+    wal = path.with_name(path.name + "-wal")
+    return wal.exists() and wal.stat().st_size > 0
+
+
 class SqliteStore:
-    """Open (creating unless read_only) the memory in `memory_dir`."""
+    """Open (creating unless read_only) the memory in `memory_dir`.
+
+    Read-only opening also works on a read-only file system (e.g. a memory mounted read-only) when the last
+    writer closed cleanly."""
 
     def __init__(self, memory_dir: str | Path, *, read_only: bool = False, timeout_s: float = 60.0) -> None:
         self.memory_dir = Path(memory_dir)
@@ -91,16 +112,34 @@ class SqliteStore:
             if not read_only:
                 self.memory_dir.mkdir(parents=True, exist_ok=True)
             uri = f"file:{path}?mode=ro" if read_only else f"file:{path}"
-            self.conn = sqlite3.connect(uri, uri=True, timeout=timeout_s, isolation_level=None, check_same_thread=False)
-            self.conn.execute(f"PRAGMA busy_timeout = {int(timeout_s * 1000)}")
+            self.conn = self._connect(uri, timeout_s)
             if not read_only:
                 self.conn.execute("PRAGMA journal_mode = WAL")
                 self.conn.execute("PRAGMA synchronous = FULL")
                 migrate(self.conn)
+            else:
+                self.conn.execute("SELECT COUNT(*) FROM sqlite_master").fetchone()  # opens the WAL index now
         except sqlite3.OperationalError as exc:
-            raise StoreError(f"cannot open the memory at {path}: {exc}") from None
-        except PermissionError as exc:
+            if not (read_only and _read_only_file_system(self.memory_dir) and not _has_wal(path)):
+                why = " (the memory folder or its file system is read-only)" if _read_only(self.memory_dir) else ""
+                raise StoreError(f"cannot open the memory at {path}{why}: {exc}") from None
+            # A read-only file system: SQLite cannot create the WAL index (-shm) beside the file. With no
+            # write-ahead log left, the file is the whole memory and nobody can change it: open it immutable.
+            if getattr(self, "conn", None) is not None:
+                self.conn.close()
+            try:
+                self.conn = self._connect(f"file:{path}?mode=ro&immutable=1", timeout_s)
+                self.conn.execute("SELECT COUNT(*) FROM sqlite_master").fetchone()
+            except sqlite3.OperationalError as exc2:
+                raise StoreError(f"cannot open the memory at {path} (read-only): {exc2}") from None
+        except OSError as exc:  # creating the folder: permission denied, read-only file system, disk full
             raise StoreError(f"cannot open the memory at {path}: {exc.strerror}") from None
+
+    @staticmethod
+    def _connect(uri: str, timeout_s: float) -> sqlite3.Connection:
+        conn = sqlite3.connect(uri, uri=True, timeout=timeout_s, isolation_level=None, check_same_thread=False)
+        conn.execute(f"PRAGMA busy_timeout = {int(timeout_s * 1000)}")
+        return conn
 
     def close(self) -> None:
         self.conn.close()
@@ -124,7 +163,11 @@ class SqliteStore:
             yield self.conn
             self.conn.execute("COMMIT")
         except BaseException as exc:
-            self.conn.execute("ROLLBACK")
+            if self.conn.in_transaction:  # a failed COMMIT (disk full, I/O error) may have rolled back already
+                try:
+                    self.conn.execute("ROLLBACK")
+                except sqlite3.Error:
+                    pass
             if isinstance(exc, sqlite3.OperationalError | sqlite3.DatabaseError):
                 raise StoreError(f"cannot write the memory (nothing was changed): {exc}") from None
             raise
@@ -143,8 +186,10 @@ class SqliteStore:
     def environments(self) -> list[str]:
         try:
             return [r[0] for r in self.conn.execute("SELECT name FROM environments ORDER BY name")]
-        except sqlite3.OperationalError:
-            return []
+        except sqlite3.OperationalError as exc:
+            if "no such table" in str(exc):  # a file that was never migrated holds nothing
+                return []
+            raise StoreError(f"cannot read the memory at {self.memory_dir}: {exc}") from None
 
     def resolve_environment(self, name: str | None) -> str:
         known = self.environments()

@@ -76,7 +76,11 @@ class ChromaIndex:
         if not items:
             return
         col = self._collection(env)
-        with _guard(self.where, f"writing {len(items)} vectors of {env!r} (SQLite has them; run `ltmem reindex`)"):
+        what = (
+            f"writing {len(items)} track vector(s) of {env!r} (SQLite holds them: the next ingest or"
+            " `ltmem reindex` rebuilds the index)"
+        )
+        with _guard(self.where, what):
             for start in range(0, len(items), 4000):
                 chunk = items[start : start + 4000]
                 col.upsert(
