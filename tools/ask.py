@@ -35,8 +35,12 @@ AGENT_TOOLS = tuple(registry.get(n) for n in ("find_objects", "get_live", "list_
 to keep the tool schemas cheap (the answer itself is computed from memory after answer_query)."""
 
 
+_ANSWER_VALIDATORS = {t: jsonschema.Draft202012Validator(s) for t, s in ANSWER_SCHEMAS.items()}
+
+
 def _check_answer(qtype: str, answer: dict[str, Any]) -> None:
-    jsonschema.validate(answer, ANSWER_SCHEMAS[qtype])
+    """Every answer leaves in its type's exact schema (a violation is a bug, so it raises)."""
+    _ANSWER_VALIDATORS[qtype].validate(answer)
 
 
 def choose_environment(memory: Memory, question: str, environment: str | None) -> str:

@@ -4,8 +4,6 @@ an end-to-end run on a simulated memory, and the LLM agent loop against a script
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -236,21 +234,24 @@ def test_ground_truth_questions_on_simulated_memories(simulated: list[tuple[Memo
     assert right / total >= 0.9, misses
 
 
-def test_cli_json_output_has_exactly_the_documented_fields() -> None:
+def test_cli_json_output_has_exactly_the_documented_fields(capsys: pytest.CaptureFixture[str]) -> None:
     from support.memories import shared_memory
+
+    from ltmem.cli import main
 
     mem, truth = shared_memory(seed=7)
     item = next(i for i in truth["qa"] if i["type"] == "first_appearance")
-    cmd = [sys.executable, "-m", "ltmem", "ask", "--memory", str(mem), "--json", item["question"]]
-    out = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
-    assert out.returncode == 0, out.stderr
-    doc = json.loads(out.stdout)
+    assert main(["ask", "--memory", str(mem), "--json", item["question"]]) == 0
+    doc = json.loads(capsys.readouterr().out)
     assert list(doc) == ["question", "type", "answer", "text", "tool_calls", "tokens"]
     assert doc["type"] == "first_appearance" and doc["answer"] == item["answer"]
     assert doc["tokens"] == {"prompt": 0, "completion": 0}
     assert all(set(c) == {"name", "args"} for c in doc["tool_calls"])
-    bad = subprocess.run([*cmd[:-1], "--environment", "attic", "Q?"], capture_output=True, text=True, timeout=120)
-    assert bad.returncode == 1 and json.loads(bad.stdout)["answer"] is None and "attic" in bad.stderr
+    assert main(["ask", "--memory", str(mem), "--json", "--environment", "attic", "Q?"]) == 1
+    out = capsys.readouterr()
+    assert json.loads(out.out)["answer"] is None and "attic" in out.err
+    assert main(["ask", "--memory", str(mem), item["question"]]) == 0
+    assert capsys.readouterr().out.strip().endswith(f"Session {item['answer']['session']}.")
 
 
 # -- the LLM agent loop against a scripted OpenAI-compatible server ------------------------------------------

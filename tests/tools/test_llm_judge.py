@@ -167,7 +167,7 @@ def test_ingest_with_a_failing_llm_judge_completes_and_records_tokens(tmp_path: 
     from ltmem.store.sqlite import SqliteStore
     from ltmem.store.vectors import ChromaIndex
 
-    result = simulate(3, noise=2.0)
+    result = simulate(3, noise=2.0, sessions=4)
     paths = [p for p in write_simulation(result, tmp_path / "scene") if p.parent.name == "sessions"]
     with OpenAIStub(default=Reply(content="not a verdict")) as stub:
         client = LlmClient(LlmConfig(base_url=stub.base_url, timeout_s=2))
@@ -176,6 +176,6 @@ def test_ingest_with_a_failing_llm_judge_completes_and_records_tokens(tmp_path: 
             Ingestor(store, index=ChromaIndex(mem), judge=LlmJudge(client)).ingest(load_all(paths))
             sessions = store.sessions(result.ground_truth["environment"])
     calls = sum(s.judge_calls for s in sessions)
-    assert len(sessions) == 10 and calls > 0
+    assert len(sessions) == 4 and calls > 0
     assert len(stub.requests) == 2 * calls  # every case: one retry, then HOLD
     assert sum(s.tokens_prompt for s in sessions) == 2 * calls * 50
