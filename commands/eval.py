@@ -98,9 +98,9 @@ def run(args: argparse.Namespace) -> int:
             print(harness.format_tables(evaluation))
             out_doc.update(evaluation.to_json())
             if args.plots:
-                from ltmem.evals import plots
+                from ltmem.evals.plots import write_plots
 
-                written = plots.write_plots(evaluation, args.plots)
+                written = write_plots(evaluation, args.plots)
                 print(f"\nplots: {', '.join(str(p) for p in written)}")
         if args.ltmem_demo:
             from ltmem.evals import replay
@@ -111,9 +111,9 @@ def run(args: argparse.Namespace) -> int:
             print(replay.format_report(report))
             out_doc["ltmem_demo"] = report
             if args.plots:
-                from ltmem.evals import plots
+                from ltmem.evals.plots import write_replay_plots
 
-                written = plots.write_replay_plots(report, args.plots)
+                written = write_replay_plots(report, args.plots)
                 print(f"\nplots: {', '.join(str(p) for p in written)}")
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)

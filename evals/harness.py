@@ -427,10 +427,12 @@ def format_tables(evaluation: Evaluation) -> str:
     ablation = [m for m in ("no-reid", "no-volatility", "full") if m in figures]
     n = len(evaluation.instance_scenarios())
     plural = "s" if n != 1 else ""
-    out = [f"Main results ({n} instance-tracking scenario{plural}; paper: Lab-S and Lab-L combined)", ""]
-    out += list(_rows(headers, [row(m) for m in main])) if main else ["(no main-table method run)"]
-    out += ["", "Ablation", ""]
-    out += list(_rows(headers[:7], [row(m)[:7] for m in ablation])) if ablation else ["(no ablation method run)"]
+    out: list[str] = []
+    if n:
+        out += [f"Main results ({n} instance-tracking scenario{plural}; paper: Lab-S and Lab-L combined)", ""]
+        out += list(_rows(headers, [row(m) for m in main])) if main else ["(no main-table method run)"]
+        out += ["", "Ablation", ""]
+        out += list(_rows(headers[:7], [row(m)[:7] for m in ablation])) if ablation else ["(no ablation method run)"]
     extra_headers = ["Method", "Precision", "Recall", "QA-Live", "QA-Stats", "Purity", "Tracks/object"]
     extra = [
         [
@@ -450,7 +452,9 @@ def format_tables(evaluation: Evaluation) -> str:
     stats = evaluation.figures("statistics")
     if stats:
         k = len(evaluation.scenarios) - n
-        out += ["", f"Spatial statistics ({k} parking scenario{'s' if k != 1 else ''}; not pooled above)", ""]
+        if out:
+            out.append("")
+        out += [f"Spatial statistics ({k} parking scenario{'s' if k != 1 else ''}; not pooled above)", ""]
         out += list(
             _rows(
                 ["Method", "QA-Stats", "Occupancy error", "Event F1", "Purity", "Tracks/object"],

@@ -161,6 +161,19 @@ def plot_timeline(run: MethodRun, scenario: Scenario, path: Path) -> Path:
     return _save(fig, path)
 
 
+def plane_axes(positions: Sequence[Sequence[float] | None]) -> tuple[int, int]:
+    """The two coordinate axes with the largest spread: the floor plane (z up in the simulator, y up in the
+    authors' SLAM frame)."""
+    import numpy as np
+
+    pts = np.array([p for p in positions if p is not None], dtype=float).reshape(-1, 3)
+    if len(pts) < 2:
+        return (0, 1)
+    spread = pts.std(axis=0)
+    a, b = sorted(np.argsort(-spread)[:2].tolist())
+    return (int(a), int(b))
+
+
 def _object_panel(
     ax_xy: Axes,
     ax_v: Axes,
@@ -170,8 +183,11 @@ def _object_panel(
     events: Sequence[tuple[int, str]],
     *,
     other_volatility: Sequence[tuple[int, float | None]] | None = None,
+    plane: tuple[int, int] = (0, 1),
 ) -> None:
     plt = _pyplot()
+    i0, i1 = plane
+    positions = [None if p is None else (p[i0], p[i1]) for p in positions]
     v_by_session = dict(volatility)
     cmap = plt.get_cmap("coolwarm_r")
     pts = [(k + 1, p) for k, p in enumerate(positions) if p is not None]
@@ -191,7 +207,7 @@ def _object_panel(
             kinds.setdefault(k, []).append(kind)
         groups: list[tuple[Sequence[float], list[int]]] = []
         for k, p in pts:
-            near = next((g for g in groups if abs(g[0][0] - p[0]) < 0.12 and abs(g[0][1] - p[1]) < 0.12), None)
+            near = next((g for g in groups if abs(g[0][0] - p[0]) < 0.25 and abs(g[0][1] - p[1]) < 0.25), None)
             if near is None:
                 groups.append((p, [k]))
             else:
@@ -211,15 +227,15 @@ def _object_panel(
                     names.append(f"S{run_start}-S{k}" if run_start is not None else f"S{k}")
                     run_start = None
             right = p[0] > (min(xs) + max(xs)) / 2  # labels point inwards, away from the colour bar
-            ax_xy.annotate(", ".join(names), (p[0], p[1]), xytext=(-6 if right else 6, 5), textcoords="offset points",
-                           fontsize=7, ha="right" if right else "left",
+            ax_xy.annotate(", ".join(names), (p[0], p[1]), xytext=(-6 if right else 6, -11 if right else 5),
+                           textcoords="offset points", fontsize=7, ha="right" if right else "left",
                            fontweight="bold" if any("MOVE" in n for n in names) else "normal")
         ax_xy.margins(0.3)
         sm = plt.cm.ScalarMappable(cmap=cmap, norm=plt.Normalize(0, 1))
         ax_xy.figure.colorbar(sm, ax=ax_xy, fraction=0.04, pad=0.02, label="$V_t$")
     ax_xy.set_aspect("equal", adjustable="datalim")
-    ax_xy.set_xlabel("x (m)")
-    ax_xy.set_ylabel("y (m)")
+    ax_xy.set_xlabel(f"{'xyz'[i0]} (m)")
+    ax_xy.set_ylabel(f"{'xyz'[i1]} (m)")
     ax_xy.set_title(title, fontsize=10)
     ax_xy.grid(alpha=0.25)
     if volatility:
@@ -256,7 +272,9 @@ def plot_object(run: MethodRun, scenario: Scenario, object_id: str, path: Path) 
     events = [(e["session"], e["type"]) for e in run.export["events"] if e["track_id"] in ids]
     fig, (ax_xy, ax_v) = plt.subplots(1, 2, figsize=(11, 4.2), gridspec_kw={"width_ratios": [1.1, 1], "wspace": 0.45})
     title = f"{obj['label']} ({object_id}): true positions, colour = V_t (red static, blue volatile)"
-    _object_panel(ax_xy, ax_v, title, obj.get("positions", []), run.volatility.get(main or "", []), events)
+    every = [p for o in scenario.ground_truth["objects"] for p in o.get("positions", [])]
+    _object_panel(ax_xy, ax_v, title, obj.get("positions", []), run.volatility.get(main or "", []), events,
+                  plane=plane_axes(every))
     fig.suptitle(f"{scenario.name}, {run.method}: Live / Delta / Meta memory of one object", fontsize=11)
     return _save(fig, path)
 
@@ -267,7 +285,7 @@ def plot_metrics(evaluation: Evaluation, path: Path) -> Path:
 
     figures = evaluation.figures()
     keys = [("event_f1", "Event F1"), ("qa_event", "QA-Event"), ("qa_freq", "QA-Freq")]
-    methods = evaluation.methods
+    methods = [m for m in evaluation.methods if m in figures]
     width = 0.8 / max(1, len(methods))
     fig, ax = plt.subplots(figsize=(9, 4.5))
     colours = plt.get_cmap("tab10")
@@ -329,7 +347,7 @@ def plot_occupancy(runs: Sequence[tuple[Scenario, MethodRun]], path: Path) -> Pa
 def write_plots(evaluation: Evaluation, out_dir: str | Path) -> list[Path]:
     """Every evaluation plot that the run has data for; returns the files written."""
     out = Path(out_dir)
-    written = [plot_metrics(evaluation, out / "metrics.png")]
+    written = [plot_metrics(evaluation, out / "metrics.png")] if evaluation.instance_scenarios() else []
     method = next((m for m in ("full", "full+llm", "no-volatility", "no-reid") if m in evaluation.methods), None)
     if method is None:
         return written
@@ -365,7 +383,11 @@ def write_replay_plots(report: dict[str, Any], out_dir: str | Path) -> list[Path
     plt = _pyplot()
     out = Path(out_dir)
     written: list[Path] = []
-    by_env = {r["environment"]: r for r in report["environments"] if r.get("appearance", "image") == "image"}
+    modes: dict[str, dict[str, dict[str, Any]]] = {}
+    for r in report["environments"]:
+        modes.setdefault(r.get("appearance", "image"), {})[r["environment"]] = r
+    by_env = modes.get("image") or next(iter(modes.values()), {})
+    plain = modes.get("none", {})
     fig, axes = plt.subplots(1, len(REPLAY_VOLATILITY), figsize=(13, 3.3), sharey=True)
     for ax, (env, name) in zip(axes, REPLAY_VOLATILITY, strict=True):
         obj = next((o for o in by_env.get(env, {}).get("objects", []) if o["object"] == name), None)
@@ -374,7 +396,11 @@ def write_replay_plots(report: dict[str, Any], out_dir: str | Path) -> list[Path
             continue
         if obj["volatility_history_ours"]:
             xs, ys = zip(*obj["volatility_history_ours"], strict=True)
-            ax.plot(xs, ys, marker="o", label="ours")
+            ax.plot(xs, ys, marker="o", label="ours, visual embeddings")
+        other = next((o for o in plain.get(env, {}).get("objects", []) if o["object"] == name), None)
+        if other is not None and other["volatility_history_ours"]:
+            xs, ys = zip(*other["volatility_history_ours"], strict=True)
+            ax.plot(xs, ys, marker="^", ls=":", color="#2ca02c", label="ours, label + geometry")
         theirs = [(s, v) for s, v in obj["volatility_history_theirs"] if v is not None]
         if theirs:
             tx, ty = zip(*theirs, strict=True)
@@ -389,20 +415,24 @@ def write_replay_plots(report: dict[str, Any], out_dir: str | Path) -> list[Path
         ax.grid(alpha=0.25)
     axes[0].set_ylabel("$V_t$")
     axes[0].legend(fontsize=8)
-    fig.suptitle("Volatility on the authors' data: ours (visual embeddings) against their published run", fontsize=11)
+    fig.suptitle("Volatility on the authors' data: ours against their published run (main track per object)",
+                 fontsize=11)
     fig.tight_layout()
     written.append(_save(fig, out / "replay-volatility.png"))
     for env, name in (("lab-s", "robot dog"),):
-        obj = next((o for o in by_env.get(env, {}).get("objects", []) if o["object"] == name), None)
+        source, how = (plain, "label + geometry") if env in plain else (by_env, "visual embeddings")
+        obj = next((o for o in source.get(env, {}).get("objects", []) if o["object"] == name), None)
         if obj is None:
             continue
+        every = [p for o in source[env]["objects"] for p in o["positions"]]
         fig, (ax_xy, ax_v) = plt.subplots(
             1, 2, figsize=(11, 4.2), gridspec_kw={"width_ratios": [1.1, 1], "wspace": 0.45}
         )
         events = [(k, ev) for k, ev in enumerate(obj["events_ours"], start=1) if ev]
-        _object_panel(ax_xy, ax_v, f"{name} ({env}): published positions, colour = our V_t", obj["positions"],
-                      [tuple(p) for p in obj["volatility_history_ours"]], events,  # type: ignore[misc]
-                      other_volatility=[tuple(p) for p in obj["volatility_history_theirs"]])  # type: ignore[misc]
-        fig.suptitle(f"{env} {name}: our events (labels) and V_t against the authors' V_t", fontsize=11)
+        _object_panel(ax_xy, ax_v, f"{name} ({env}): published positions (floor plane), colour = our V_t",
+                      obj["positions"], [tuple(p) for p in obj["volatility_history_ours"]],  # type: ignore[misc]
+                      events, other_volatility=[tuple(p) for p in obj["volatility_history_theirs"]],  # type: ignore[misc]
+                      plane=plane_axes(every))
+        fig.suptitle(f"{env} {name} ({how}): our events (labels) and V_t against the authors' V_t", fontsize=11)
         written.append(_save(fig, out / f"replay-{env}-{_slug(name)}.png"))
     return written

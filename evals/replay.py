@@ -87,6 +87,32 @@ def _matches(answer: Any, expected: dict[str, Any]) -> bool:
     return isinstance(answer, dict) and all(metrics.values_match(answer.get(k), v) for k, v in expected.items())
 
 
+def _facts(objects: list[dict[str, Any]]) -> dict[str, tuple[str, bool]]:
+    """Each claim checked on the memory itself (tracks mapped to objects by majority), beside what `ask` says:
+    a claim can hold in the memory while the question fails (e.g. an object split over several tracks)."""
+    by = {o["object"]: o for o in objects}
+    out: dict[str, tuple[str, bool]] = {}
+    sc = next((o for name, o in by.items() if name.startswith("scissor")), None)
+    if sc is not None:
+        first = next((k for k, ev in enumerate(sc["events_ours"], start=1) if ev and "APPEAR" in ev.split("+")), None)
+        out["scissors first appear at session 3"] = (f"first APPEAR at S{first}", first == 3)
+    dog = by.get("robot dog")
+    if dog is not None:
+        at6 = dog["events_ours"][5] if len(dog["events_ours"]) > 5 else None
+        out["robot dog moved at session 6"] = (f"events at S6: {at6 or 'NONE'}", bool(at6 and "MOVE" in at6.split("+")))
+    if objects:
+        top = max(o["moves_ours"] for o in objects)
+        leaders = sorted(o["object"] for o in objects if o["moves_ours"] == top)
+        out["brown basket moved most"] = (f"most moves ({top}): {', '.join(leaders)}", leaders == ["brown basket"])
+    printer = by.get("printer")
+    if printer is not None and printer["volatility_ours"] is not None:
+        ok = printer["volatility_ours"] < 0.25 and printer["moves_ours"] == 0
+        out["printer is a usable landmark"] = (
+            f"V {printer['volatility_ours']:.2f}, {printer['moves_ours']} moves, {len(printer['tracks'])} track(s)", ok
+        )
+    return out
+
+
 def replay_environment(env: str, root: Path, workdir: Path, appearance: str = "image") -> dict[str, Any]:
     """Ingest one environment and compare it with the authors' run (see the module docstring)."""
     from ltmem.errors import LtMemError
@@ -156,9 +182,11 @@ def replay_environment(env: str, root: Path, workdir: Path, appearance: str = "i
                 disagreements.append({"object": o["object"], "session": k, "theirs": theirs_s, "ours": ours or "NONE"})
     paired = [(o["volatility_ours"], o["volatility_theirs"]) for o in objects if o["volatility_ours"] is not None]
     rho = _spearman([a for a, _ in paired], [b for _, b in paired])
+    facts = _facts(objects)
     qualitative = [
         {"claim": claim, "question": question, "expected": expected, "answer": answers.get(claim),
-         "agrees": _matches(answers.get(claim), expected)}
+         "agrees": _matches(answers.get(claim), expected), "memory_fact": facts.get(claim, (None, False))[0],
+         "memory_agrees": facts.get(claim, (None, False))[1]}
         for q_env, claim, question, expected in QUALITATIVE
         if q_env == env
     ]
@@ -227,6 +255,9 @@ def format_report(report: dict[str, Any]) -> str:
         for q in r["qualitative"]:
             verdict = "agrees" if q["agrees"] else "DISAGREES"
             lines.append(f"  [{verdict}] {q['claim']}: {q['question']} -> {q['answer']}")
+            if q.get("memory_fact"):
+                held = "holds" if q["memory_agrees"] else "does not hold"
+                lines.append(f"      in the memory the claim {held}: {q['memory_fact']}")
         if r["disagreements"]:
             lines.append(f"  {len(r['disagreements'])} event disagreements (object, session: theirs vs ours):")
             for d in r["disagreements"]:
