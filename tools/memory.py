@@ -233,10 +233,8 @@ class Memory:
         target, anchor = _split_relation(text)
         sims = self.label_similarity(snap, target)
         score_by_label = {lab: float(max(s, 0.0)) for lab, s in zip(snap.labels, sims, strict=True)}
-        key = q.label_key(target)
-        for lab in snap.labels:
-            if q.label_key(lab) == key:
-                score_by_label[lab] = 1.0
+        for track in snap.by_key.get(q.label_key(target), []):
+            score_by_label[track.label] = 1.0
         label_scores = np.array([score_by_label[lab] for lab in snap.labels], dtype=np.float64)
         track_label, positions, placed = self._arrays(snap)
         scores = label_scores[track_label] if len(track_label) else np.zeros(0)
@@ -251,14 +249,16 @@ class Memory:
                     factor = np.empty(len(candidates))
                     for start in range(0, len(candidates), 512):
                         chunk = candidates[start : start + 512]
-                        d = np.linalg.norm(positions[chunk, None, :] - positions[None, anchors, :], axis=2)
+                        diff = positions[chunk, None, :] - positions[None, anchors, :]
+                        d = np.sqrt(np.einsum("ijk,ijk->ij", diff, diff))
                         d[chunk[:, None] == anchors[None, :]] = np.inf  # an object is not near itself
                         d[~placed[chunk]] = np.inf
                         factor[start : start + len(chunk)] = 0.5 + 0.5 * np.exp(-d.min(axis=1) / NEAR_SCALE_M)
                     scores = scores.copy()
                     scores[candidates] *= factor
-        order = sorted(candidates.tolist(), key=lambda i: (-scores[i], snap.tracks[i].track_id))[:top_k]
-        return [(snap.tracks[i], float(scores[i])) for i in order]
+        # tracks are in track-id order, so a stable sort on the score breaks ties by track id
+        ranked = candidates[np.argsort(-scores[candidates], kind="stable")][:top_k]
+        return [(snap.tracks[i], float(scores[i])) for i in ranked]
 
     def _arrays(self, snap: Snapshot) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Per track: label index, best position (NaN when never placed) and whether it is placed."""
