@@ -6,7 +6,8 @@
    median centroid error against the truth for unoccluded objects (visible in at least a quarter of the
    session's frames, never clipped by a coverage limit) and for all matched objects; per-session
    alignment error (translation at the session's own cloud in cm, rotation in degrees, scale).
-2. Lifting speed: one session of a 20-object scene at 640x480, frames/s including reading the files.
+2. Lifting speed: one session of a 20-object scene at 640x480 with every mask split in two (about 20 mask
+   instances per frame), frames/s including reading the files and merging.
 3. Alignment speed: 10 sessions x 100 keyframes (rendered at 320x240 to keep the benchmark short;
    alignment works on voxelised clouds, so its cost barely depends on the resolution).
 4. End to end (`--scene lab` only): the simulator's lab scene (10 sessions, a misaligned one included),
@@ -112,11 +113,13 @@ def bench_accuracy(kind: str, seed: int, frames: int, sessions: int, work: Path)
 def bench_lift_speed(seed: int, frames: int, work: Path) -> dict[str, Any]:
     from ltmem.perception.lift import lift_recording
     from ltmem.perception.recording import Recording
-    from ltmem.perception.render import render_scene
+    from ltmem.perception.render import RenderConfig, render_scene
     from ltmem.perception.synthetic import make_scene
 
     scene = make_scene(objects=20, sessions=1, seed=seed, room_m=(8.0, 7.0, 2.8))
-    paths = render_scene(scene, work / "speed", seed=seed, frames_per_session=frames)
+    # every visible object's mask split in two: about 20 mask instances per frame
+    cfg = RenderConfig(fragment_rate=1.0, miss_rate=0.0)
+    paths = render_scene(scene, work / "speed", seed=seed, frames_per_session=frames, config=cfg)
     rec = Recording(paths[0])
     # one-time imports are not lifting time
     import cv2  # noqa: F401
