@@ -316,3 +316,25 @@ def test_the_papers_facts_through_ask_on_the_authors_lab_l_memory(demo_data: Pat
         assert ask(memory, "When did the scissors first appear?").answer == {"session": 3}
         assert ask(memory, "Which object moved most frequently?").answer["object"] == "brown basket"  # type: ignore[index]
         assert ask(memory, "Can I use the printer as a navigation landmark?").answer == {"value": True}
+
+
+def test_cli_llm_openai_reads_the_endpoint_from_the_environment(
+    stub: OpenAIStub, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from support.memories import shared_memory
+
+    from ltmem.cli import main
+
+    mem, truth = shared_memory(seed=7)
+    item = next(i for i in truth["qa"] if i["type"] == "move_count")
+    obj = max((o["label"] for o in truth["objects"] if o["label"] in item["question"]), key=len)
+    monkeypatch.setenv("LTMEM_LLM_BASE_URL", stub.base_url)
+    monkeypatch.setenv("LTMEM_LLM_MODEL", "scripted")
+    stub.push(
+        Reply.call("answer_query", {"type": "move_count", "object": obj}, prompt_tokens=1100, completion_tokens=25)
+    )
+    assert main(["ask", "--memory", str(mem), "--json", "--llm", "openai", item["question"]]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["type"] == "move_count" and doc["answer"] == item["answer"]
+    assert doc["tokens"] == {"prompt": 1100, "completion": 25}
+    assert stub.requests[0]["model"] == "scripted"
