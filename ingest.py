@@ -257,10 +257,25 @@ class Ingestor:
             prior=self.prior,
         )
 
+    def _still_at(self, env: str, last: int) -> None:
+        """Inside the write transaction: no other process ingested into `env` since its state was read."""
+        now = self.store.index_status(env)[0]
+        if now != last:
+            raise ConflictError(
+                f"another process ingested into {env!r} meanwhile (its last session is now {now}, was {last});"
+                " nothing of this session was written: run the ingest again"
+            )
+
     def _one(self, env: str, ls: LoadedSession, computed: dict[str, np.ndarray]) -> SessionSummary:
         state = self.store.load_state(env)
+        if ls.session.index <= state.last_session:  # only when another process got here first
+            raise ConflictError(
+                f"session index {ls.session.index} of {env!r} was ingested by another process meanwhile;"
+                " run the ingest again"
+            )
         outcome = self._run(state, ls, computed, exact=False)
         with self.store.transaction() as conn:
+            self._still_at(env, state.last_session)
             self.store.apply(conn, outcome, ls.document, ls.digest, str(ls.path) if ls.path else None, computed)
         if self.index is not None:
             self._index_changes(env, outcome)
@@ -274,6 +289,7 @@ class Ingestor:
     ) -> list[SessionSummary]:
         """Replace or insert sessions, then re-run every session of `env` in order, in one transaction."""
         docs: dict[int, tuple[LoadedSession, dict[str, np.ndarray]]] = {}
+        last = self.store.index_status(env)[0]
         for doc, source, embs in self.store.stored_documents(env):
             ls = session_from_document(doc, source or "<stored>")
             docs[ls.session.index] = (LoadedSession(ls.session, Path(source) if source else None, ls.digest, doc), embs)
@@ -283,6 +299,7 @@ class Ingestor:
         state = EnvironmentState(env)
         summaries = []
         with self.store.transaction() as conn:
+            self._still_at(env, last)
             self.store.delete_environment(conn, env)
             for idx in sorted(docs):
                 ls, computed = docs[idx]

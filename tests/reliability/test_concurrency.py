@@ -18,7 +18,7 @@ import httpx2
 import pytest
 from mcp import Client, StdioServerParameters
 from mcp.client.streamable_http import streamable_http_client
-from reliability._helpers import PYTHON, child_env, clear_chroma_cache, reference_exports
+from reliability._helpers import PYTHON, child_env, clear_chroma_cache, export_text, reference_exports
 
 from ltmem.cli import main
 from ltmem.evals.simulate import simulate, write_simulation
@@ -237,3 +237,45 @@ def test_readers_never_see_errors_or_partial_sessions_while_one_process_ingests(
             f"\nconcurrency: {len(tally.reads)} readers, {sum(tally.reads.values())} reads during a {SESSIONS}-session"
             f" ingest: {dict(tally.reads)}; distinct session counts seen: {len(seen)}"
         )
+
+
+def test_two_concurrent_ingests_fail_cleanly_or_succeed_and_never_interleave_sessions(tmp_path: Path) -> None:
+    """Not a supported set-up (one writer per memory), but a safe one: the loser stops with one line."""
+    result = simulate(SEED + 1, sessions=10)
+    write_simulation(result, tmp_path / "scene")
+    files = sorted((tmp_path / "scene" / "sessions").glob("*.json"))
+    reference = reference_exports(files, tmp_path / "reference")
+    clear_chroma_cache()
+    mem = tmp_path / "mem"
+    assert main(["ingest", "-q", "--memory", str(mem), *map(str, files[:2])]) == 0
+    clear_chroma_cache()
+    # one writer takes every file, the other only the later ones: without a check inside the write transaction,
+    # the second could commit session 6 derived from a state that lacks sessions 3-5
+    argvs = [[*map(str, files)], [*map(str, files[5:])]]
+    procs = [
+        subprocess.Popen(
+            [PYTHON, "-m", "ltmem", "ingest", "-q", "--memory", str(mem), *argv],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            env=child_env(),
+        )
+        for argv in argvs
+    ]
+    for p in procs:
+        out, err = p.communicate(timeout=TIMEOUT_S)
+        text = err.decode()
+        assert "Traceback" not in text, text
+        assert p.returncode in (0, 1), text
+        if p.returncode == 1:
+            errors = [line for line in text.splitlines() if line.startswith("ltmem ingest: error:")]
+            assert len(errors) == 1, text
+    text = export_text(mem)
+    assert text is not None
+    held = [int(x["index"]) for x in json.loads(text)["sessions"]]
+    # whatever got in is exactly an uninterrupted ingest of those sessions (indices may skip: 1, 2, 6, 7, ...)
+    alone = reference_exports([files[i - 1] for i in held], tmp_path / "alone")
+    clear_chroma_cache()
+    assert text == alone[-1], f"the memory holding sessions {held} is not an uninterrupted ingest of them"
+    args = ["--replace"] if held != list(range(1, len(held) + 1)) else []
+    assert main(["ingest", "-q", "--memory", str(mem), *args, *map(str, files)]) == 0
+    assert export_text(mem) == reference[-1]
