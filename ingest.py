@@ -153,6 +153,8 @@ class Ingestor:
         Re-writing a vector costs Chroma far more than adding one (about 1.5 ms each here), and a
         slightly stale vector only pre-filters candidates: scoring always uses the current appearance.
         """
+        if self.index is None:
+            return
         indexed = self.store.indexed_vectors(env)
         floor = self.config.reid.reindex_below_cosine
         items = []
