@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -54,6 +55,8 @@ __all__ = [
 ]
 
 FORMAT = "ltmem.recording/v1"
+ENVIRONMENT_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$")
+"""The environment names `ltmem.session/v1` accepts."""
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".webp")
 
 
@@ -181,7 +184,16 @@ class Recording:
         if isinstance(index, bool) or not isinstance(index, int) or index < 1:
             raise InputError(f"must be an integer >= 1, got {index!r}", file=name, field="index")
         self.index: int = index
-        self.environment: str = str(doc.get("environment") or self.root.parent.name or "default")
+        env = doc.get("environment")
+        if env is None:
+            env = re.sub(r"[^A-Za-z0-9._-]+", "-", self.root.resolve().parent.name).strip("-._")[:64] or "default"
+        if not isinstance(env, str) or not ENVIRONMENT_PATTERN.match(env):
+            raise InputError(
+                f"must match {ENVIRONMENT_PATTERN.pattern} (letters, digits, '.', '_', '-'), got {env!r}",
+                file=name,
+                field="environment",
+            )
+        self.environment: str = env
         self.session_id: str = str(doc.get("id") or f"S{index}")
         self.recorded_at: str | None = doc.get("recorded_at")
         metadata = doc.get("metadata", {})

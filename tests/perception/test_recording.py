@@ -154,3 +154,16 @@ def test_frames_without_masks_are_allowed(tmp_path: Path) -> None:
     (root / "masks" / "000001.json").unlink()
     f = Recording(root).frame(1)
     assert f.instance_ids is None and f.detections == {}
+
+
+def test_environment_defaults_to_a_clean_parent_name_and_bad_names_are_rejected(tmp_path: Path) -> None:
+    root = _write(tmp_path / "my lab (2026)" / "s")
+    doc = json.loads((root / "session.json").read_text())
+    del doc["environment"]
+    (root / "session.json").write_text(json.dumps(doc))
+    assert Recording(root).environment == "my-lab-2026"
+    doc["environment"] = "no spaces allowed"
+    (root / "session.json").write_text(json.dumps(doc))
+    with pytest.raises(InputError) as exc:
+        Recording(root)
+    assert exc.value.field == "environment"
