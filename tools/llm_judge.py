@@ -36,6 +36,17 @@ VERDICT_SCHEMA: dict[str, Any] = {
 }
 """The only shape a verdict may take (strict: every field present, nothing extra)."""
 
+WIRE_VERDICT_SCHEMA: dict[str, Any] = {
+    **VERDICT_SCHEMA,
+    "properties": {
+        "decision": {"type": "string", "enum": [d.value for d in Decision]},
+        "track_id": {"type": ["string", "null"]},
+        "reason": {"type": "string"},
+    },
+}
+"""What the endpoint is asked to follow: VERDICT_SCHEMA without length limits, which strict structured-output
+modes do not all accept (the limits are still checked here)."""
+
 PRIOR_SCHEMA: dict[str, Any] = {
     "type": "object",
     "properties": {"volatility": {"type": "number", "minimum": 0, "maximum": 1}},
@@ -118,7 +129,9 @@ class LlmJudge:
             return JudgeVerdict(Decision.HOLD, None, f"llm judge: case not serialisable ({exc})")
         for attempt in range(1, self.attempts + 1):
             try:
-                reply = self.client.chat(messages, json_schema=VERDICT_SCHEMA, schema_name="verdict", max_tokens=200)
+                reply = self.client.chat(
+                    messages, json_schema=WIRE_VERDICT_SCHEMA, schema_name="verdict", max_tokens=200
+                )
             except LlmError as exc:
                 problems.append(str(exc))
                 log.info("llm judge attempt %d for %s failed: %s", attempt, case.observation_id, exc)
@@ -179,7 +192,8 @@ class LlmPrior:
             {"role": "user", "content": json.dumps({"label": label}, ensure_ascii=True)},
         ]
         try:
-            reply = self.client.chat(messages, json_schema=PRIOR_SCHEMA, schema_name="prior", max_tokens=30)
+            wire = {**PRIOR_SCHEMA, "properties": {"volatility": {"type": "number"}}}
+            reply = self.client.chat(messages, json_schema=wire, schema_name="prior", max_tokens=30)
             self.tokens_prompt += reply.tokens_prompt
             self.tokens_completion += reply.tokens_completion
             data = json.loads(reply.content or "")
