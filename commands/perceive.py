@@ -26,6 +26,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
         "default: the classical colour-and-shape descriptor",
     )
     parser.add_argument("--gauge", type=int, metavar="INDEX", help="session index that fixes the world frame")
+    parser.add_argument(
+        "--images", action="store_true", help="also save a crop of each observation (the files' `image` field)"
+    )
     parser.add_argument("--quiet", "-q", action="store_true", help="no progress bars or per-session lines")
 
 
@@ -35,7 +38,12 @@ def run(args: argparse.Namespace) -> int:
 
     embedder: Embedder = OnnxEmbedder(args.onnx_model) if args.onnx_model else ClassicalEmbedder()
     result = perceive(
-        args.recordings, args.out, embedder=embedder, gauge=args.gauge, progress=not args.quiet and sys.stderr.isatty()
+        args.recordings,
+        args.out,
+        embedder=embedder,
+        gauge=args.gauge,
+        progress=not args.quiet and sys.stderr.isatty(),
+        images=args.images,
     )
     if not args.quiet:
         for path, doc in zip(result.files, result.documents, strict=True):

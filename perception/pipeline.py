@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import logging
+import re
 import sys
 import time
 from dataclasses import dataclass, field
@@ -66,9 +67,12 @@ def perceive(
     align_config: AlignConfig | None = None,
     gauge: int | None = None,
     progress: bool = True,
+    images: bool = False,
 ) -> PerceiveResult:
     """Lift, align and write one validated session file per recording; every recording is opened and
-    checked before any work starts, and nothing is written when one is bad."""
+    checked before any work starts, and nothing is written when one is bad. With `images`, each
+    observation also gets an `image`: a crop of its largest view, `frames/<session id>/<n>.png` beside
+    the session files."""
     from tqdm import tqdm
 
     from ltmem.sessionio import validate_document
@@ -119,16 +123,30 @@ def perceive(
     documents: list[dict[str, Any]] = []
     files: list[Path] = []
     pending: list[tuple[Path, str]] = []
+    crops: list[tuple[Path, Any]] = []
     for ls in lifted:
         rec = ls.recording
         sa = alignments[rec.environment].sessions[rec.index]
         doc = session_document(ls, sa.world_from_local, alignment=sa.summary(), embedder=describe(emb))
+        if images:
+            folder = f"frames/{rec.environment}/" + (re.sub(r"[^A-Za-z0-9._-]+", "_", rec.session_id) or "session")
+            for k, (obj, obs) in enumerate(zip(ls.objects, doc["observations"], strict=True), start=1):
+                crop = next((f.crop for f in sorted(obj.fragments, key=lambda f: -f.pixels) if f.crop), None)
+                if crop is not None:
+                    obs["image"] = f"{folder}/o{k}.png"
+                    crops.append((out / obs["image"], crop[0]))
         name = out / session_file_name(rec.environment, rec.index)
         validate_document(doc, str(name))
         documents.append(doc)
         pending.append((name, json.dumps(doc, indent=1) + "\n"))
         if sa.flagged:
             log.warning("session %s of %s is %s: positions not trustworthy", rec.index, rec.environment, sa.status)
+    if crops:
+        import cv2
+
+        for path, image in crops:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            cv2.imwrite(str(path), image)
     for name, text in pending:
         name.write_text(text, encoding="utf-8")
         files.append(name)

@@ -114,3 +114,11 @@ def test_perceive_with_an_onnx_embedder(recordings: Path, tmp_path: Path) -> Non
     doc = load_session(out / "synthetic.s001.json").document
     assert doc["session"]["metadata"]["perception"]["embedder"] == "onnx:enc.onnx"
     assert {len(o["embedding"]) for o in doc["observations"]} == {6}
+
+
+def test_perceive_can_save_a_crop_per_observation(recordings: Path, tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    assert main(["perceive", str(recordings / "session-001"), "--out", str(out), "-q", "--images"]) == 0
+    doc = load_session(out / "synthetic.s001.json").document
+    for obs in doc["observations"]:
+        assert obs["image"].startswith("frames/synthetic/S1/") and (out / obs["image"]).is_file()
