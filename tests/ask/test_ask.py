@@ -57,6 +57,12 @@ TAXONOMY: list[tuple[str, str, str, dict[str, Any]]] = [
     ("Was the robot dog in the same location in S1 and S10?", "lab", "same_location", {"value": False}),
     ("Where is the green chair now?", "lab", "current_location", {"position": [2.95, 0.89, 0.25], "as_of_session": 10}),
     ("Can I use the printer as a navigation landmark?", "lab", "landmark", {"value": True}),
+    (
+        "Where was the robot dog at Session 7?",
+        "lab",
+        "current_location",
+        {"position": [2.0, 1.0, 0.0], "as_of_session": 7},
+    ),
     ("When should I go if I want to find a parking spot?", "parking", "quietest_session", {"session": 4}),
     ("When is it hardest to find a place to park?", "parking", "busiest_session", {"session": 5}),
 ]

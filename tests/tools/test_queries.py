@@ -186,3 +186,20 @@ def test_every_tool_has_a_description_input_and_output_schema() -> None:
         assert spec.description and spec.input_schema["type"] == "object"
         assert spec.result_model.model_json_schema()["type"] == "object"
     assert [t["function"]["name"] for t in registry.openai_tools()] == [s.name for s in registry.TOOLS]
+
+
+def test_a_multi_hypothesis_track_reports_its_best_hypothesis_and_the_competitors() -> None:
+    from ltmem.models import Hypothesis
+
+    store = lab_store()
+    track = next(t for t in store.tracks_by_env["lab"] if t.track_id == "T0008")
+    track.hypotheses = [
+        Hypothesis(position=(8.0, 4.0, 1.0), confidence=0.35, first_session=7, last_support_session=9),
+        Hypothesis(position=(8.0, 6.0, 1.0), confidence=0.65, first_session=10, last_support_session=10),
+    ]
+    obj = call(Memory(store), "get_live", object="white board")["objects"][0]
+    assert obj["position"] == [8.0, 6.0, 1.0]
+    assert obj["hypotheses"] == [
+        {"position": [8.0, 4.0, 1.0], "confidence": 0.35},
+        {"position": [8.0, 6.0, 1.0], "confidence": 0.65},
+    ]
