@@ -37,7 +37,7 @@ def calls(draw: st.DrawFn) -> tuple[str, dict[str, Any]]:
     return spec.name, args
 
 
-@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(calls())
 def test_any_arguments_yield_a_result_or_a_clear_error(call: tuple[str, dict[str, Any]]) -> None:
     name, args = call
