@@ -118,12 +118,17 @@ def test_retrieval_through_the_server_finds_each_track_by_its_own_appearance(
     mem = tmp_path / "mem"
     assert main(["ingest", "-q", "--memory", str(mem), "--chroma-url", chroma_url, *map(str, scene)]) == 0
     with SqliteStore(mem, read_only=True) as store:
-        items = store.appearances("lab-sim")
+        indexed = store.indexed_vectors("lab-sim")  # what the index holds (re-written only once drifted)
+        current = {tid: v for tid, _, v in store.appearances("lab-sim")}
+    assert set(indexed) == set(current)
     retriever = ChromaIndex(url=chroma_url).retriever("lab-sim")
-    hits = retriever.query(np.vstack([v for _, _, v in items]), k=3)
-    for (tid, _, _), found in zip(items, hits, strict=True):
+    ids = sorted(indexed)
+    exact = retriever.query(np.vstack([indexed[t] for t in ids]), k=3)
+    by_current = retriever.query(np.vstack([current[t] for t in ids]), k=1)
+    for tid, found, now in zip(ids, exact, by_current, strict=True):
         assert found[0][0] == tid and found[0][1] == pytest.approx(1.0, abs=1e-4)
         assert len(found) == 3 and found[0][1] >= found[1][1] >= found[2][1]
+        assert now[0][0] == tid  # the current appearance still finds its own track first
 
 
 def test_reindex_and_repair_through_the_server_restore_a_lost_collection(
