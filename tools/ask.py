@@ -126,10 +126,7 @@ def _ask_agent(memory: Memory, question: str, env: str, client: LlmClient, max_t
     tokens = AskTokens()
     retried = False
     for _ in range(max_turns):
-        try:
-            reply = client.chat(messages, tools=tools, max_tokens=400)
-        except LlmError as exc:
-            raise LlmError(f"the LLM endpoint failed: {exc}") from exc
+        reply = _chat_with_retry(client, messages, tools)
         tokens.prompt += reply.tokens_prompt
         tokens.completion += reply.tokens_completion
         if not reply.tool_calls:
@@ -163,6 +160,18 @@ def _ask_agent(memory: Memory, question: str, env: str, client: LlmClient, max_t
                 content = f"error: {exc}"
             messages.append(_tool_msg(call.id, content[:MAX_TOOL_RESULT_CHARS]))
     raise LlmError(f"the LLM did not finish within {max_turns} turns")
+
+
+def _chat_with_retry(client: LlmClient, messages: list[dict[str, Any]], tools: list[dict[str, Any]]) -> Any:
+    """One chat turn; a failing, late or malformed reply is retried once, then it is a clear failure."""
+    try:
+        return client.chat(messages, tools=tools, max_tokens=400)
+    except LlmError as first:
+        log.info("LLM turn failed, retrying once: %s", first)
+    try:
+        return client.chat(messages, tools=tools, max_tokens=400)
+    except LlmError as exc:
+        raise LlmError(f"the LLM endpoint failed: {exc}") from exc
 
 
 def _submit(

@@ -300,8 +300,12 @@ def test_agent_loop_recovers_from_bad_arguments_and_fails_clearly(memory: Memory
     result = ask(memory, "How often did the robot dog move?", environment="lab", llm="openai", client=_client(stub))
     assert result.answer == {"count": 2}
     assert stub.requests[1]["messages"][-1]["content"].startswith("error: arguments are not a JSON object")
-    stub.push(Reply(status=500))
-    with pytest.raises(LtMemError, match="LLM endpoint failed"):
+    stub.push(Reply(hang=True), Reply.call("answer_query", {"type": "move_count", "object": "robot dog"}))
+    client = LlmClient(LlmConfig(base_url=stub.base_url, timeout_s=0.5))
+    retried = ask(memory, "How often did the robot dog move?", environment="lab", llm="openai", client=client)
+    assert retried.answer == {"count": 2}
+    stub.push(Reply(status=500), Reply(raw=b"x" * 2_000_000))
+    with pytest.raises(LtMemError, match="LLM endpoint failed: response larger than"):
         ask(memory, "How often did the robot dog move?", environment="lab", llm="openai", client=_client(stub))
     stub.push(Reply(content="It moved twice."), Reply(content="Twice, really."))
     with pytest.raises(LtMemError, match="without calling answer_query"):
