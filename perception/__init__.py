@@ -1,4 +1,14 @@
 """Perception layer: RGB-D / pointmap recordings with instance masks to ltmem.session/v1 files.
 
-Heavy imports (open3d, gtsam, cv2, onnxruntime) stay inside this package, imported where used.
+Modules (each imports its heavy libraries -- open3d, gtsam, cv2, onnxruntime -- only where used, so
+importing this package stays cheap):
+
+- `recording`: the recording format (`Recording`, `RecordingWriter`), errors name file and field;
+- `embedding`: the `Embedder` interface, `ClassicalEmbedder`, `OnnxEmbedder`, `embed_image_file`;
+- `lift`: masks to 3-D objects in a session's local frame (`lift_recording`);
+- `align`: Sim(3) anchors per session in a gtsam factor graph (`align_sessions`, `register_pair`);
+- `observations`: world-frame observation geometry, coverage boxes, the session document;
+- `pipeline`: `perceive(recordings, out_dir)`, behind `ltmem perceive`;
+- `render`: synthetic recordings of a simulator scene (`render_scene`, behind `ltmem simulate --render`);
+- `geometry`: Sim(3) helpers in numpy; `synthetic`: small test scenes.
 """

@@ -5,19 +5,24 @@ T_i^t = A_t X_i^t and an object's world position is A_t p. The gauge session (th
 chosen) is fixed at the identity.
 
 Constraints between sessions i and j are relative similarities T_ij (j-local to i-local, A_j = A_i T_ij):
-- cloud registration: the sessions' fused scene clouds, each normalised by its `unit` (so unknown
-  monocular scales start near 1), registered globally with FPFH features and RANSAC, then refined with
-  point-to-plane ICP and a point-to-point ICP that also estimates scale;
 - static-object correspondences: objects with the same label, a RANSAC over triplets of them with
-  Umeyama's closed form (which also gives the scale), refined on the inliers. A hypothesis from the
-  objects also seeds the cloud registration.
-A pair is accepted when the refined fit covers enough of the source cloud (`min_fitness`) with small
-residual; accepted pairs become robust (Huber) BetweenFactorSimilarity3 factors, weighted by their fit.
+  Umeyama's closed form (which also gives the scale), refined on the inliers;
+- cloud registration: the sessions' fused scene clouds, each normalised by its `unit` (so unknown
+  monocular scales start near 1), registered globally with FPFH features and RANSAC (seeded with the
+  objects' scale; skipped when the object hypothesis already fits well).
+Each hypothesis is refined by point-to-plane ICP, a point-to-point ICP that also estimates scale, and a
+robust (Tukey) point-to-plane pass; the better fit wins. A pair is accepted when its fit (the larger of
+the fractions of either cloud within reach of the other) reaches `min_fitness`, or
+`min_fitness_with_objects` with at least `min_object_inliers` same-label objects agreeing.
 Every session is registered to the gauge and to its predecessor, and to further sessions while it has no
-accepted pair. Levenberg-Marquardt optimises all anchors jointly; per-session residuals (each factor's
-translation and rotation error after optimisation) are reported. A session with no accepted path to the
-gauge is `unregistered`; one whose factors disagree beyond tolerance is `inconsistent`: both are flagged,
-never silently accepted, and keep an anchor only as a best guess.
+accepted pair. Accepted pairs become robust (Huber) BetweenFactorSimilarity3 factors weighted by their
+fit; Levenberg-Marquardt optimises the anchors, the pair that disagrees most with the solution is
+dropped while it disagrees beyond `prune_residual_m` / `prune_residual_deg`, and a final joint
+optimisation adds every keyframe's world pose with odometry factors from the session's own poses.
+Per-session residuals (the worst translation and rotation disagreement of its pairs) are reported. A
+session with no accepted path to the gauge is `unregistered`; one whose pairs disagree beyond
+`max_residual_m` / `max_residual_deg` is `inconsistent`: both are flagged, never silently accepted, and
+keep an anchor only as a best guess (its best rejected registration, else the identity).
 """
 
 from __future__ import annotations

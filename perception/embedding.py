@@ -30,6 +30,7 @@ __all__ = [
     "Embedder",
     "OnnxEmbedder",
     "cosine",
+    "describe",
     "embed_image_file",
     "read_image",
 ]

@@ -23,7 +23,8 @@ digits. Every pose line needs an rgb image and a depth image or a pointmap; mask
 (a frame without detections has no mask file). The session-local frame may have any scale (monocular
 SLAM): depth, pointmaps and pose translations share it, and alignment estimates it (Sim(3)).
 Only `index` and `intrinsics` are required in session.json; `environment` defaults to the parent
-folder's name, `id` to "S<index>", `depth_scale` to 1000 (millimetres).
+folder's name, `id` to "S<index>", `depth_scale` to 1000 (millimetres), `metric` (whether local units are
+metres) to true for depth recordings and false for pointmap recordings.
 
 Errors in a recording raise `InputError` naming the file and the field.
 """
