@@ -122,3 +122,25 @@ def test_perceive_can_save_a_crop_per_observation(recordings: Path, tmp_path: Pa
     doc = load_session(out / "synthetic.s001.json").document
     for obs in doc["observations"]:
         assert obs["image"].startswith("frames/synthetic/S1/") and (out / obs["image"]).is_file()
+
+
+def test_perceive_flags_a_session_it_cannot_register_in_its_file(recordings: Path, tmp_path: Path, capsys) -> None:
+    stranger = make_scene(objects=6, sessions=3, seed=21, room_m=(4.0, 7.0, 2.5))  # same environment name
+    stranger.sessions = stranger.sessions[2:]
+    render_scene(stranger, tmp_path / "rec", seed=21, width=200, height=150, frames_per_session=12)
+    out = tmp_path / "out"
+    code = main(["perceive", str(recordings / "session-001"), str(tmp_path / "rec" / "session-003"), "--out", str(out)])
+    assert code == 0
+    assert "FLAGGED" in capsys.readouterr().out
+    align = load_session(out / "synthetic.s003.json").document["session"]["metadata"]["perception"]["alignment"]
+    assert align["flagged"] is True and align["status"] == "unregistered"
+
+
+def test_render_accepts_the_simulators_scene(tmp_path: Path) -> None:
+    from ltmem.evals.simulate import simulate
+
+    scene = simulate(3, sessions=3, misaligned=0).scene
+    paths = render_scene(scene, tmp_path, seed=3, width=80, height=60, frames_per_session=3)
+    assert [p.name for p in paths] == ["session-001", "session-002", "session-003"]
+    truth = json.loads((tmp_path / "anchors.json").read_text())
+    assert truth["environment"] == scene.environment and len(truth["sessions"]) == 3
