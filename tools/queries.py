@@ -119,14 +119,9 @@ def get_live(
     if as_of_session is None or as_of_session == last:
         objects = [_state(memory, t) for t in page]
         return LiveResult(environment=snap.environment, as_of_session=last, objects=objects, next_cursor=next_cursor)
-    ids = {t.track_id for t in page}
-    if len(page) == 1:
-        events = memory.store.events(snap.environment, track_id=page[0].track_id, session_to=as_of_session)
-    else:
-        events = [e for e in memory.store.events(snap.environment, session_to=as_of_session) if e.track_id in ids]
     per_track: dict[str, list[Any]] = {}
-    for e in events:
-        per_track.setdefault(e.track_id, []).append(e)
+    for t in page:  # one indexed query per track of the page: cheaper than the whole log up to the session
+        per_track[t.track_id] = memory.store.events(snap.environment, track_id=t.track_id, session_to=as_of_session)
     objects = []
     for t in page:
         st = q.state_at(per_track.get(t.track_id, []), as_of_session)
