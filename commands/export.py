@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
+import os
 import sys
 from pathlib import Path
 
 from ltmem.commands._common import add_environment, add_memory
+from ltmem.errors import InputError
 
 HELP = "print the memory (sessions, tracks, events) as one ltmem.export/v1 JSON document"
 
@@ -17,13 +20,28 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", "-o", type=Path, metavar="FILE", help="write to FILE instead of stdout")
 
 
+def write_atomically(path: Path, text: str) -> None:
+    """Write a sibling temporary file and rename it over `path`: a crash or a full disk never leaves half a file."""
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        with tmp.open("w", encoding="utf-8") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except OSError as exc:
+        with contextlib.suppress(OSError):
+            tmp.unlink(missing_ok=True)
+        raise InputError(f"cannot write {path}: {exc.strerror}", field="--out") from None
+
+
 def run(args: argparse.Namespace) -> int:
     from ltmem.store.sqlite import SqliteStore
 
     with SqliteStore(args.memory, read_only=True) as store:
         text = store.export(args.environment).model_dump_json(by_alias=True, indent=1)
     if args.out:
-        args.out.write_text(text + "\n", encoding="utf-8")
+        write_atomically(args.out, text + "\n")
     else:
         sys.stdout.write(text + "\n")
     return 0

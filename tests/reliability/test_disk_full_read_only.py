@@ -124,6 +124,11 @@ def test_a_read_only_memory_still_exports_and_refuses_writes_with_one_line(
         assert "Read-only file system" in one_error_line(
             in_process("ingest", "--memory", str(tmpfs / "new"), str(files[0])), "ingest"
         )
+        out = tmpfs / "export.json"
+        assert "Read-only file system" in one_error_line(
+            in_process("export", "--memory", str(mem), "--out", str(out)), "export"
+        )
+        assert not out.exists() and not list(tmpfs.glob(".export.json.*"))
         assert export(mem) == reference[-2]
     finally:
         subprocess.run(["mount", "-o", "remount,rw", str(tmpfs)], check=True, timeout=60)

@@ -76,6 +76,14 @@ def build() -> None:
     bad("truncated", good[: len(good) // 2], "InputError", None, "invalid JSON", "JSON cut off mid-file")
     bad("empty", "", "InputError", None, "invalid JSON", "an empty file")
     bad("not-utf8", b"\xff\xfe{\x00\x00", "InputError", None, "not UTF-8", "UTF-16 or binary bytes")
+    bad(
+        "duplicate-key",
+        text(doc(1)).replace('"label": "mug"', '"label": "mug", "label": "knife"', 1),
+        "InputError",
+        None,
+        "appears twice",
+        "a key twice in one object: which value wins depends on the parser",
+    )
     bad("document-array", "[]\n", "InputError", "(document)", "not of type 'object'", "top level is not an object")
     bad("wrong-schema", text({**doc(1), "schema": "ltmem.session/v0"}), "InputError", "schema", "", "old version")
     bad(
