@@ -293,6 +293,9 @@ def render_session(
         colours[gid] = np.asarray(obj.color_rgb, dtype=np.float64)
         object_of[gid] = obj.id
 
+    palette = np.zeros((max(colours) + 1, 3))
+    for gid, colour in colours.items():
+        palette[gid] = colour
     f = width / (2 * math.tan(math.radians(cfg.hfov_deg) / 2))
     intr = Intrinsics(f, f, (width - 1) / 2, (height - 1) / 2, width, height)
     local_from_world = _local_frame(position, truth, rng, cfg)
@@ -324,9 +327,8 @@ def render_session(
         normals = hit["primitive_normals"].numpy().astype(np.float64)
         ok = np.isfinite(t)
         hit_world = cam_to_world[:3, 3] + d_world * np.where(ok, t, 0.0)[..., None]
-        base = np.zeros((height, width, 3))
-        for gid, colour in colours.items():
-            base[gids == gid] = colour
+        known = (gids >= 0) & (gids < len(palette))
+        base = palette[np.where(known, gids, 0)] * known[..., None]
         rgb = _shade(normals, hit_world, base, rng, cfg.color_noise)
         depth = np.where(ok, t, 0.0)
         noisy = depth + rng.normal(0, 1, depth.shape) * cfg.depth_noise_m * np.maximum(depth, 0.3) ** 2
@@ -374,7 +376,7 @@ def render_session(
     for pl in truth.placements:
         rec = seen.get(pl.object_id, {"frames_visible": 0, "max_pixels": 0})
         verts, _ = _object_mesh(scene.object(pl.object_id), pl.position, pl.yaw_rad)
-        clipped = bool(boxes) and not all(any(_inside_boxes(v[None], [b], 0.0)[0] for b in boxes) for v in verts)
+        clipped = bool(boxes) and not bool(np.all(_inside_boxes(verts, boxes, 0.0)))
         objects.append(
             {
                 "object_id": pl.object_id,
