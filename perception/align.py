@@ -54,6 +54,10 @@ log = logging.getLogger(__name__)
 __all__ = ["AlignConfig", "AlignmentResult", "PairResult", "SessionAlignment", "align_sessions", "register_pair"]
 
 
+MIN_CLOUD_POINTS = 50
+"""Sessions whose scene cloud has fewer points (after voxelisation) cannot be registered."""
+
+
 @dataclass(frozen=True)
 class AlignConfig:
     """Alignment parameters; distances in nominal metres (local units divided by the session's unit)."""
@@ -442,7 +446,11 @@ def align_sessions(
 
     def reg(target: int, source: int) -> PairResult:
         done.add((min(target, source), max(target, source)))
-        p = _register_geoms(geoms[source], geoms[target], cfg)
+        few = [i for i in (source, target) if len(geoms[i].cloud.points) < MIN_CLOUD_POINTS]
+        if few:
+            p = PairResult(target, source, np.eye(4), 0.0, 0.0, "none", 0, False, f"too few points in session {few[0]}")
+        else:
+            p = _register_geoms(geoms[source], geoms[target], cfg)
         pairs.append(p)
         if progress is not None:
             progress(1)

@@ -113,3 +113,11 @@ def test_keyframe_world_poses_follow_anchor_and_odometry(sessions: tuple[list[Li
         # the camera centres land where the renderer put them, in the world frame
         true_anchor = np.array(truth["sessions"][ls.recording.index - 1]["world_from_local"])
         assert np.abs(sa.keyframes_world[:, :3, 3] - (true_anchor @ ls.recording.poses)[:, :3, 3]).max() < 0.05
+
+
+def test_a_session_without_depth_is_flagged_not_fatal(sessions: tuple[list[LiftedSession], dict]) -> None:
+    lifted, _ = sessions
+    empty = LiftedSession(**{**lifted[1].__dict__, "scene_points": np.zeros((0, 3), np.float32), "objects": []})
+    result = align_sessions([lifted[0], empty])
+    assert result.sessions[2].status == "unregistered"
+    assert "too few points" in result.pairs[0].reason
