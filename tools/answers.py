@@ -372,14 +372,12 @@ QueryType = Literal[
 def answer_query(
     memory: Memory,
     type: QueryType,
-    object: Annotated[str | None, Field(description="label or track id; omit for most_*/busiest/quietest")] = None,
+    object: Annotated[str | None, Field(description="label or track id")] = None,
     sessions: Annotated[list[Annotated[int, Field(ge=1)]] | None, Field(max_length=2)] = None,
     environment: Annotated[str | None, Field(description="environment; omit when there is one")] = None,
 ) -> QueryAnswer:
-    """The exact typed answer to a question of one type (first_appearance, last_move, event_at, moved_at,
-    present_at, reappeared_at, stayed_at, move_count, trajectory, same_location (two sessions),
-    current_location, landmark, most_moved, most_stable, busiest_session, quietest_session), computed from
-    memory."""
+    """The exact typed answer to one query type, computed from memory; `sessions`: one for the *_at types,
+    two for same_location, none or one for current_location."""
     composer = Composer(memory, environment)
     answer, text = composer.answer(type, object, sessions or [])
     return QueryAnswer(type=type, answer=answer, text=text)

@@ -106,8 +106,8 @@ def get_live(
     limit: Annotated[int, Field(ge=1, le=500, description="objects per page (all objects)")] = 50,
     cursor: Cursor = None,
 ) -> LiveResult:
-    """Current state of one object or of all (status, position, hypotheses, last seen session, volatility);
-    `as_of_session` gives the state at that session (where was it at session k)."""
+    """Current state of one object or of all (status, position, hypotheses, volatility); `as_of_session`:
+    the state at that session."""
     snap = memory.snapshot(environment)
     last = snap.last_session or 0
     if as_of_session is not None:
@@ -152,8 +152,8 @@ def list_events(
     limit: Annotated[int, Field(ge=1, le=500, description="events per page")] = 50,
     cursor: Cursor = None,
 ) -> EventPage:
-    """Delta memory: the event log (APPEAR, DISAPPEAR, MOVE, NONE, REAPPEAR, ALIGNMENT_FAILURE), oldest first,
-    paged: pass `next_cursor` back as `cursor` for the next page."""
+    """Delta memory: events (APPEAR, DISAPPEAR, MOVE, NONE, REAPPEAR, ALIGNMENT_FAILURE), oldest first; pass
+    `next_cursor` back as `cursor` for the next page."""
     snap = memory.snapshot(environment)
     track = memory.resolve(snap, object) if object is not None else None
     after = _offset(cursor, "e:") if cursor is not None else None
