@@ -226,3 +226,25 @@ def test_pooled_figures_sum_counts_across_scenarios_before_the_ratios(evaluation
     once = pooled([run])
     assert twice["event_f1"] == pytest.approx(once["event_f1"])
     assert twice["events"]["actual"] == 2 * once["events"]["actual"]
+
+
+def test_scripted_endpoint_answers_the_llm_judge_by_its_rule_and_counts_tokens() -> None:
+    from ltmem.evals.llm_endpoint import ScriptedJudgeEndpoint
+    from ltmem.memory.judge import CandidateEvidence, JudgeCase
+    from ltmem.models import Decision
+    from ltmem.tools.llm import LlmClient, LlmConfig
+    from ltmem.tools.llm_judge import LlmJudge
+
+    def case(score: float, feature: float) -> JudgeCase:
+        c = CandidateEvidence("T1", "mug", 0.9, 1.0, feature, 0.9, 1.0, score, 0.2, 1, 0.3)
+        return JudgeCase("toy", 2, "2/a", "mug", "T1", (c,))
+
+    with ScriptedJudgeEndpoint() as endpoint, LlmClient(LlmConfig(base_url=endpoint.base_url)) as client:
+        judge = LlmJudge(client)
+        match = judge.decide(case(0.65, 0.8))
+        assert (match.decision, match.track_id) == (Decision.MATCH, "T1")
+        assert match.tokens_prompt > 0 and match.tokens_completion > 0
+        assert judge.decide(case(0.40, 0.8)).decision is Decision.NEW_TRACK
+        assert judge.decide(case(0.55, 0.8)).decision is Decision.HOLD
+        assert judge.decide(case(0.65, 0.1)).decision is Decision.HOLD
+        assert endpoint.requests == 4
