@@ -23,6 +23,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--port", type=int, default=8765, help="HTTP port (default 8765)")
     parser.add_argument("--path", default="/mcp", help="HTTP endpoint path (default /mcp)")
     parser.add_argument(
+        "--no-preload",
+        action="store_true",
+        help="load the sentence model on first use instead of in the background at start",
+    )
+    parser.add_argument(
         "--token-file",
         type=Path,
         metavar="FILE",
@@ -40,7 +45,9 @@ def run(args: argparse.Namespace) -> int:
     if args.transport == "http":
         token = resolve_token(args.token_file)
         check_bind(args.host, token)
-        run_http(build_server(args.memory), args.host, args.port, token, path=args.path)
+        run_http(
+            build_server(args.memory, preload_embedder=not args.no_preload), args.host, args.port, token, path=args.path
+        )
         return 0
-    build_server(args.memory).run("stdio")
+    build_server(args.memory, preload_embedder=not args.no_preload).run("stdio")
     return 0

@@ -169,7 +169,9 @@ def bench_stdio(mem: Path, repeat: int) -> dict[str, tuple[float, float]]:
     store = SqliteStore(mem, read_only=True)
     case_args = cases(Memory(store))
     store.close()
-    params = StdioServerParameters(command=sys.executable, args=["-m", "ltmem", "serve", "--memory", str(mem)])
+    params = StdioServerParameters(
+        command=sys.executable, args=["-m", "ltmem", "serve", "--no-preload", "--memory", str(mem)]
+    )
 
     async def go() -> dict[str, tuple[float, float]]:
         out = {}

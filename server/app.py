@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import inspect
 import logging
+import threading
 from collections.abc import AsyncIterator, Callable
 from contextlib import asynccontextmanager
 from dataclasses import dataclass
@@ -64,8 +65,11 @@ def build_server(
     config: Config = DEFAULT_CONFIG,
     embedder: Callable[[], TextEmbedder] = get_embedder,
     tools: tuple[ToolSpec, ...] = registry.TOOLS,
+    preload_embedder: bool = False,
 ) -> MCPServer[AppState]:
-    """A new MCP server over the memory in `memory_dir` (opened read-only when the server starts)."""
+    """A new MCP server over the memory in `memory_dir` (opened read-only when the server starts).
+    `preload_embedder` loads the sentence model in a background thread at start, so that the first semantic
+    lookup does not wait for it."""
     path = Path(memory_dir)
     factory = store_factory or _open_sqlite
 
@@ -75,6 +79,8 @@ def build_server(
         try:
             memory = Memory(store, config=config, embedder=embedder)
             _add_environment_resources(app, memory)
+            if preload_embedder:
+                threading.Thread(target=_preload, args=(embedder,), name="ltmem-embedder", daemon=True).start()
             yield AppState(memory=memory, store=store)
         finally:
             close = getattr(store, "close", None)
@@ -118,6 +124,13 @@ def build_server(
         )
     )
     return server
+
+
+def _preload(embedder: Callable[[], TextEmbedder]) -> None:
+    try:
+        embedder().one("warm up")
+    except Exception:  # the first semantic lookup will report it
+        log.exception("could not preload the sentence model")
 
 
 def _app_state(ctx: Context[Any, Any]) -> AppState:

@@ -50,7 +50,19 @@ def http_server(lab_memory: tuple[Path, dict[str, Any]]) -> Iterator[str]:
     port = _free_port()
     env = {**os.environ, "LTMEM_TOKEN": TOKEN}
     proc = subprocess.Popen(
-        [sys.executable, "-m", "ltmem", "serve", "--memory", str(mem), "--transport", "http", "--port", str(port)],
+        [
+            sys.executable,
+            "-m",
+            "ltmem",
+            "serve",
+            "--no-preload",
+            "--memory",
+            str(mem),
+            "--transport",
+            "http",
+            "--port",
+            str(port),
+        ],
         env=env,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
@@ -92,7 +104,19 @@ def test_serving_off_loopback_without_a_token_is_refused(tmp_path: Path) -> None
     mem = tmp_path / "mem"
     mem.mkdir()
     proc = subprocess.run(
-        [sys.executable, "-m", "ltmem", "serve", "--memory", str(mem), "--transport", "http", "--host", "0.0.0.0"],
+        [
+            sys.executable,
+            "-m",
+            "ltmem",
+            "serve",
+            "--no-preload",
+            "--memory",
+            str(mem),
+            "--transport",
+            "http",
+            "--host",
+            "0.0.0.0",
+        ],
         env=env,
         capture_output=True,
         timeout=60,

@@ -136,7 +136,9 @@ def test_call_local_returns_the_mcp_result_and_error_text() -> None:
 
 def test_stdio_subprocess_serves_a_real_memory(lab_memory: tuple[Path, dict[str, Any]]) -> None:
     mem, truth = lab_memory
-    params = StdioServerParameters(command=sys.executable, args=["-m", "ltmem", "serve", "--memory", str(mem)])
+    params = StdioServerParameters(
+        command=sys.executable, args=["-m", "ltmem", "serve", "--no-preload", "--memory", str(mem)]
+    )
 
     async def go() -> tuple[list[str], dict[str, Any], dict[str, Any]]:
         async with Client(params, read_timeout_seconds=60) as client:

@@ -22,7 +22,7 @@ def test_stdout_is_pure_json_rpc_and_logs_go_to_stderr(lab_memory: tuple[Path, d
         {"jsonrpc": "2.0", "id": 3, "method": "tools/call", "params": {"name": "list_sessions", "arguments": {}}},
     ]  # fmt: skip
     proc = subprocess.Popen(
-        [sys.executable, "-m", "ltmem", "-v", "serve", "--memory", str(mem)],
+        [sys.executable, "-m", "ltmem", "-v", "serve", "--no-preload", "--memory", str(mem)],
         stdin=subprocess.PIPE,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
