@@ -21,6 +21,10 @@ from ltmem.errors import StoreError
 log = logging.getLogger(__name__)
 
 
+TIE_SLACK = 5
+"""Extra neighbours fetched beyond k so that ties at the cut are broken by track id, not by chance."""
+
+
 def collection_name(env: str) -> str:
     return "ltmem-" + re.sub(r"[^A-Za-z0-9_-]", "-", env) + "-tracks"
 
@@ -122,9 +126,17 @@ class ChromaRetriever:
             n = col.count()
             if n == 0 or len(vectors) == 0:
                 return [[] for _ in range(len(vectors))]
-            res = col.query(query_embeddings=vectors.astype(np.float32), n_results=min(k, n), include=["distances"])
+            # Ask for a few more than k: look-alikes tie, and which of them an approximate search returns
+            # first varies between processes. Ranking by (similarity, track id) makes the cut reproducible.
+            res = col.query(
+                query_embeddings=vectors.astype(np.float32), n_results=min(k + TIE_SLACK, n), include=["distances"]
+            )
         # cosine space: distance = 1 - cosine similarity
-        return [
-            [(tid, 1.0 - float(d)) for tid, d in zip(ids, dists, strict=True)]
-            for ids, dists in zip(res["ids"], res["distances"], strict=True)
-        ]
+        out = []
+        for ids, dists in zip(res["ids"], res["distances"], strict=True):
+            hits = sorted(
+                ((round(1.0 - float(d), 5), tid) for tid, d in zip(ids, dists, strict=True)),
+                key=lambda h: (-h[0], h[1]),
+            )
+            out.append([(tid, sim) for sim, tid in hits[:k]])
+        return out
