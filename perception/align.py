@@ -185,7 +185,21 @@ class _Geom:
     centroids: np.ndarray
     """Object centroids (mean of points), normalised local frame."""
     cfg: AlignConfig
+    _coarse_cloud: Any = None
     _coarse: tuple[Any, Any] | None = None
+
+    def coarse_cloud(self) -> Any:
+        """The cloud at `fpfh_voxel_m`, with normals, computed on first use."""
+        if self._coarse_cloud is None:
+            import open3d as o3d
+
+            v = self.cfg.fpfh_voxel_m
+            pcd = self.cloud.voxel_down_sample(v)
+            pcd.estimate_normals(
+                o3d.geometry.KDTreeSearchParamHybrid(radius=v * self.cfg.normal_radius_voxels, max_nn=30)
+            )
+            self._coarse_cloud = pcd
+        return self._coarse_cloud
 
     def coarse(self) -> tuple[Any, Any]:
         """The coarse cloud and its FPFH features, computed on first use."""
@@ -193,11 +207,8 @@ class _Geom:
             import open3d as o3d
 
             reg: Any = o3d.pipelines.registration
+            pcd = self.coarse_cloud()
             v = self.cfg.fpfh_voxel_m
-            pcd = self.cloud.voxel_down_sample(v)
-            pcd.estimate_normals(
-                o3d.geometry.KDTreeSearchParamHybrid(radius=v * self.cfg.normal_radius_voxels, max_nn=30)
-            )
             param = o3d.geometry.KDTreeSearchParamHybrid(radius=v * self.cfg.fpfh_radius_voxels, max_nn=100)
             self._coarse = (pcd, reg.compute_fpfh_feature(pcd, param))
         return self._coarse
@@ -266,13 +277,17 @@ def _refine(src: _Geom, dst: _Geom, init: np.ndarray, cfg: AlignConfig) -> tuple
     reg = o3d.pipelines.registration
     dist = cfg.voxel_m * cfg.icp_distance_voxels
     crit = reg.ICPConvergenceCriteria(max_iteration=40)
-    # point-to-plane ICP is rigid; apply the current scale to the source first
+    # point-to-plane ICP is rigid; apply the current scale to the source first. The first, wide pass runs
+    # on the coarse clouds.
     s0 = scale_of(init)
-    scaled = o3d.geometry.PointCloud(src.cloud)
+    scaled = o3d.geometry.PointCloud(src.coarse_cloud())
     scaled.scale(s0, center=np.zeros(3))
     rigid0 = init.copy()
     rigid0[:3, :3] /= s0
-    r1 = reg.registration_icp(scaled, dst.cloud, dist * 2, rigid0, reg.TransformationEstimationPointToPlane(), crit)
+    coarse_dist = max(dist * 2, cfg.fpfh_voxel_m * 1.5)
+    r1 = reg.registration_icp(
+        scaled, dst.coarse_cloud(), coarse_dist, rigid0, reg.TransformationEstimationPointToPlane(), crit
+    )
     t1 = compose(np.asarray(r1.transformation), make_sim3(scale=s0))
     r2 = reg.registration_icp(
         src.cloud, dst.cloud, dist, t1, reg.TransformationEstimationPointToPoint(with_scaling=True), crit
