@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 from ltmem.errors import InputError
 from ltmem.perception.embedding import ClassicalEmbedder, Embedder, OnnxEmbedder, cosine, embed_image_file
 
