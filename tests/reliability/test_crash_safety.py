@@ -4,11 +4,13 @@ index agrees with SQLite or is repaired, and re-running the ingest ends with the
 
 from __future__ import annotations
 
+import json
 import os
 import random
 import selectors
 import shutil
 import signal
+import sqlite3
 import subprocess
 import time
 from pathlib import Path
@@ -20,12 +22,13 @@ from reliability._helpers import PYTHON, check_consistent, child_env, clear_chro
 from ltmem.cli import main
 from ltmem.evals.simulate import simulate, write_simulation
 from ltmem.ingest import Ingestor
-from ltmem.store.sqlite import SqliteStore
+from ltmem.store.sqlite import DB_NAME, SqliteStore
 from ltmem.store.vectors import ChromaIndex
 
 SEED = 20261212
 SESSIONS = 14
 MIN_KILLS = 22
+REPLACE_KILLS = 4
 RUN_TIMEOUT_S = 60.0
 
 
@@ -155,8 +158,77 @@ def test_sigkilled_ingest_leaves_whole_sessions_and_resumes_to_the_uninterrupted
             assert main(["export", "--memory", str(mem), "--out", str(mem.parent / "export.json")]) == 0
             text = (mem.parent / "export.json").read_text(encoding="utf-8")
         assert text.rstrip("\n") == reference[-1], f"episode {episodes} ended elsewhere"
+    replace_kills, replace_seen = replace_phase(tmp_path, mem, files, reference[-1], rng)
     with capsys.disabled():
         print(
             f"\ncrash safety: {kills} SIGKILLs over {episodes} resumed ingests of {SESSIONS} sessions;"
-            f" sessions held at kill: {sorted(held_at)}; index after kill: {index_states}"
+            f" sessions held at kill: {sorted(held_at)}; index after kill: {index_states};"
+            f" {replace_kills} SIGKILLs of `ingest --replace` (memory after each: {replace_seen})"
         )
+
+
+def kill_inside_write(proc: subprocess.Popen[bytes], db: Path, delay_s: float) -> bool:
+    """SIGKILL `proc` `delay_s` after it holds SQLite's write lock (probed with BEGIN IMMEDIATE, no wait);
+    False if it finished first."""
+    deadline = time.monotonic() + RUN_TIMEOUT_S
+    while proc.poll() is None and time.monotonic() < deadline:
+        probe = sqlite3.connect(db, timeout=0, isolation_level=None)
+        try:
+            probe.execute("BEGIN IMMEDIATE")
+            probe.execute("ROLLBACK")
+        except sqlite3.OperationalError:  # locked: the re-derivation's transaction is running
+            time.sleep(delay_s)
+            break
+        finally:
+            probe.close()
+        time.sleep(0.005)
+    if proc.poll() is not None:
+        proc.wait(RUN_TIMEOUT_S)
+        return False
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(RUN_TIMEOUT_S)
+    return True
+
+
+def replace_phase(
+    tmp_path: Path, mem: Path, files: list[Path], before: str, rng: random.Random
+) -> tuple[int, list[str]]:
+    """`ingest --replace` re-derives every session in one transaction: killed, the memory is all old or all new.
+
+    Session 3 is replaced back and forth between the original file and a changed one, so that every run has
+    something to re-derive."""
+    doc = json.loads(files[2].read_text(encoding="utf-8"))
+    doc["observations"][0]["centroid"][0] += 1.5
+    doc["session"]["id"] = "S3-replaced"
+    changed = tmp_path / "replace" / files[2].name
+    changed.parent.mkdir()
+    changed.write_text(json.dumps(doc), encoding="utf-8")
+    variants = [(files[2], before), (changed, reference_exports([*files[:2], changed, *files[3:]], tmp_path / "r")[-1])]
+    clear_chroma_cache()
+    assert variants[0][1] != variants[1][1]
+    current, kills, seen = 0, 0, []
+    out = tmp_path / "replaced.json"
+    for _attempt in range(4 * REPLACE_KILLS):
+        target = 1 - current
+        proc = subprocess.Popen(
+            [PYTHON, "-m", "ltmem", "ingest", "-q", "--replace", "--memory", str(mem), str(variants[target][0])],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.DEVNULL,
+            env=child_env(),
+        )
+        killed = kill_inside_write(proc, mem / DB_NAME, rng.uniform(0.0, 0.15))
+        assert killed or proc.returncode == 0
+        assert check_consistent(mem) == SESSIONS
+        assert main(["export", "--memory", str(mem), "--out", str(out)]) == 0
+        text = out.read_text(encoding="utf-8").rstrip("\n")
+        if killed:
+            kills += 1
+            assert text in (variants[current][1], variants[target][1]), "a killed --replace left old and new mixed"
+            seen.append("new" if text == variants[target][1] else "old")
+        else:
+            assert text == variants[target][1]
+        if text == variants[target][1]:
+            current = target
+        if kills >= REPLACE_KILLS:
+            return kills, seen
+    pytest.fail("could not kill ingest --replace often enough")
