@@ -139,6 +139,8 @@ class Hypothesis(BaseModel):
 
 
 class Event(BaseModel):
+    id: int | None = None
+    """Position in the Delta log (assigned by the store; increases with every appended event)."""
     environment: str
     session: int
     track_id: str | None

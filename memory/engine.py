@@ -121,7 +121,8 @@ def process_session(
             track_id = track.track_id
             record.matches += 1
         elif a.decision == Decision.NEW_TRACK:
-            v0 = (prior(obs.label) if prior else None) or vol.label_prior(obs.label, config.volatility)
+            asked = prior(obs.label) if prior else None
+            v0 = vol.label_prior(obs.label, config.volatility) if asked is None else asked
             track = TrackState(
                 track_id=new.new_track_id(),
                 label=obs.label,

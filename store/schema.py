@@ -123,6 +123,13 @@ MIGRATIONS: list[tuple[str, str]] = [
         );
         """,
     ),
+    (
+        "events-by-id",
+        """
+        -- Paging through one environment's Delta log in id order without sorting the whole log.
+        CREATE INDEX events_by_id ON events (environment, id);
+        """,
+    ),
 ]
 
 SCHEMA_VERSION = len(MIGRATIONS)

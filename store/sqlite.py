@@ -142,6 +142,14 @@ class SqliteStore:
         return conn
 
     def close(self) -> None:
+        if not self.read_only:
+            # Keep the planner's statistics fresh (cheap with an analysis limit: it samples), so that
+            # per-track event queries use the per-track index rather than the log-order one.
+            try:
+                self.conn.execute("PRAGMA analysis_limit = 1000")
+                self.conn.execute("ANALYZE")
+            except sqlite3.Error:
+                pass
         self.conn.close()
 
     def __enter__(self) -> SqliteStore:
@@ -534,6 +542,7 @@ class SqliteStore:
         out = []
         for r in self.conn.execute(" ".join(sql), args):
             e = Event(
+                id=r[0],
                 environment=env,
                 session=r[1],
                 track_id=r[2],
@@ -545,7 +554,6 @@ class SqliteStore:
                 decided_session=r[8],
                 details=json.loads(r[9]),
             )
-            e.details["id"] = r[0]
             out.append(e)
         return out
 
@@ -630,7 +638,7 @@ class SqliteStore:
                             ),
                         )
                     )
-                for ev in sorted(self.events(e), key=lambda x: (x.session, x.track_id or "", x.details["id"])):
+                for ev in sorted(self.events(e), key=lambda x: (x.session, x.track_id or "", x.id or 0)):
                     events.append(
                         ExportEvent(
                             environment=e,

@@ -46,11 +46,8 @@ Cursor = Annotated[str | None, Field(description="next_cursor of the previous pa
 
 
 def event_id(event: Any) -> int:
-    """An event's position in the Delta log (the store keeps it in `details["id"]`)."""
-    value = getattr(event, "id", None)
-    if value is None:
-        value = event.details["id"]
-    return int(value)
+    """An event's position in the Delta log."""
+    return int(event.id)
 
 
 def _r(value: float | None, digits: int = 3) -> float | None:
