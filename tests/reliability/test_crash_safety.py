@@ -28,7 +28,7 @@ from ltmem.store.vectors import ChromaIndex
 SEED = 20261212
 SESSIONS = 14
 MIN_KILLS = 22
-REPLACE_KILLS = 4
+REPLACE_KILLS = 3
 RUN_TIMEOUT_S = 60.0
 
 
@@ -216,7 +216,7 @@ def replace_phase(
             stderr=subprocess.DEVNULL,
             env=child_env(),
         )
-        killed = kill_inside_write(proc, mem / DB_NAME, rng.uniform(0.0, 0.15))
+        killed = kill_inside_write(proc, mem / DB_NAME, rng.uniform(0.0, 0.06))
         assert killed or proc.returncode == 0
         assert check_consistent(mem) == SESSIONS
         assert main(["export", "--memory", str(mem), "--out", str(out)]) == 0

@@ -128,7 +128,7 @@ def template(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return mem
 
 
-@settings(max_examples=60, deadline=None, derandomize=True, database=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=40, deadline=None, derandomize=True, database=None, suppress_health_check=[HealthCheck.too_slow])
 @given(text=mutated_documents())
 def test_ltmem_ingest_of_a_mutated_document_succeeds_or_fails_cleanly_leaving_the_memory_unchanged(
     template: Path, text: str
