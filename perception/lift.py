@@ -39,7 +39,7 @@ NOMINAL_DEPTH_M = 2.5
 class LiftConfig:
     """Lifting parameters (metres, scaled by a session's unit when its frame is not metric)."""
 
-    min_pixels: int = 60
+    min_pixels: int = 30
     """Masks with fewer valid pixels are ignored (too small to place reliably)."""
     min_score: float = 0.3
     """Detections below this segmenter score are ignored."""

@@ -7,7 +7,10 @@ Geometry is measured in the world frame (z up), after alignment:
 - volume: that box's volume (m^3); extent: the world-axis-aligned extent (x, y, z) of the points.
 Percentiles (0.5 / 99.5) rather than extremes make both robust to stray points.
 Coverage: the space the session actually observed, from its depth rays (camera centre to surface, plus
-`beyond_m` behind the surface), voxelised and merged into boxes.
+`beyond_m` behind the surface), voxelised (0.25 m) and merged into boxes, plus the boxes of the detected
+objects (rays stop at their front surfaces, but the space they occupy was observed). The margins are kept
+small on purpose: an object missing from a place counts as disappeared only where the session's rays
+actually passed.
 """
 
 from __future__ import annotations
@@ -110,9 +113,9 @@ def coverage_boxes(
     origins_world: np.ndarray,
     ends_world: np.ndarray,
     *,
-    voxel_m: float = 0.5,
-    beyond_m: float = 0.3,
-    step_m: float = 0.25,
+    voxel_m: float = 0.25,
+    beyond_m: float = 0.1,
+    step_m: float = 0.125,
     max_boxes: int = 10000,
 ) -> list[list[float]]:
     """Boxes (xmin, ymin, zmin, xmax, ymax, zmax) covering the voxels the session's rays passed through."""
@@ -216,10 +219,11 @@ def session_document(
     ]
     doc: dict[str, Any] = {"schema": "ltmem.session/v1", "environment": rec.environment, "session": session}
     if coverage:
-        doc["coverage"] = {
-            "boxes": coverage_boxes(
-                apply(world_from_local, lifted.ray_origins), apply(world_from_local, lifted.ray_ends)
-            )
-        }
+        boxes = coverage_boxes(apply(world_from_local, lifted.ray_origins), apply(world_from_local, lifted.ray_ends))
+        # the space the detected objects occupy was observed too (rays stop at their front surfaces)
+        for obs in observations:
+            c, e = np.asarray(obs["centroid"]), np.asarray(obs["extent"]) / 2 + 0.05
+            boxes.append([round(float(v), 4) for v in (*(c - e), *(c + e))])
+        doc["coverage"] = {"boxes": boxes[:10000]}
     doc["observations"] = observations
     return doc
