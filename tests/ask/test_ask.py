@@ -1,5 +1,8 @@
 """`ltmem ask`: the taxonomy's question forms, reworded questions the router has never seen, the JSON output,
-an end-to-end run on a simulated memory, and the LLM agent loop against a scripted OpenAI-compatible server."""
+an end-to-end run on a simulated memory, and the LLM agent loop against a scripted OpenAI-compatible server.
+
+The taxonomy runs over a real memory of the scripted lab and parking lot (`support.scripted`); track ids are
+the engine's, resolved by label."""
 
 from __future__ import annotations
 
@@ -10,8 +13,8 @@ from typing import Any
 
 import jsonschema
 import pytest
-from support.fake_store import lab_store
 from support.openai_stub import OpenAIStub, Reply
+from support.scripted import shared_scripted_memory, track_ids
 
 from ltmem.errors import AmbiguousError, LtMemError, NotFoundError
 from ltmem.store.sqlite import SqliteStore
@@ -31,7 +34,8 @@ TRAJECTORY = [
     *({"session": k, "present": True, "position": [0.0, 6.0, 0.0]} for k in range(7, 11)),
 ]
 
-# (question, environment, type, answer): the issue's taxonomy forms over the scripted lab and parking lot.
+# (question, environment, type, answer): the issue's taxonomy forms over the scripted lab and parking lot. The
+# answers of most_moved and most_stable also name the track id, which the test adds from the memory.
 TAXONOMY: list[tuple[str, str, str, dict[str, Any]]] = [
     ("When did the scissors first appear?", "lab", "first_appearance", {"session": 3}),
     (
@@ -50,9 +54,9 @@ TAXONOMY: list[tuple[str, str, str, dict[str, Any]]] = [
         "Which object moved most frequently?",
         "lab",
         "most_moved",
-        {"object": "brown basket", "track_id": "T0003", "count": 4},
+        {"object": "brown basket", "count": 4},
     ),
-    ("Which object is the most stable?", "lab", "most_stable", {"object": "fridge", "track_id": "T0006", "count": 0}),
+    ("Which object is the most stable?", "lab", "most_stable", {"object": "fridge", "count": 0}),
     ("When was the last time the white board moved?", "lab", "last_move", {"session": 7}),
     ("Was the robot dog in the same location in S1 and S10?", "lab", "same_location", {"value": False}),
     ("Where is the green chair now?", "lab", "current_location", {"position": [2.95, 0.89, 0.25], "as_of_session": 10}),
@@ -125,14 +129,27 @@ PARAPHRASES_2: list[tuple[str, str, str]] = [
 
 
 @pytest.fixture(scope="module")
-def memory() -> Memory:
-    return Memory(lab_store(with_parking=True))
+def store() -> Iterator[SqliteStore]:
+    with SqliteStore(shared_scripted_memory(with_parking=True), read_only=True) as s:
+        yield s
+
+
+@pytest.fixture(scope="module")
+def memory(store: SqliteStore) -> Memory:
+    return Memory(store)
+
+
+@pytest.fixture(scope="module")
+def ids(store: SqliteStore) -> dict[str, str]:
+    return track_ids(store, "lab")
 
 
 @pytest.mark.parametrize(("question", "env", "qtype", "answer"), TAXONOMY, ids=[t[2] for t in TAXONOMY])
 def test_taxonomy_forms_get_exact_typed_answers(
-    memory: Memory, question: str, env: str, qtype: str, answer: dict[str, Any]
+    memory: Memory, ids: dict[str, str], question: str, env: str, qtype: str, answer: dict[str, Any]
 ) -> None:
+    if qtype in ("most_moved", "most_stable"):
+        answer = {"object": answer["object"], "track_id": ids[answer["object"]], "count": answer["count"]}
     result = ask(memory, question, environment=env)
     assert (result.type, result.answer) == (qtype, answer)
     jsonschema.validate(result.answer, ANSWER_SCHEMAS[qtype])
@@ -169,11 +186,12 @@ def test_the_environment_is_inferred_from_the_object_or_required(memory: Memory)
         ask(memory, "Which object is the most stable?")
 
 
-def test_unknown_or_ambiguous_objects_are_clear_errors(memory: Memory) -> None:
+def test_unknown_or_ambiguous_objects_are_clear_errors(memory: Memory, ids: dict[str, str]) -> None:
     with pytest.raises(NotFoundError, match="known labels: robot dog"):
         ask(memory, "When did the spaceship first appear?", environment="lab")
-    with pytest.raises(AmbiguousError, match="T0005"):
+    with pytest.raises(AmbiguousError, match=ids["green chair"]) as err:
         ask(memory, "Where is the chair now?", environment="lab")
+    assert ids["white chair"] in str(err.value)
     with pytest.raises(NotFoundError, match="session 12"):
         ask(memory, "Did the fridge move at session 12?", environment="lab")
 
@@ -273,10 +291,13 @@ def _client(stub: OpenAIStub) -> LlmClient:
     return LlmClient(LlmConfig(base_url=stub.base_url, model="stub", timeout_s=5))
 
 
-def test_agent_loop_routes_with_tools_and_the_memory_computes_the_answer(memory: Memory, stub: OpenAIStub) -> None:
+def test_agent_loop_routes_with_tools_and_the_memory_computes_the_answer(
+    memory: Memory, ids: dict[str, str], stub: OpenAIStub
+) -> None:
+    dog = ids["robot dog"]
     stub.push(
         Reply.call("find_objects", {"query": "robotic dog"}, prompt_tokens=700, completion_tokens=20),
-        Reply.call("answer_query", {"type": "event_at", "object": "T0001", "sessions": [6]}, prompt_tokens=900),
+        Reply.call("answer_query", {"type": "event_at", "object": dog, "sessions": [6]}, prompt_tokens=900),
     )
     result = ask(
         memory, "What happened to the robot dog at Session 6?", environment="lab", llm="openai", client=_client(stub)
@@ -288,7 +309,7 @@ def test_agent_loop_routes_with_tools_and_the_memory_computes_the_answer(memory:
     first, second = stub.requests
     assert {t["function"]["name"] for t in first["tools"]} >= {"get_live", "answer_query"}
     tool_msg = second["messages"][-1]
-    assert tool_msg["role"] == "tool" and json.loads(tool_msg["content"])["candidates"][0]["track_id"] == "T0001"
+    assert tool_msg["role"] == "tool" and json.loads(tool_msg["content"])["candidates"][0]["track_id"] == dog
 
 
 def test_agent_loop_recovers_from_bad_arguments_and_fails_clearly(memory: Memory, stub: OpenAIStub) -> None:

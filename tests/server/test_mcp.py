@@ -1,19 +1,23 @@
-"""The MCP server through the SDK's in-memory client (fake store) and through a stdio subprocess (real store)."""
+"""The MCP server through the SDK's in-memory client and through a stdio subprocess, both over real memories: the
+scripted lab (`support.scripted`, ingested by the real store) in-process, a simulated scene over stdio."""
 
 from __future__ import annotations
 
 import json
+import sqlite3
 import sys
 from pathlib import Path
 from typing import Any
 
 import anyio
 import jsonschema
+import pytest
 from mcp import Client
 from mcp.client.stdio import StdioServerParameters
-from support.fake_store import FakeStore, lab_store
+from support.scripted import shared_scripted_memory, track_ids
 
 from ltmem.server.app import build_server, call_local
+from ltmem.store.sqlite import SqliteStore
 from ltmem.tools import registry
 
 ARGS: dict[str, dict[str, Any]] = {
@@ -30,9 +34,15 @@ ARGS: dict[str, dict[str, Any]] = {
 }
 
 
-def _server(store: FakeStore | None = None) -> Any:
-    store = store or lab_store()
-    return build_server("unused", store_factory=lambda _path: store)
+def _server(with_parking: bool = False) -> Any:
+    """A server over the scripted memory (the lab alone, or with the parking lot); it opens the store read-only
+    when it starts and closes it when it stops."""
+    return build_server(shared_scripted_memory(with_parking=with_parking))
+
+
+def _lab_ids() -> dict[str, str]:
+    with SqliteStore(shared_scripted_memory(with_parking=False), read_only=True) as store:
+        return track_ids(store, "lab")
 
 
 def run(coro: Any, *args: Any) -> Any:
@@ -89,14 +99,15 @@ def test_errors_reach_the_client_as_readable_tool_errors() -> None:
             return texts
 
     ambiguous, unknown, session = run(go)
-    assert "T0005" in ambiguous and "T0010" in ambiguous
+    ids = _lab_ids()
+    assert ids["green chair"] in ambiguous and ids["white chair"] in ambiguous
     assert "known labels" in unknown and "robot dog" in unknown
     assert "as_of_session 99" in session and "1..10" in session
 
 
 def test_a_resource_per_environment_and_the_agent_prompt() -> None:
     async def go() -> tuple[list[str], str, str, list[str]]:
-        async with Client(_server(lab_store(with_parking=True))) as client:
+        async with Client(_server(with_parking=True)) as client:
             uris = [str(r.uri) for r in (await client.list_resources()).resources]
             text = (await client.read_resource("ltmem://parking/summary")).contents[0].text  # type: ignore[union-attr]
             prompts = [p.name for p in (await client.list_prompts()).prompts]
@@ -110,13 +121,13 @@ def test_a_resource_per_environment_and_the_agent_prompt() -> None:
 
 
 def test_the_store_is_opened_once_per_server_run_and_closed() -> None:
-    opened: list[FakeStore] = []
+    opened: list[SqliteStore] = []
 
-    def factory(_path: Path) -> FakeStore:
-        opened.append(lab_store())
+    def factory(path: Path) -> SqliteStore:
+        opened.append(SqliteStore(path, read_only=True))
         return opened[-1]
 
-    server = build_server("unused", store_factory=factory)
+    server = build_server(shared_scripted_memory(with_parking=False), store_factory=factory)
 
     async def go() -> None:
         async with Client(server) as client:
@@ -124,7 +135,9 @@ def test_the_store_is_opened_once_per_server_run_and_closed() -> None:
                 assert not (await client.call_tool("list_sessions", {})).is_error
 
     run(go)
-    assert len(opened) == 1 and opened[0].closed
+    assert len(opened) == 1
+    with pytest.raises(sqlite3.ProgrammingError, match="closed"):
+        opened[0].conn.execute("SELECT 1")
 
 
 def test_call_local_returns_the_mcp_result_and_error_text() -> None:

@@ -2,17 +2,18 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from typing import Any
 
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from support.fake_store import lab_store
+from support.scripted import shared_scripted_memory
 
 from ltmem.errors import LtMemError
+from ltmem.store.sqlite import SqliteStore
 from ltmem.tools import registry
 from ltmem.tools.memory import Memory
-
-MEMORY = Memory(lab_store(with_parking=True))
 
 values = st.one_of(
     st.none(),
@@ -37,12 +38,19 @@ def calls(draw: st.DrawFn) -> tuple[str, dict[str, Any]]:
     return spec.name, args
 
 
+@pytest.fixture(scope="module")
+def memory() -> Iterator[Memory]:
+    """The scripted lab and parking lot, ingested into a real memory (built once per process)."""
+    with SqliteStore(shared_scripted_memory(with_parking=True), read_only=True) as store:
+        yield Memory(store)
+
+
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(calls())
-def test_any_arguments_yield_a_result_or_a_clear_error(call: tuple[str, dict[str, Any]]) -> None:
+@given(call=calls())
+def test_any_arguments_yield_a_result_or_a_clear_error(memory: Memory, call: tuple[str, dict[str, Any]]) -> None:
     name, args = call
     try:
-        result = registry.get(name)(MEMORY, args)
+        result = registry.get(name)(memory, args)
     except LtMemError as exc:
         assert str(exc)
         return

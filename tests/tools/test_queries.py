@@ -1,19 +1,46 @@
-"""The query tools over a fake store with a scripted scene: exact results, compact output, clear errors."""
+"""The query tools over a real memory of a scripted scene: exact results, compact output, clear errors.
+
+Events, positions, statuses and counts are the script's; volatility and its stability class are the engine's
+own (read back from the store), and track ids are resolved by label.
+"""
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
 import pytest
-from support.fake_store import lab_store
+from support.scripted import LAB, session_documents, shared_scripted_memory, track_ids, write_documents
+from support.scripted import ingest as ingest_documents
 
 from ltmem.errors import AmbiguousError, InputError, NotFoundError
 from ltmem.memory import queries as q
+from ltmem.store.sqlite import SqliteStore
 from ltmem.tools import registry
 from ltmem.tools.memory import Memory
 
 
 @pytest.fixture(scope="module")
-def memory() -> Memory:
-    return Memory(lab_store(with_parking=True))
+def store() -> Iterator[SqliteStore]:
+    with SqliteStore(shared_scripted_memory(with_parking=True), read_only=True) as s:
+        yield s
+
+
+@pytest.fixture(scope="module")
+def memory(store: SqliteStore) -> Memory:
+    return Memory(store)
+
+
+@pytest.fixture(scope="module")
+def ids(store: SqliteStore) -> dict[str, str]:
+    return track_ids(store, "lab")
+
+
+@pytest.fixture(scope="module")
+def tracks(store: SqliteStore) -> dict[str, Any]:
+    """The lab's tracks by label, as the store holds them (Live and Meta memory)."""
+    return {t.label: t for t in store.tracks("lab")}
 
 
 def call(memory: Memory, name: str, **args: object) -> dict:
@@ -21,25 +48,45 @@ def call(memory: Memory, name: str, **args: object) -> dict:
     return registry.compact(registry.get(name)(memory, args))
 
 
-def test_get_live_resolves_a_label_and_reports_live_state(memory: Memory) -> None:
+def test_the_real_memory_holds_the_scripted_scene(store: SqliteStore, tracks: dict[str, Any]) -> None:
+    assert store.environments() == ["lab", "parking"]
+    assert [s.index for s in store.sessions("lab")] == list(range(1, 11))
+    assert not any(s.held for s in store.sessions("lab") + store.sessions("parking"))
+    assert sorted(tracks) == sorted(LAB)
+    for label, (_, _, seen) in LAB.items():
+        placed = [k for k, where in seen.items() if where != "gone"]
+        assert tracks[label].created_session == min(seen)
+        assert tracks[label].last_seen_session == max(placed)
+    # the engine's ids: T0001... in order of first appearance, by observation order within a session
+    first = sorted(LAB, key=lambda label: (min(LAB[label][2]), list(LAB).index(label)))
+    assert [tracks[label].track_id for label in first] == [f"T{n:04d}" for n in range(1, 11)]
+    for t in tracks.values():
+        assert 0.0 <= t.volatility <= 1.0 and not t.hypotheses
+
+
+def test_get_live_resolves_a_label_and_reports_live_state(
+    memory: Memory, ids: dict[str, str], tracks: dict[str, Any]
+) -> None:
     res = call(memory, "get_live", object="robot dog")
     assert res["as_of_session"] == 10
     (obj,) = res["objects"]
+    dog = tracks["robot dog"]
     assert obj == {
-        "track_id": "T0001",
+        "track_id": ids["robot dog"],
         "label": "robot dog",
         "status": "present",
         "position": [3.0, 3.0, 0.0],
         "last_seen_session": 10,
-        "volatility": 0.45,
-        "stability": "semi-static",
+        "volatility": round(dog.volatility, 3),
+        "stability": q.stability(dog.volatility, memory.config.volatility).value,
         "move_count": 2,
-        "change_count": 3,
+        "change_count": 3,  # APPEAR and two MOVEs
     }
 
 
-def test_get_live_as_of_session_answers_where_it_was_then(memory: Memory) -> None:
-    assert call(memory, "get_live", object="T0001", as_of_session=7)["objects"][0]["position"] == [2.0, 1.0, 0.0]
+def test_get_live_as_of_session_answers_where_it_was_then(memory: Memory, ids: dict[str, str]) -> None:
+    dog = ids["robot dog"]
+    assert call(memory, "get_live", object=dog, as_of_session=7)["objects"][0]["position"] == [2.0, 1.0, 0.0]
     gone = call(memory, "get_live", object="vacuum cleaner", as_of_session=9)["objects"][0]
     assert gone["status"] == "absent"
     assert call(memory, "get_live", object="scissors", as_of_session=2)["objects"] == []
@@ -87,21 +134,34 @@ def test_get_trajectory_has_every_session(memory: Memory) -> None:
     assert len(rows) == 10
 
 
-def test_volatility_rank_orders_and_classifies(memory: Memory) -> None:
+def test_volatility_rank_orders_and_classifies(memory: Memory, store: SqliteStore, ids: dict[str, str]) -> None:
+    held = store.tracks("lab")
+    by_volatility = sorted(held, key=lambda t: (-t.volatility, -t.move_count, -t.change_count, t.track_id))
     most = call(memory, "volatility_rank", top_n=2)["tracks"]
-    assert [t["label"] for t in most] == ["brown basket", "scissors"]
+    assert [t["track_id"] for t in most] == [t.track_id for t in by_volatility[:2]]
+    assert most[0]["volatility"] >= most[1]["volatility"]
+    full = call(memory, "volatility_rank", top_n=10)["tracks"]
+    assert [t["track_id"] for t in full] == [t.track_id for t in by_volatility]
+    by_stability = sorted(held, key=lambda t: (t.volatility, t.move_count, t.change_count, t.track_id))
     least = call(memory, "volatility_rank", top_n=2, order="least")["tracks"]
-    assert [(t["label"], t["stability"]) for t in least] == [("fridge", "static"), ("printer", "static")]
+    assert [t["track_id"] for t in least] == [t.track_id for t in by_stability[:2]]
+    for t in full:
+        assert t["stability"] == q.stability(t["volatility"], memory.config.volatility).value
+    # the objects that never changed after they appeared rank least volatile, ahead of every mover
+    never_changed = {t.track_id for t in held if t.change_count == 1}
+    assert {t["track_id"] for t in least} <= never_changed
+    assert {t["track_id"] for t in most}.isdisjoint(never_changed)
     moves = call(memory, "volatility_rank", by="moves", top_n=1)["tracks"][0]
     assert (moves["label"], moves["move_count"]) == ("brown basket", 4)
     chairs = call(memory, "volatility_rank", label="White Chair")["tracks"]
-    assert [t["track_id"] for t in chairs] == ["T0010"]
+    assert [t["track_id"] for t in chairs] == [ids["white chair"]]
 
 
-def test_compare_sessions_uses_the_volatility_conditioned_tolerance(memory: Memory) -> None:
+def test_compare_sessions_uses_the_volatility_conditioned_tolerance(memory: Memory, tracks: dict[str, Any]) -> None:
     res = call(memory, "compare_sessions", object="robot dog", session_a=1, session_b=10)
     assert res["same_location"] is False and res["distance_m"] == pytest.approx(4.243)
-    assert res["tolerance_m"] == pytest.approx(round(q.motion_tolerance_m(0.45, memory.config.change), 3))
+    tolerance = q.motion_tolerance_m(tracks["robot dog"].volatility, memory.config.change)
+    assert res["tolerance_m"] == pytest.approx(round(tolerance, 3))
     same = call(memory, "compare_sessions", object="fridge", session_a=1, session_b=10)
     assert same["same_location"] is True and same["distance_m"] == 0.0
     gone = call(memory, "compare_sessions", object="vacuum cleaner", session_a=1, session_b=9)
@@ -116,12 +176,12 @@ def test_compare_sessions_uses_the_volatility_conditioned_tolerance(memory: Memo
     )
 
 
-def test_find_objects_ranks_descriptions_and_relations(memory: Memory) -> None:
+def test_find_objects_ranks_descriptions_and_relations(memory: Memory, ids: dict[str, str]) -> None:
     res = call(memory, "find_objects", query="refrigerator")
-    assert res["candidates"][0]["track_id"] == "T0006" and res["candidates"][0]["score"] > 0.9
+    assert res["candidates"][0]["track_id"] == ids["fridge"] and res["candidates"][0]["score"] > 0.9
     near = call(memory, "find_objects", query="chair near the printer")["candidates"]
     assert [c["label"] for c in near[:2]] == ["green chair", "white chair"]
-    assert call(memory, "find_objects", query="T0003")["candidates"][0]["label"] == "brown basket"
+    assert call(memory, "find_objects", query=ids["brown basket"])["candidates"][0]["label"] == "brown basket"
 
 
 def test_session_stats_counts_per_label_with_metadata(memory: Memory) -> None:
@@ -142,25 +202,29 @@ def test_list_sessions_and_summary(memory: Memory) -> None:
     assert summary["environments"] == ["lab", "parking"]
     assert summary["tracks"] == 10 and summary["status_counts"] == {"present": 9, "absent": 1}
     assert summary["event_counts"]["MOVE"] == 10
+    # fridge, printer and white chair never change and all sit at the volatility floor: the tie goes to the
+    # fewest moves and changes, then the lowest track id (the fridge is seen first)
     assert summary["most_stable"][0]["label"] == "fridge"
 
 
-def test_object_resolution_by_id_label_and_meaning(memory: Memory) -> None:
-    assert call(memory, "get_live", object="t0003")["objects"][0]["label"] == "brown basket"
-    assert call(memory, "get_live", object="The Robot-Dog")["objects"][0]["track_id"] == "T0001"
-    assert call(memory, "get_live", object="the vacuum")["objects"][0]["track_id"] == "T0004"
-    assert call(memory, "get_live", object="whiteboard")["objects"][0]["track_id"] == "T0008"
-    assert call(memory, "get_live", object="couch fridge refrigerator")["objects"][0]["track_id"] == "T0006"
+def test_object_resolution_by_id_label_and_meaning(memory: Memory, ids: dict[str, str]) -> None:
+    assert call(memory, "get_live", object=ids["brown basket"].lower())["objects"][0]["label"] == "brown basket"
+    assert call(memory, "get_live", object="The Robot-Dog")["objects"][0]["track_id"] == ids["robot dog"]
+    assert call(memory, "get_live", object="the vacuum")["objects"][0]["track_id"] == ids["vacuum cleaner"]
+    assert call(memory, "get_live", object="whiteboard")["objects"][0]["track_id"] == ids["white board"]
+    assert call(memory, "get_live", object="couch fridge refrigerator")["objects"][0]["track_id"] == ids["fridge"]
 
 
-def test_an_ambiguous_description_lists_the_candidates(memory: Memory) -> None:
+def test_an_ambiguous_description_lists_the_candidates(memory: Memory, ids: dict[str, str]) -> None:
     with pytest.raises(AmbiguousError) as err:
         call(memory, "get_live", object="chair")
-    assert "T0005" in str(err.value) and "T0010" in str(err.value) and "track_id" in str(err.value)
+    message = str(err.value)
+    assert ids["green chair"] in message and ids["white chair"] in message and "track_id" in message
 
 
-def test_unknown_object_session_and_environment_say_what_exists(memory: Memory) -> None:
-    with pytest.raises(NotFoundError, match="known labels: robot dog, scissors"):
+def test_unknown_object_session_and_environment_say_what_exists(memory: Memory, store: SqliteStore) -> None:
+    first_labels = ", ".join(t.label for t in store.tracks("lab")[:2])  # labels in first-seen (track id) order
+    with pytest.raises(NotFoundError, match=f"known labels: {first_labels}"):
         call(memory, "get_live", object="spaceship")
     with pytest.raises(NotFoundError, match=r"session_b 11 is not in environment 'lab' \(sessions: 1..10"):
         call(memory, "compare_sessions", object="fridge", session_a=1, session_b=11)
@@ -188,18 +252,18 @@ def test_every_tool_has_a_description_input_and_output_schema() -> None:
     assert [t["function"]["name"] for t in registry.openai_tools()] == [s.name for s in registry.TOOLS]
 
 
-def test_a_multi_hypothesis_track_reports_its_best_hypothesis_and_the_competitors() -> None:
-    from ltmem.models import Hypothesis
-
-    store = lab_store()
-    track = next(t for t in store.tracks_by_env["lab"] if t.track_id == "T0008")
-    track.hypotheses = [
-        Hypothesis(position=(8.0, 4.0, 1.0), confidence=0.35, first_session=7, last_support_session=9),
-        Hypothesis(position=(8.0, 6.0, 1.0), confidence=0.65, first_session=10, last_support_session=10),
-    ]
-    obj = call(Memory(store), "get_live", object="white board")["objects"][0]
-    assert obj["position"] == [8.0, 6.0, 1.0]
+def test_a_multi_hypothesis_track_reports_its_best_hypothesis_and_the_competitors(tmp_path: Path) -> None:
+    # A static white board seen 1.2 m away in the last session: a little beyond its tolerance (about 1 m), so
+    # the engine keeps both places as hypotheses and waits for the next session before committing a MOVE.
+    script = {"white board": ("white board", 0.3, {1: (8, 4, 1), 2: (8, 4, 1), 3: (8, 5.2, 1)})}
+    mem = ingest_documents(write_documents(session_documents("lab", 3, script), tmp_path / "s"), tmp_path / "mem")
+    with SqliteStore(mem, read_only=True) as store:
+        (track,) = store.tracks("lab")
+        assert [h.position for h in track.hypotheses] == [(8.0, 4.0, 1.0), (8.0, 5.2, 1.0)]
+        assert track.hypotheses[1].confidence > track.hypotheses[0].confidence
+        obj = call(Memory(store), "get_live", object="white board")["objects"][0]
+    assert obj["position"] == [8.0, 5.2, 1.0]
     assert obj["hypotheses"] == [
-        {"position": [8.0, 4.0, 1.0], "confidence": 0.35},
-        {"position": [8.0, 6.0, 1.0], "confidence": 0.65},
+        {"position": [8.0, 4.0, 1.0], "confidence": round(track.hypotheses[0].confidence, 3)},
+        {"position": [8.0, 5.2, 1.0], "confidence": round(track.hypotheses[1].confidence, 3)},
     ]
