@@ -76,6 +76,12 @@ def compute_image_embeddings(loaded: LoadedSession, embedder: ImageEmbedder | No
     for i, obs in needed:
         assert obs.image is not None
         path = base / obs.image
+        if not path.resolve().is_relative_to(base.resolve()):  # the checked path is relative, but a link may lead out
+            raise InputError(
+                f"image {obs.image!r} leads outside the session's folder through a symbolic link",
+                file=str(loaded.path),
+                field=f"observations[{i}].image",
+            )
         if not path.is_file():
             raise InputError(f"image {obs.image!r} not found", file=str(loaded.path), field=f"observations[{i}].image")
         try:

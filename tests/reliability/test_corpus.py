@@ -150,3 +150,21 @@ def test_a_folder_or_missing_file_is_an_input_error(tmp_path: Path) -> None:
         load_session(tmp_path)
     with pytest.raises(errors.InputError, match="no such file"):
         load_session(tmp_path / "absent.json")
+
+
+def test_an_image_linked_outside_the_folder_is_refused_before_it_is_read(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    secret = tmp_path / "secret.txt"
+    secret.write_text("not for the embedder", encoding="utf-8")
+    folder = tmp_path / "run"
+    (folder / "frames").mkdir(parents=True)
+    (folder / "frames" / "o1.png").symlink_to(secret)
+    doc = base_doc()
+    doc["observations"][0].pop("embedding")
+    doc["observations"][0]["image"] = "frames/o1.png"
+    session = write(folder, doc)
+    mem = tmp_path / "mem"
+    rc, _, err = run_cli(["ingest", "--memory", str(mem), str(session)], capsys)
+    assert rc == 1 and "field 'observations[0].image'" in err and "symbolic link" in err, err
+    assert same_memory(export_text(mem), None)  # nothing ingested
