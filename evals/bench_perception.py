@@ -173,7 +173,7 @@ def bench_align_speed(seed: int, sessions: int, frames: int, work: Path) -> dict
     }
 
 
-def _map_observations(docs: list[dict[str, Any]], truth: dict[str, Any]) -> dict[str, str]:
+def map_observations(docs: list[dict[str, Any]], truth: dict[str, Any]) -> dict[str, str]:
     mapping: dict[str, str] = {}
     by_index = {s["index"]: s for s in truth["sessions"]}
     for doc in docs:
@@ -202,7 +202,7 @@ def bench_end_to_end(seed: int, frames: int, work: Path) -> dict[str, Any]:
     result = perceive(paths, work / "e2e-out", progress=False)
     truth = json.loads((work / "e2e-rec" / "anchors.json").read_text())
     gt = json.loads((work / "e2e-sim" / "ground_truth.json").read_text())
-    gt["observations"] = _map_observations(result.documents, truth)
+    gt["observations"] = map_observations(result.documents, truth)
     scen = work / "e2e-scenario"
     (scen / "sessions").mkdir(parents=True)
     for f in result.files:
