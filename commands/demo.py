@@ -153,7 +153,8 @@ def _questions(memory: Path, truth: dict[str, Any]) -> None:
             right, asked = right + ok, asked + 1
             calls = ", ".join(c.name for c in res.tool_calls)
             print(f"  Q: {item['question']}")
-            print(f"  A: {res.text}  [{calls}]  {'matches the truth' if ok else 'truth: ' + json.dumps(item['answer'])}")
+            verdict = "matches the truth" if ok else "truth: " + json.dumps(item["answer"])
+            print(f"  A: {res.text}  [{calls}]  {verdict}")
     print(f"  {right} of {asked} answers match the simulator's truth")
 
 
