@@ -1,4 +1,4 @@
-"""The evaluation harness behind `ltmem eval`: scenarios x methods -> scores (see evals/README-section.md).
+"""The evaluation harness behind `ltmem eval`: scenarios x methods -> scores (see README.md, Evaluation).
 
 A scenario is a folder with `sessions/*.json` (`ltmem.session/v1`) and `ground_truth.json`
 (`ltmem.groundtruth/v1`). Every method builds a fresh memory per scenario in a work folder and is scored with

@@ -1,4 +1,4 @@
-"""Every registered tool is documented in the README section, with each of its inputs."""
+"""Every registered tool is documented in the README, with each of its inputs."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ from pathlib import Path
 
 from ltmem.tools import registry
 
-SECTION = Path(__file__).resolve().parents[2] / "server" / "README-section.md"
+SECTION = Path(__file__).resolve().parents[2] / "README.md"
 
 
 def _entries() -> dict[str, str]:
