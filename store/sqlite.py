@@ -557,6 +557,15 @@ class SqliteStore:
             out.append(e)
         return out
 
+    def event_counts(self, env: str) -> dict[str, int]:
+        """Delta memory: events per type."""
+        return {
+            str(t): int(n)
+            for t, n in self.conn.execute(
+                "SELECT type, COUNT(*) FROM events WHERE environment = ? GROUP BY type ORDER BY type", (env,)
+            )
+        }
+
     def observations(self, env: str, track_id: str | None = None) -> list[ObservationRecord]:
         sql = (
             "SELECT session, observation_id, label, x, y, z, track_id, decision, score, evidence_json, volume,"

@@ -119,12 +119,16 @@ class Memory:
             sessions = sorted(self.store.sessions(env), key=lambda s: s.index)
             signature = tuple((s.index, s.id, s.held, s.observations, s.recorded_at) for s in sessions)
             tracks = sorted(self.store.tracks(env), key=lambda t: t.track_id)
+            # Meta counts in the same read transaction, so they never run ahead of the sessions above.
+            counts = self.store.label_counts(env)
+            event_counts = self._count_events(env)
         by_key: dict[str, list[Any]] = {}
         labels: dict[str, None] = {}
         for t in tracks:
             by_key.setdefault(q.label_key(t.label), []).append(t)
             labels.setdefault(t.label, None)
         snap = Snapshot(env, signature, sessions, tracks, {t.track_id: t for t in tracks}, by_key, list(labels))
+        snap._counts, snap._event_counts = counts, event_counts
         with self._lock:
             self._snapshots[env] = snap
         return snap
@@ -140,15 +144,18 @@ class Memory:
 
     def event_counts(self, snap: Snapshot) -> dict[str, int]:
         if snap._event_counts is None:
-            counter = getattr(self.store, "event_counts", None)
-            if callable(counter):
-                counts = {str(k): int(v) for k, v in counter(snap.environment).items()}
-            else:
-                counts = {}
-                for e in self.store.events(snap.environment):
-                    counts[str(e.type)] = counts.get(str(e.type), 0) + 1
-            snap._event_counts = dict(sorted(counts.items()))
+            snap._event_counts = self._count_events(snap.environment)
         return snap._event_counts
+
+    def _count_events(self, env: str) -> dict[str, int]:
+        counter = getattr(self.store, "event_counts", None)
+        if callable(counter):
+            counts = {str(k): int(v) for k, v in counter(env).items()}
+        else:
+            counts = {}
+            for e in self.store.events(env):
+                counts[str(e.type)] = counts.get(str(e.type), 0) + 1
+        return dict(sorted(counts.items()))
 
     def embedder(self) -> TextEmbedder:
         return self._embedder_factory()

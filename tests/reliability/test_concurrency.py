@@ -28,7 +28,6 @@ SESSIONS = 16
 TIMEOUT_S = 120.0
 TOKEN = "reliability-token-0123456789"
 READER = Path(__file__).resolve().parent / "_reader.py"
-EVENT_COUNTS_ONLY = "event counts only"
 
 
 def summary_of(export_text: str) -> dict[str, Any]:
@@ -156,9 +155,7 @@ def test_readers_never_see_errors_or_partial_sessions_while_one_process_ingests(
         k = int(got["sessions"])
         want = summaries[k]
         mine = {key: got[key] for key in want}
-        only_counts = all(mine[key] == want[key] for key in want if key != "event_counts")
-        why = EVENT_COUNTS_ONLY if only_counts else "summary"
-        return k, mine == want, f"{why} at {k} sessions: {mine} != {want}"
+        return k, mine == want, f"summary at {k} sessions: {mine} != {want}"
 
     tally, stop, ready = Tally(), threading.Event(), threading.Event()
     port = free_port()
@@ -232,20 +229,14 @@ def test_readers_never_see_errors_or_partial_sessions_while_one_process_ingests(
         tally.errors += [f"reader{i}: {e}" for e in p["errors"]]
         tally.inconsistent += [f"reader{i}: {p['mismatches']} mismatching exports"] if p["mismatches"] else []
     assert not tally.errors, tally.errors
-    known = [x for x in tally.inconsistent if EVENT_COUNTS_ONLY in x]
-    assert not [x for x in tally.inconsistent if x not in known], tally.inconsistent
+    assert not tally.inconsistent, tally.inconsistent
     seen = set().union(*tally.seen.values())
     assert len(seen & set(range(2, SESSIONS))) >= 3, f"readers did not overlap the writer: saw {sorted(seen)}"
     with capsys.disabled():
         print(
             f"\nconcurrency: {len(tally.reads)} readers, {sum(tally.reads.values())} reads during a {SESSIONS}-session"
-            f" ingest: {dict(tally.reads)}; distinct session counts seen: {len(seen)};"
-            f" summaries whose event counts ran ahead of their sessions: {len(known)}"
+            f" ingest: {dict(tally.reads)}; distinct session counts seen: {len(seen)}"
         )
-    if known:
-        # Query side (tools/memory.py): Memory.event_counts reads the store after the snapshot's read
-        # transaction, so a session committed in between is counted. Sessions and tracks were consistent.
-        pytest.xfail(f"known race in memory_summary's event_counts, {len(known)} time(s): {known[0]}")
 
 
 def test_two_concurrent_ingests_fail_cleanly_or_succeed_and_never_interleave_sessions(tmp_path: Path) -> None:
