@@ -235,9 +235,9 @@ class _LabBuilder:
 
         label_vec: dict[str, np.ndarray] = {}
         twin_vec: dict[str, np.ndarray] = {}
-        order = [entries[int(i)] for i in rng.permutation(len(entries))]
+        shuffled = [entries[int(i)] for i in rng.permutation(len(entries))]
         twin_ids: dict[str, list[str]] = {}
-        for n, (entry, twin) in enumerate(order, start=1):
+        for n, (entry, twin) in enumerate(shuffled, start=1):
             oid = f"obj{n:02d}"
             shared = label_vec.setdefault(entry.label, catalog.random_unit(rng, self.dim))
             if twin and twin in twin_vec:

@@ -8,6 +8,7 @@ import logging
 import re
 import sys
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -36,7 +37,7 @@ class PerceiveResult:
     seconds: dict[str, float] = field(default_factory=dict)
 
 
-def expand_recordings(paths: list[str | Path]) -> list[Path]:
+def expand_recordings(paths: Sequence[str | Path]) -> list[Path]:
     """Recording folders from the arguments: a folder with session.json is one recording; a folder
     without one stands for its sub-folders that have one (e.g. the output of `simulate --render`)."""
     out: list[Path] = []
@@ -59,7 +60,7 @@ def session_file_name(environment: str, index: int) -> str:
 
 
 def perceive(
-    recordings: list[str | Path],
+    recordings: Sequence[str | Path],
     out_dir: str | Path,
     *,
     embedder: Embedder | None = None,
@@ -111,11 +112,11 @@ def perceive(
     t0 = time.perf_counter()
     alignments: dict[str, AlignmentResult] = {}
     for env in sorted(by_env):
-        group = [ls for ls in lifted if ls.recording.environment == env]
-        n_pairs = max(0, 2 * len(group) - 3)
+        env_sessions = [ls for ls in lifted if ls.recording.environment == env]
+        n_pairs = max(0, 2 * len(env_sessions) - 3)
         with tqdm(total=n_pairs, desc=f"align {env}", unit="pair", file=sys.stderr, disable=disable) as abar:
-            env_gauge = gauge if gauge is not None and any(ls.recording.index == gauge for ls in group) else None
-            alignments[env] = align_sessions(group, config=align_config, gauge=env_gauge, progress=abar.update)
+            env_gauge = gauge if gauge is not None and any(ls.recording.index == gauge for ls in env_sessions) else None
+            alignments[env] = align_sessions(env_sessions, config=align_config, gauge=env_gauge, progress=abar.update)
     seconds["align"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()

@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 
-from ltmem.evals.scene import Placement, Scene, SceneObject, SessionTruth
+from ltmem.evals.scene import Placement, Scene, SceneObject, SessionTruth, Shape
 
 __all__ = ["make_scene"]
 
@@ -25,7 +25,7 @@ _PALETTE = [
     ("white fridge", (0.93, 0.93, 0.93)),
     ("grey cabinet", (0.45, 0.47, 0.5)),
 ]
-_SHAPES = ("box", "cylinder", "box", "sphere")
+_SHAPES: tuple[Shape, ...] = ("box", "cylinder", "box", "sphere")
 
 
 def make_scene(
