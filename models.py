@@ -7,7 +7,7 @@ metres in the environment's global frame. Closed vocabularies are enums.
 from __future__ import annotations
 
 from enum import StrEnum
-from typing import Any
+from typing import Any, Literal, get_args
 
 from pydantic import BaseModel, ConfigDict, Field
 
@@ -61,6 +61,28 @@ class Action(StrEnum):
     HOLD = "HOLD"
     OVERWRITE = "OVERWRITE"
     MULTI_HYPOTHESIS = "MULTI_HYPOTHESIS"
+
+
+QueryType = Literal[
+    "first_appearance",
+    "event_at",
+    "moved_at",
+    "present_at",
+    "reappeared_at",
+    "stayed_at",
+    "same_location",
+    "landmark",
+    "move_count",
+    "most_moved",
+    "most_stable",
+    "last_move",
+    "current_location",
+    "trajectory",
+    "busiest_session",
+    "quietest_session",
+]
+"""The query types of `ltmem ask` and the simulator's QA (the paper's taxonomy), one answer schema each."""
+QUERY_TYPES: tuple[str, ...] = get_args(QueryType)
 
 
 class Stability(StrEnum):

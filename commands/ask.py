@@ -4,24 +4,17 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
-from pathlib import Path
+
+from ltmem.commands._common import add_environment, add_memory
 
 HELP = "answer a question from the memory (deterministic router, or an LLM agent with --llm openai)"
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("question", help='e.g. "When did the scissors first appear?"')
-    parser.add_argument(
-        "--memory",
-        "-m",
-        type=Path,
-        default=Path(os.environ.get("LTMEM_MEMORY", ".ltmem")),
-        metavar="DIR",
-        help="memory folder; default $LTMEM_MEMORY or .ltmem",
-    )
-    parser.add_argument("--environment", "-e", metavar="E", help="environment name (default: the only one)")
+    add_memory(parser)
+    add_environment(parser)
     parser.add_argument("--json", action="store_true", help="print question, type, answer, text, tool_calls, tokens")
     parser.add_argument(
         "--llm",
@@ -48,8 +41,14 @@ def run(args: argparse.Namespace) -> int:
         except LtMemError as exc:
             if not args.json:
                 raise
-            doc = {"question": args.question, "type": None, "answer": None, "text": f"error: {exc}",
-                   "tool_calls": [], "tokens": {"prompt": 0, "completion": 0}}
+            doc = {
+                "question": args.question,
+                "type": None,
+                "answer": None,
+                "text": f"error: {exc}",
+                "tool_calls": [],
+                "tokens": {"prompt": 0, "completion": 0},
+            }
             print(json.dumps(doc, ensure_ascii=False))
             print(f"ltmem ask: error: {exc}", file=sys.stderr)
             return 1

@@ -3,21 +3,15 @@
 from __future__ import annotations
 
 import argparse
-import os
 from pathlib import Path
+
+from ltmem.commands._common import add_memory
 
 HELP = "serve the memory to MCP clients (stdio, or streamable HTTP with --transport http)"
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument(
-        "--memory",
-        "-m",
-        type=Path,
-        default=Path(os.environ.get("LTMEM_MEMORY", ".ltmem")),
-        metavar="DIR",
-        help="memory folder; default $LTMEM_MEMORY or .ltmem",
-    )
+    add_memory(parser)
     parser.add_argument("--transport", choices=("stdio", "http"), default="stdio", help="default: stdio")
     parser.add_argument("--host", default="127.0.0.1", help="HTTP bind address (default 127.0.0.1)")
     parser.add_argument("--port", type=int, default=8765, help="HTTP port (default 8765)")

@@ -4,23 +4,16 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
-from pathlib import Path
+
+from ltmem.commands._common import add_memory
 
 HELP = "call one query tool (see `ltmem tools`) and print its JSON result"
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("name", help="tool name, e.g. get_live")
-    parser.add_argument(
-        "--memory",
-        "-m",
-        type=Path,
-        default=Path(os.environ.get("LTMEM_MEMORY", ".ltmem")),
-        metavar="DIR",
-        help="memory folder; default $LTMEM_MEMORY or .ltmem",
-    )
+    add_memory(parser)
     parser.add_argument("--args", default="{}", metavar="JSON", help="tool arguments as a JSON object")
     parser.add_argument("--compact", action="store_true", help="one line of JSON instead of indented")
 

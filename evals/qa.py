@@ -29,25 +29,9 @@ import numpy as np
 from ltmem.evals import catalog
 from ltmem.evals.groundtruth import observed, placements_by_object
 from ltmem.evals.scene import Scene, Vec3
+from ltmem.models import QUERY_TYPES
 
-QA_TYPES = (
-    "first_appearance",
-    "event_at",
-    "moved_at",
-    "present_at",
-    "reappeared_at",
-    "stayed_at",
-    "same_location",
-    "landmark",
-    "move_count",
-    "most_moved",
-    "most_stable",
-    "last_move",
-    "current_location",
-    "trajectory",
-    "busiest_session",
-    "quietest_session",
-)
+QA_TYPES = QUERY_TYPES
 
 TEMPLATES: dict[str, tuple[str, ...]] = {
     "first_appearance": (

@@ -12,32 +12,15 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any
 
 from pydantic import Field
 
 from ltmem.errors import InputError
-from ltmem.models import AskToolCall, EventType, QueryAnswer, Stability
+from ltmem.models import QUERY_TYPES, AskToolCall, EventType, QueryAnswer, QueryType, Stability
 from ltmem.tools.memory import Memory
 
-QA_TYPES: tuple[str, ...] = (
-    "first_appearance",
-    "event_at",
-    "moved_at",
-    "present_at",
-    "reappeared_at",
-    "stayed_at",
-    "same_location",
-    "landmark",
-    "move_count",
-    "most_moved",
-    "most_stable",
-    "last_move",
-    "current_location",
-    "trajectory",
-    "busiest_session",
-    "quietest_session",
-)
+QA_TYPES = QUERY_TYPES
 
 NEEDS_OBJECT = frozenset(QA_TYPES) - {"most_moved", "most_stable", "busiest_session", "quietest_session"}
 SESSIONS_NEEDED = {
@@ -349,24 +332,6 @@ class Composer:
         return self._session_pick(busiest=False)
 
 
-QueryType = Literal[
-    "first_appearance",
-    "event_at",
-    "moved_at",
-    "present_at",
-    "reappeared_at",
-    "stayed_at",
-    "same_location",
-    "landmark",
-    "move_count",
-    "most_moved",
-    "most_stable",
-    "last_move",
-    "current_location",
-    "trajectory",
-    "busiest_session",
-    "quietest_session",
-]
 
 
 def answer_query(
