@@ -71,6 +71,30 @@ def _vec(text: str | None) -> tuple[float, float, float] | None:
     return None if v is None else (float(v[0]), float(v[1]), float(v[2]))
 
 
+_LIVE_COLUMNS = (
+    "track_id, label, created_session, v0, volatility, status, position_json, last_seen_session,"
+    " move_count, change_count, hypotheses_json"
+)
+"""The track columns that both the engine's state and the query side's records read, in this order."""
+
+
+def _live_fields(r: Sequence[Any]) -> dict[str, Any]:
+    """A track's Live and Meta fields from a row that starts with `_LIVE_COLUMNS`."""
+    return {
+        "track_id": r[0],
+        "label": r[1],
+        "created_session": r[2],
+        "v0": r[3],
+        "volatility": r[4],
+        "status": Status(r[5]),
+        "position": _vec(r[6]),
+        "last_seen_session": r[7],
+        "move_count": r[8],
+        "change_count": r[9],
+        "hypotheses": [Hypothesis.model_validate(h) for h in json.loads(r[10])],
+    }
+
+
 def _blob(arr: np.ndarray | None) -> bytes | None:
     return None if arr is None else np.asarray(arr, dtype=np.float32).tobytes()
 
@@ -223,25 +247,15 @@ class SqliteStore:
             return state
         state.embedding_dim, state.last_session, state.last_applied_session, state.next_track_number = row
         for r in self.conn.execute(
-            "SELECT track_id, label, created_session, v0, volatility, status, position_json, last_seen_session,"
-            " appearance, support, move_count, change_count, hypotheses_json, pending_json"
+            f"SELECT {_LIVE_COLUMNS}, appearance, support, pending_json"
             " FROM tracks WHERE environment = ? ORDER BY track_id",
             (env,),
         ):
-            state.tracks[r[0]] = TrackState(
-                track_id=r[0],
-                label=r[1],
-                created_session=r[2],
-                v0=r[3],
-                volatility=r[4],
-                status=Status(r[5]),
-                position=_vec(r[6]),
-                last_seen_session=r[7],
-                appearance=_unblob(r[8]),
-                support=r[9],
-                move_count=r[10],
-                change_count=r[11],
-                hypotheses=[Hypothesis.model_validate(h) for h in json.loads(r[12])],
+            live = _live_fields(r)
+            state.tracks[live["track_id"]] = TrackState(
+                **live,
+                appearance=_unblob(r[11]),
+                support=r[12],
                 pending=[
                     PendingSession(p["session"], p["observation_id"], tuple(p["position"]), p["supported"])  # type: ignore[arg-type]
                     for p in json.loads(r[13])
@@ -482,24 +496,9 @@ class SqliteStore:
 
     def tracks(self, env: str) -> list[TrackRecord]:
         return [
-            TrackRecord(
-                environment=env,
-                track_id=r[0],
-                label=r[1],
-                created_session=r[2],
-                v0=r[3],
-                volatility=r[4],
-                status=Status(r[5]),
-                position=_vec(r[6]),
-                last_seen_session=r[7],
-                move_count=r[8],
-                change_count=r[9],
-                hypotheses=[Hypothesis.model_validate(h) for h in json.loads(r[10])],
-            )
+            TrackRecord(environment=env, **_live_fields(r))
             for r in self.conn.execute(
-                "SELECT track_id, label, created_session, v0, volatility, status, position_json, last_seen_session,"
-                " move_count, change_count, hypotheses_json FROM tracks WHERE environment = ? ORDER BY track_id",
-                (env,),
+                f"SELECT {_LIVE_COLUMNS} FROM tracks WHERE environment = ? ORDER BY track_id", (env,)
             )
         ]
 
