@@ -6,8 +6,7 @@ the rest are this implementation's choices and are documented in the README.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, fields, replace
-from typing import Any
+from dataclasses import dataclass, field
 
 
 @dataclass(frozen=True)
@@ -138,18 +137,6 @@ class Config:
     use_reid: bool = True
     """Ablation switch: False makes every observation a new track."""
 
-    def to_dict(self) -> dict[str, Any]:
-        def conv(obj: Any) -> Any:
-            if hasattr(obj, "__dataclass_fields__"):
-                return {f.name: conv(getattr(obj, f.name)) for f in fields(obj)}
-            return obj
-
-        return conv(self)  # type: ignore[no-any-return]
-
 
 DEFAULT_CONFIG = Config()
 
-
-def with_overrides(config: Config, **changes: Any) -> Config:
-    """A copy of `config` with top-level fields replaced (dataclasses are frozen)."""
-    return replace(config, **changes)

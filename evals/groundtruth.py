@@ -41,7 +41,6 @@ from typing import Any
 from ltmem.evals.scene import Box6, Placement, Scene, SessionTruth, Vec3
 
 GROUNDTRUTH_SCHEMA = "ltmem.groundtruth/v1"
-STATE_CHANGES = ("APPEAR", "DISAPPEAR", "MOVE", "REAPPEAR")
 
 
 def placements_by_object(session: SessionTruth) -> dict[str, Placement]:

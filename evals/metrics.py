@@ -13,7 +13,9 @@ from collections import Counter, defaultdict
 from dataclasses import dataclass
 from typing import Any
 
-SCORED = ("APPEAR", "DISAPPEAR", "MOVE", "REAPPEAR")
+from ltmem.models import STATE_CHANGES
+
+SCORED: tuple[str, ...] = tuple(t.value for t in STATE_CHANGES)
 
 
 @dataclass(frozen=True)
