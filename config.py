@@ -34,25 +34,36 @@ class ReidConfig:
 
     weights: EvidenceWeights = field(default_factory=EvidenceWeights)
     use_retrieval: bool = True
-    """Pre-filter candidates by top-k appearance retrieval; False compares with every track of the label."""
+    """Pre-filter candidates by top-k appearance retrieval; False compares with every compatible track."""
     top_k: int = 5
-    reindex_below_cosine: float = 0.97
-    """A track's vector in the index is refreshed once its running appearance drifts below this cosine."""
     """Candidates retrieved per observation from the vector index (paper: k=5)."""
-    retrieval_min_similarity: float = 0.5
-    """Below this best cosine similarity retrieval is 'not confident': fall back to all tracks of the label."""
+    reindex_below_cosine: float = 0.97
+    """A track's vector in the index is refreshed once its running appearance drifts below this cosine of the
+    indexed one (an index-maintenance tolerance, not evidence)."""
+    use_appearance: bool = True
+    """Ablation switch: False ignores embeddings (re-identification on label and geometry alone)."""
+    appearance_trusted_above: float = 0.5
+    """Calibrated informativeness (ltmem.memory.calibration) from which appearance is trusted to pre-filter
+    candidates (top k plus the tracks nearby; below it every compatible track is a candidate) and to veto."""
+    appearance_veto_posterior: float = 0.1
+    """With trusted appearance, a pair whose calibrated P(same | cosine) is below this is inadmissible."""
+    near_candidate_radius_m: float = 1.0
+    """Compatible tracks whose place lies within this distance are candidates whatever retrieval returned."""
     spatial_scale_m: float = 1.5
     """E1 = exp(-d / scale)."""
     temporal_decay_sessions: float = 3.0
     """E2 = exp(-(gap - 1) / decay), gap = sessions since the track was last seen."""
-    feature_floor: float = 0.5
-    """Cosine similarity mapped to E3 = clip((cos - floor) / (1 - floor), 0, 1)."""
     motion_sigma_static_m: float = 0.5
     """E4 Gaussian width for a fully static track (V = 0)."""
     motion_sigma_volatile_m: float = 6.0
     """E4 Gaussian width for a fully volatile track (V = 1)."""
+    occlusion_absent_score: float = 0.6
+    """E5 of a track seen gone: a return stays possible, with less support than plain continuity."""
+    label_threshold: float = 0.70
+    """Text-model cosine at or above which two labels with different keys are compatible (ltmem.memory.labels)."""
     accept_score: float = 0.72
-    """Hard rule: an assigned pair at or above this score, with a clear margin, is a MATCH."""
+    """Hard rule: an assigned pair at or above this score, with a clear margin, is a MATCH (unless calibrated
+    appearance says the pair is more likely different than the same)."""
     reject_score: float = 0.45
     """Hard rule: pairs below this score are never matched (the observation is a NEW_TRACK)."""
     clear_margin: float = 0.08
@@ -67,20 +78,36 @@ class ReidConfig:
 
 @dataclass(frozen=True)
 class AlignmentConfig:
-    """Structural integrity check."""
+    """Structural integrity check (ltmem.memory.integrity): a robust rigid fit of the session's frame error."""
 
     tau_align_m: float = 0.3
-    """Anchor displacement (the consensus frame shift) above which the whole session is held (paper: 0.3 m)."""
+    """Estimated frame shift (at the anchors' centroid) above which the whole session is held (paper: 0.3 m)."""
+    tau_rotation_m: float = 0.1
+    """An estimated yaw holds the session when it moves the farthest anchor by more than this."""
+    z: float = 4.0
+    """...and only when shift or yaw exceeds this many standard errors of the fit (noise measured in the session)."""
+    noise_floor_m: float = 0.01
+    """Per-anchor noise assumed at least this large, so that noise-free data cannot make a tiny error significant."""
     anchor_max_volatility: float = 0.5
-    """Tracks at or below this volatility, seen in the previous applied session, serve as anchors."""
-    consensus_radius_m: float = 0.3
-    """Anchor offsets within this distance of each other agree on one frame shift."""
+    """Tracks at or below this volatility, with a committed place and not seen gone, serve as anchors."""
+    inlier_radius_m: float = 0.3
+    """A correspondence is explained by a frame hypothesis when it lands within this distance."""
+    search_radius_m: float = 5.0
+    """Observation and anchor of compatible labels farther apart than this are not paired (bounds the frame
+    error the check can find)."""
+    max_yaw_deg: float = 30.0
+    """Frame hypotheses with a larger yaw are not considered."""
+    model_margin: int = 2
+    """A frame error must explain this many more correspondences than the identity to be preferred to it."""
+    ransac_hypotheses: int = 300
+    """Pairs of correspondences tried (besides every single one and the identity)."""
     max_anchors: int = 200
-    """At most this many anchors (evenly spread over the track ids) enter the consensus."""
-    anchor_min_feature: float = 0.8
-    """An anchor's match must rest on appearance (E3) at least this strong, not on position."""
+    """At most this many anchors (evenly spread over the track ids) enter the fit."""
     min_anchors: int = 3
-    """With fewer matched anchors the check cannot judge and the session passes."""
+    """With fewer inliers the check cannot judge: the session is `unverifiable` and passes."""
+    realign: bool = False
+    """Beyond the paper: apply the estimated correction to a held session's observations and process it
+    (`ltmem ingest --realign`) instead of holding it; the correction is recorded with the session."""
 
 
 @dataclass(frozen=True)
@@ -92,10 +119,10 @@ class ChangeConfig:
     tolerance_volatile_m: float = 0.5
     """Motion tolerance of a fully volatile track (V = 1)."""
     multi_hypothesis_below: float = 0.3
+    """A displaced track with V below this becomes MULTI_HYPOTHESIS instead of being overwritten..."""
     multi_hypothesis_max_ratio: float = 1.4
     """...and only while its displacement is at most this multiple of its tolerance: a sighting far beyond
     what noise explains is a move (or another object), not a noisy sighting to wait on."""
-    """A displaced track with V below this becomes MULTI_HYPOTHESIS instead of being overwritten."""
     promotion_margin: float = 0.2
     """Delta: a hypothesis is promoted when its confidence beats every other by this margin..."""
     promotion_sessions: int = 2

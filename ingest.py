@@ -22,6 +22,7 @@ from ltmem.errors import ConflictError, InputError
 from ltmem.memory import volatility as vol
 from ltmem.memory.engine import SessionOutcome, process_session
 from ltmem.memory.judge import Judge
+from ltmem.memory.labels import LabelSimilarity
 from ltmem.memory.reid import ExactRetriever
 from ltmem.memory.state import EnvironmentState
 from ltmem.sessionio import LoadedSession, load_session, session_from_document
@@ -46,17 +47,37 @@ class SessionSummary:
     held: bool = False
     events: dict[str, int] = field(default_factory=dict)
     tokens: int = 0
+    integrity: dict[str, Any] = field(default_factory=dict)
 
     def line(self) -> str:
         if self.status == "unchanged":
             return f"{self.environment} {self.id} (index {self.index}): already in memory, unchanged"
         ev = " ".join(f"{k}={v}" for k, v in sorted(self.events.items())) or "none"
-        held = "yes (alignment failure)" if self.held else "no"
         extra = f", {self.holds} held observations" if self.holds else ""
         return (
             f"{self.environment} {self.id} (index {self.index}): {self.observations} observations, "
-            f"{self.matches} matches, {self.new_tracks} new tracks{extra}; events {ev}; session held: {held}"
+            f"{self.matches} matches, {self.new_tracks} new tracks{extra}; events {ev}; "
+            f"integrity: {integrity_text(self.integrity)}"
         )
+
+
+def integrity_text(d: dict[str, Any]) -> str:
+    """The integrity check's outcome in a few words: "verified (8 anchors, residual 0.05 m)"."""
+    status = d.get("status", "unverifiable")
+    if status == "verified":
+        return f"verified ({d.get('anchors', 0)} anchors, residual {d.get('residual_m', 0.0):.2f} m)"
+    if status in ("held", "realigned"):
+        what = "held (alignment failure" if status == "held" else "realigned (corrected"
+        shift, yaw = d.get("shift_m", 0.0), d.get("yaw_deg", 0.0)
+        return f"{what}: shift {shift:.2f} m, yaw {yaw:.1f} deg, {d.get('anchors', 0)} anchors)"
+    return f"unverifiable ({d.get('reason', 'too few anchors')})"
+
+
+def _text_label_similarity(left: Sequence[str], right: Sequence[str]) -> np.ndarray:
+    """The shipped sentence model, imported on first use only (labels the memory has seen need no model)."""
+    from ltmem.tools.embedding import label_similarity
+
+    return label_similarity(left, right)
 
 
 def _image_embedder() -> ImageEmbedder:
@@ -134,6 +155,7 @@ class Ingestor:
         judge: Judge | None = None,
         prior: vol.PriorFn | None = None,
         image_embedder: ImageEmbedder | None = None,
+        label_similarity: LabelSimilarity | None = None,
     ) -> None:
         self.store = store
         self.index = index
@@ -141,6 +163,7 @@ class Ingestor:
         self.judge = judge
         self.prior = prior
         self.image_embedder = image_embedder
+        self.label_similarity = label_similarity or _text_label_similarity
 
     def ensure_index(self, env: str) -> None:
         """Repair the vector index when a crash left it behind SQLite (or it was deleted)."""
@@ -263,6 +286,7 @@ class Ingestor:
             judge=self.judge,
             retriever=retriever,
             prior=self.prior,
+            label_similarity=self.label_similarity,
         )
 
     def _still_at(self, env: str, last: int) -> None:
@@ -339,6 +363,7 @@ def _summary(env: str, ls: LoadedSession, outcome: SessionOutcome, status: str) 
         held=r.held,
         events=outcome.counts_by_type(),
         tokens=r.tokens_prompt + r.tokens_completion,
+        integrity=dict(r.integrity or {}),
     )
 
 

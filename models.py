@@ -55,6 +55,19 @@ class Decision(StrEnum):
     HOLD = "HOLD"
 
 
+class IntegrityStatus(StrEnum):
+    """The structural integrity check's outcome for one session."""
+
+    VERIFIED = "verified"
+    """Enough anchors agree with Live memory's frame."""
+    HELD = "held"
+    """The anchors agree on a frame error: the session changed nothing but its alignment-failure event."""
+    UNVERIFIABLE = "unverifiable"
+    """Too few anchors to judge (the first session, a scene of volatile objects): processed as it is."""
+    REALIGNED = "realigned"
+    """Held, then corrected by the estimated frame error and processed (`ingest --realign`)."""
+
+
 class Action(StrEnum):
     """The update policy's choice for one track in one session."""
 
@@ -185,6 +198,9 @@ class SessionRecord(BaseModel):
     held: bool = False
     anchor_displacement_m: float | None = None
     anchors: int = 0
+    integrity: dict[str, Any] | None = None
+    """The integrity check's outcome: `status` (an IntegrityStatus), `anchors`, and where measured `residual_m`,
+    `shift_m`, `yaw_deg`, `translation_m` (held or realigned), `reason`. None in memories made before it."""
     observations: int = 0
     matches: int = 0
     new_tracks: int = 0
@@ -223,6 +239,7 @@ class ExportSession(BaseModel):
     id: str
     recorded_at: str | None
     held: bool
+    integrity: dict[str, Any] | None = None
 
 
 class TrackState(BaseModel):
@@ -236,6 +253,8 @@ class ExportTrack(BaseModel):
     environment: str
     track_id: str
     label: str
+    label_variants: list[str] = Field(default_factory=list)
+    """Other labels its observations carried (label-compatible variants), in order of first sight."""
     observation_ids: list[str]
     volatility: float
     move_count: int
@@ -259,6 +278,8 @@ class Export(BaseModel):
     sessions: list[ExportSession]
     tracks: list[ExportTrack]
     events: list[ExportEvent]
+    calibration: list[dict[str, Any]] = Field(default_factory=list)
+    """Per environment: what the memory learned about its appearance evidence (ltmem.memory.calibration)."""
 
     model_config = ConfigDict(populate_by_name=True)
 

@@ -31,10 +31,10 @@ NOUNS = (
 def build_memory(path: Path, tracks: int, sessions: int, seed: int = 0) -> float:
     """A synthetic memory: `tracks` tracks, one event per track and session (APPEAR first, then mostly NONE,
     some MOVE, DISAPPEAR, REAPPEAR). Returns the build time in seconds."""
-    from ltmem.memory.alignment import AlignmentCheck
     from ltmem.memory.engine import SessionOutcome
+    from ltmem.memory.integrity import IntegrityCheck
     from ltmem.memory.state import EnvironmentState, TrackState
-    from ltmem.models import Event, EventType, SessionRecord, Status
+    from ltmem.models import Event, EventType, IntegrityStatus, SessionRecord, Status
     from ltmem.store.sqlite import SqliteStore
 
     t0 = time.perf_counter()
@@ -97,7 +97,7 @@ def build_memory(path: Path, tracks: int, sessions: int, seed: int = 0) -> float
                 observations=[],
                 volatility=[(t.track_id, k, t.volatility) for t in state.tracks.values()],
                 label_counts=counts,
-                alignment=AlignmentCheck(False, None, 0),
+                integrity=IntegrityCheck(IntegrityStatus.UNVERIFIABLE, 0),
                 changed_tracks=set(state.tracks),
             )
             with store.transaction() as conn:

@@ -1,4 +1,4 @@
-"""One session through the reasoning layer: re-identify, check alignment, detect changes, update.
+"""One session through the reasoning layer: check alignment, calibrate, re-identify, detect changes, update.
 
 `process_session` is pure: it takes the environment's state and returns the new state with everything
 that changed (events, observation records, volatility rows, counts). The store commits the outcome in
@@ -9,16 +9,18 @@ from __future__ import annotations
 
 from collections import Counter
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from ltmem.config import DEFAULT_CONFIG, Config
 from ltmem.memory import volatility as vol
-from ltmem.memory.alignment import AlignmentCheck, check
-from ltmem.memory.geometry import as_vec3, unit
+from ltmem.memory.calibration import collect_samples
+from ltmem.memory.geometry import Box6, as_vec3, unit
+from ltmem.memory.integrity import IntegrityCheck, RigidCorrection, check
 from ltmem.memory.judge import DeterministicJudge, Judge
-from ltmem.memory.policy import Policy
+from ltmem.memory.labels import LabelMatcher, LabelSimilarity
+from ltmem.memory.policy import Policy, tolerance_m
 from ltmem.memory.reid import Assignment, AssociationResult, Retriever, associate
 from ltmem.memory.state import EnvironmentState, TrackState
 from ltmem.models import (
@@ -26,6 +28,8 @@ from ltmem.models import (
     Decision,
     Event,
     EventType,
+    IntegrityStatus,
+    Observation,
     ObservationRecord,
     SessionFile,
     SessionRecord,
@@ -41,9 +45,11 @@ class SessionOutcome:
     observations: list[ObservationRecord]
     volatility: list[tuple[str, int, float]]
     label_counts: dict[str, int]
-    alignment: AlignmentCheck
+    integrity: IntegrityCheck
     actions: dict[str, Action] = field(default_factory=dict)
     changed_tracks: set[str] = field(default_factory=set)
+    label_pairs: dict[tuple[str, str], float] = field(default_factory=dict)
+    """Label similarities the text model computed for this session (the store caches them)."""
 
     def counts_by_type(self) -> dict[str, int]:
         return dict(Counter(e.type.value for e in self.events if e.session == self.record.index))
@@ -62,6 +68,22 @@ def normalise_embeddings(
     return out
 
 
+def _realigned(
+    observations: Sequence[Observation], boxes: Sequence[Box6] | None, correction: RigidCorrection
+) -> tuple[list[Observation], list[Box6] | None]:
+    """The session's observations (and coverage, as boxes around the corrected corners) in memory's frame."""
+    fixed = correction.undo(np.array([o.centroid for o in observations], dtype=np.float64).reshape(-1, 3))
+    obs = [o.model_copy(update={"centroid": as_vec3(p)}) for o, p in zip(observations, fixed, strict=True)]
+    if boxes is None:
+        return obs, None
+    out: list[Box6] = []
+    for b in boxes:
+        corners = np.array([[x, y, z] for x in (b[0], b[3]) for y in (b[1], b[4]) for z in (b[2], b[5])])
+        c = correction.undo(corners)
+        out.append((*c.min(axis=0).tolist(), *c.max(axis=0).tolist()))
+    return obs, out
+
+
 def process_session(
     state: EnvironmentState,
     session: SessionFile,
@@ -71,8 +93,12 @@ def process_session(
     judge: Judge | None = None,
     retriever: Retriever | None = None,
     prior: vol.PriorFn | None = None,
+    label_similarity: LabelSimilarity | None = None,
 ) -> SessionOutcome:
-    """Run one session (the next in index order) against `state`; `state` itself is not modified."""
+    """Run one session (the next in index order) against `state`; `state` itself is not modified.
+
+    `label_similarity` is the text model behind label compatibility (without one, only label keys and the
+    specific-form rule of ltmem.memory.labels decide)."""
     idx = session.index
     if idx <= state.last_session:
         raise ValueError(f"session {idx} is not after the last ingested session {state.last_session}")
@@ -81,32 +107,59 @@ def process_session(
     dims = {len(e) for e in embs if e is not None}
     if dims:
         new.embedding_dim = new.embedding_dim or dims.pop()
+    if not config.reid.use_appearance:
+        embs = [None] * len(embs)
     judge = judge or DeterministicJudge(config.reid)
-    assoc = associate(new, idx, session.observations, embs, config, judge, retriever)
-    alignment = check(new, assoc, config.alignment) if config.use_reid else AlignmentCheck(False, None, 0)
-    labels = Counter(o.label for o in session.observations)
+    labels = LabelMatcher(label_similarity, threshold=config.reid.label_threshold, known=new.label_similarities)
+    observations: Sequence[Observation] = session.observations
+    boxes: Sequence[Box6] | None = session.coverage.boxes if session.coverage is not None else None
+    if config.use_reid and new.tracks:
+        integrity = check(new, observations, labels, config.alignment, idx, new.calibration.anchor_noise_m())
+    else:
+        why = "re-identification disabled" if not config.use_reid else "first session of the environment"
+        integrity = IntegrityCheck(IntegrityStatus.UNVERIFIABLE, 0, reason=why)
+    if integrity.held and config.alignment.realign and integrity.correction is not None:
+        observations, boxes = _realigned(observations, boxes, integrity.correction)
+        integrity = replace(integrity, status=IntegrityStatus.REALIGNED, reason=integrity.reason + "; corrected")
+
+    # Calibration learns from this session's unambiguous pairs before the others are scored; those pairs
+    # themselves are scored by what earlier sessions taught, so that no sample calibrates its own decision.
+    samples = new.calibration
+    calibrations = [samples.fit()] * len(observations)
+    if config.use_reid and any(e is not None for e in embs):
+        tolerance = lambda t: tolerance_m(config, t.volatility)  # noqa: E731
+        pos, neg, comp = collect_samples(new, observations, embs, labels, tolerance, idx)
+        samples = samples.extended([pos[i] for i in sorted(pos)], neg, comp)
+        learned = samples.fit()
+        calibrations = [calibrations[i] if i in pos else learned for i in range(len(observations))]
+    if integrity.status == IntegrityStatus.VERIFIED:
+        samples = samples.extended([], [], [], list(integrity.residuals_m))
+    assoc = associate(new, idx, observations, embs, config, judge, retriever, labels, calibrations)
+    labels_seen = Counter(o.label for o in session.observations)
     record = SessionRecord(
         environment=session.environment,
         index=idx,
         id=session.session_id,
         recorded_at=session.session.recorded_at,
         metadata=dict(session.session.metadata),
-        held=alignment.held,
-        anchor_displacement_m=None
-        if alignment.mean_displacement_m is None
-        else round(alignment.mean_displacement_m, 4),
-        anchors=alignment.anchors,
+        held=integrity.held,
+        anchor_displacement_m=None if integrity.shift_m is None else round(integrity.shift_m, 4),
+        anchors=integrity.anchors,
+        integrity=integrity.details(),
         observations=len(session.observations),
         judge_calls=assoc.judge_calls,
         tokens_prompt=assoc.tokens_prompt,
         tokens_completion=assoc.tokens_completion,
     )
     new.last_session = idx
-    if alignment.held:
-        return _held(new, session, assoc, alignment, record, dict(labels))
+    new.label_similarities = labels.known
+    if integrity.held:
+        out = _held(new, session, assoc, integrity, record, dict(labels_seen))
+        out.label_pairs = dict(labels.added)
+        return out
+    new.calibration = samples
 
     policy = Policy(config, session.environment, idx)
-    boxes = session.coverage.boxes if session.coverage is not None else None
     seen: set[str] = set()
     held_tracks: set[str] = set()
     obs_records: list[ObservationRecord] = []
@@ -155,10 +208,11 @@ def process_session(
         events=policy.events,
         observations=obs_records,
         volatility=policy.volatility,
-        label_counts=dict(labels),
-        alignment=alignment,
+        label_counts=dict(labels_seen),
+        integrity=integrity,
         actions=policy.actions,
         changed_tracks=changed,
+        label_pairs=dict(labels.added),
     )
 
 
@@ -166,7 +220,7 @@ def _held(
     new: EnvironmentState,
     session: SessionFile,
     assoc: AssociationResult,
-    alignment: AlignmentCheck,
+    integrity: IntegrityCheck,
     record: SessionRecord,
     labels: dict[str, int],
 ) -> SessionOutcome:
@@ -177,8 +231,8 @@ def _held(
         track_id=None,
         type=EventType.ALIGNMENT_FAILURE,
         decided_session=session.index,
-        displacement_m=alignment.mean_displacement_m,
-        details={"anchors": list(alignment.anchor_ids), "mean_anchor_displacement_m": alignment.mean_displacement_m},
+        displacement_m=record.anchor_displacement_m,
+        details={**integrity.details(), "anchor_ids": list(integrity.anchor_ids)},
     )
     obs_records = []
     for a in assoc.assignments:
@@ -186,7 +240,7 @@ def _held(
         rec.decision = Decision.HOLD
         rec.evidence = {**rec.evidence, "held": "session held by the structural integrity check"}
         obs_records.append(rec)
-    return SessionOutcome(new, record, [event], obs_records, [], labels, alignment)
+    return SessionOutcome(new, record, [event], obs_records, [], labels, integrity)
 
 
 def _obs_record(session: SessionFile, a: Assignment, track_id: str | None) -> ObservationRecord:

@@ -9,6 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ltmem.config import ReidConfig
+from ltmem.memory.calibration import Calibration
 from ltmem.memory.geometry import distance
 from ltmem.memory.state import TrackState
 from ltmem.models import Status
@@ -19,11 +20,14 @@ class Evidence:
     e_spatial: float
     e_temporal: float
     e_feature: float | None
-    """None when either side has no appearance; the weights are then renormalised without it."""
+    """P(same object | cosine) from the environment's calibration; None when either side has no appearance
+    (its weight is then renormalised away)."""
     e_motion: float
     e_occlusion: float
     distance_m: float
     cosine: float | None
+    feature_factor: float = 1.0
+    """How much appearance may weigh here (the calibration's informativeness, in [0, 1])."""
 
     def score(self, config: ReidConfig) -> float:
         w = config.weights
@@ -35,8 +39,8 @@ class Evidence:
         )
         norm = w.spatial + w.temporal + w.motion + w.occlusion
         if self.e_feature is not None:
-            total += w.feature * self.e_feature
-            norm += w.feature
+            total += w.feature * self.feature_factor * self.e_feature
+            norm += w.feature * self.feature_factor
         return total / norm
 
     def as_dict(self, config: ReidConfig) -> dict[str, float | None]:
@@ -48,12 +52,9 @@ class Evidence:
             "E5": round(self.e_occlusion, 4),
             "score": round(self.score(config), 4),
             "distance_m": round(self.distance_m, 4),
+            "cosine": None if self.cosine is None else round(self.cosine, 4),
+            "appearance_weight": round(self.feature_factor, 4),
         }
-
-
-def feature_score(cosine: float, config: ReidConfig) -> float:
-    floor = config.feature_floor
-    return min(1.0, max(0.0, (cosine - floor) / (1.0 - floor)))
 
 
 def motion_sigma(volatility: float, config: ReidConfig) -> float:
@@ -66,6 +67,7 @@ def compute(
     track: TrackState,
     session: int,
     config: ReidConfig,
+    calibration: Calibration,
     volatility: float | None = None,
 ) -> Evidence:
     """Evidence that an observation at `session` is `track`. `volatility` overrides the track's (ablation)."""
@@ -78,11 +80,11 @@ def compute(
     e3: float | None = None
     if embedding is not None and track.appearance is not None:
         cos = float(np.dot(embedding, track.appearance))
-        e3 = feature_score(cos, config)
+        e3 = calibration.posterior(cos)
     v = track.volatility if volatility is None else volatility
     sigma = motion_sigma(v, config)
     e4 = math.exp(-(d * d) / (2.0 * sigma * sigma))
     # E5: absence explained by missing coverage (unobserved) keeps a track fully eligible; a confirmed
     # disappearance still allows a return, with less support than plain continuity.
-    e5 = 0.6 if track.status == Status.ABSENT else 1.0
-    return Evidence(e1, e2, e3, e4, e5, d, cos)
+    e5 = config.occlusion_absent_score if track.status == Status.ABSENT else 1.0
+    return Evidence(e1, e2, e3, e4, e5, d, cos, calibration.informativeness)

@@ -20,12 +20,15 @@ class CandidateEvidence:
     e_spatial: float
     e_temporal: float
     e_feature: float
+    """Calibrated P(same object | appearance similarity); 0.5 without appearance."""
     e_motion: float
     e_occlusion: float
     score: float
     distance_m: float
     last_seen_session: int | None
     volatility: float
+    appearance_weight: float = 1.0
+    """How informative appearance is in this environment (0: not at all, ignore e_feature; 1: fully)."""
 
 
 @dataclass(frozen=True)

@@ -26,8 +26,16 @@ from typing import Any
 from ltmem.config import Config
 from ltmem.memory import volatility as vol
 from ltmem.memory.geometry import Box6, Vec3, as_vec3, distance, mean_vec3, observed
+from ltmem.memory.queries import motion_tolerance_m
 from ltmem.memory.state import PendingSession, TrackState
 from ltmem.models import Action, Event, EventType, Hypothesis, Observation, Status
+
+
+def tolerance_m(config: Config, volatility: float) -> float:
+    """The motion tolerance a track of this volatility gets: volatility-conditioned, or the ablation's fixed one."""
+    if not config.use_volatility:
+        return config.fixed_motion_threshold_m
+    return motion_tolerance_m(volatility, config.change)
 
 
 @dataclass
@@ -42,10 +50,7 @@ class Policy:
     # -- helpers -------------------------------------------------------------------------------
 
     def tolerance(self, track: TrackState) -> float:
-        if not self.config.use_volatility:
-            return self.config.fixed_motion_threshold_m
-        c = self.config.change
-        return c.tolerance_volatile_m + (c.tolerance_static_m - c.tolerance_volatile_m) * (1.0 - track.volatility)
+        return tolerance_m(self.config, track.volatility)
 
     def _record(
         self,

@@ -8,12 +8,17 @@ Positions are metres in the environment's world frame.
 from __future__ import annotations
 
 import math
-import re
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, Protocol
 
 from ltmem.config import ChangeConfig, VolatilityConfig
+
+# Re-exported: the query side names labels through here, with the one key of ltmem.memory.labels.
+from ltmem.memory.labels import label_key as label_key
+from ltmem.memory.labels import normalise as normalise
+from ltmem.memory.labels import singular as singular
+from ltmem.memory.labels import squash as squash
 from ltmem.models import EventType, Stability
 
 Vec3 = tuple[float, float, float]
@@ -210,14 +215,14 @@ def most_stable(tracks: Iterable[TrackLike]) -> Any | None:
 
 
 def session_totals(label_counts: Mapping[int, Mapping[str, int]], label: str | None = None) -> dict[int, int]:
-    """Observations per session: of one label (normalised match) or of every label."""
+    """Observations per session: of one label (equal label keys) or of every label."""
     out: dict[int, int] = {}
-    key = normalise(label) if label else None
+    key = label_key(label) if label else None
     for session, counts in label_counts.items():
         if key is None:
             out[session] = sum(counts.values())
         else:
-            out[session] = sum(n for lab, n in counts.items() if normalise(lab) == key)
+            out[session] = sum(n for lab, n in counts.items() if label_key(lab) == key)
     return out
 
 
@@ -234,45 +239,6 @@ def quietest(totals: Mapping[int, int]) -> int | None:
 # ---------------------------------------------------------------------------------------------
 # Naming objects
 # ---------------------------------------------------------------------------------------------
-
-_ARTICLES = {"the", "a", "an", "my", "our", "that", "this"}
-_WORD = re.compile(r"[a-z0-9]+")
-
-
-def normalise(text: str) -> str:
-    """Lower case, words only, leading articles dropped: "The  Robot-Dog" -> "robot dog"."""
-    words = _WORD.findall(text.lower())
-    while words and words[0] in _ARTICLES:
-        words = words[1:]
-    return " ".join(words)
-
-
-def squash(text: str) -> str:
-    """`normalise` without spaces, so "white board" and "whiteboard" meet."""
-    return normalise(text).replace(" ", "")
-
-
-def singular(text: str) -> str:
-    """A crude singular for matching ("boxes" -> "box", "chairs" -> "chair"; "scissors", "glass" kept)."""
-    words = text.split()
-    if not words:
-        return text
-    w = words[-1]
-    if w.endswith(("ss", "us", "is", "ors")) or len(w) <= 3:
-        return text
-    if w.endswith(("ches", "shes", "xes", "ses")):
-        w = w[:-2]
-    elif w.endswith("ies"):
-        w = w[:-3] + "y"
-    elif w.endswith("s"):
-        w = w[:-1]
-    return " ".join([*words[:-1], w])
-
-
-def label_key(text: str) -> str:
-    """The key labels are compared by: normalised, singular, without spaces."""
-    return squash(singular(normalise(text)))
-
 
 def exact_label_matches(reference: str, labels: Iterable[str]) -> list[str]:
     """Labels equal to the reference up to case, articles, spacing and a plural s."""

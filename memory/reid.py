@@ -1,10 +1,12 @@
 """Cross-session re-identification: candidates, evidence, one-to-one assignment, hard rules, judge.
 
 1. Candidates per observation: top-k tracks by appearance from the retriever (the persistent vector
-   index), label-compatible only; when retrieval is not confident (or there is no appearance), all
-   tracks of the label. Tracks of the label whose place lies near the observation join as well, so a
-   look-alike can never crowd the right track out of the top k.
-2. Evidence E1..E5 and their weighted score per (observation, candidate) pair.
+   index), label-compatible only (ltmem.memory.labels); when retrieval is not confident (appearance
+   uninformative in this environment by its calibration, or the best hit more likely another object, or no
+   appearance), all compatible tracks. Compatible tracks whose place lies near the observation join as well,
+   so a look-alike can never crowd the right track out of the top k.
+2. Evidence E1..E5 and their weighted score per (observation, candidate) pair; E3 is the calibrated
+   P(same | cosine) and weighs by the calibration's informativeness (ltmem.memory.calibration).
 3. A globally consistent one-to-one assignment per connected group of observations and tracks
    (Hungarian method), never greedy first-come matching.
 4. Hard rules settle the clear cases; the rest go to the judge (MATCH / NEW_TRACK / HOLD).
@@ -22,16 +24,11 @@ from scipy.optimize import linear_sum_assignment
 
 from ltmem.config import Config
 from ltmem.memory import evidence as ev
+from ltmem.memory.calibration import Calibration
 from ltmem.memory.judge import CandidateEvidence, Judge, JudgeCase
+from ltmem.memory.labels import LabelMatcher, label_key
 from ltmem.memory.state import EnvironmentState, TrackState
-from ltmem.memory.volatility import normalise_label
 from ltmem.models import Decision, Observation
-
-FEATURE_ACCEPT = 0.6
-"""E3 a hard MATCH needs (cosine 0.8 with the default floor): appearance must agree, not just place."""
-FEATURE_REJECT = 0.2
-"""Below this E3 (cosine 0.6) a pair is inadmissible: a different-looking object, whatever its place."""
-NEAR_CANDIDATE_RADIUS_M = 1.0
 
 
 class Retriever(Protocol):
@@ -108,36 +105,52 @@ def _candidates(
     embeddings: Sequence[np.ndarray | None],
     config: Config,
     retriever: Retriever | None,
+    labels: LabelMatcher,
+    calibration: Calibration,
 ) -> list[list[str]]:
     members: dict[str, list[TrackState]] = defaultdict(list)
     for track in state.tracks.values():
-        members[normalise_label(track.label)].append(track)
-    groups = {label: _LabelGroup(tracks) for label, tracks in members.items()}
-    track_label = {tid: normalise_label(t.label) for tid, t in state.tracks.items()}
+        members[label_key(track.label)].append(track)
+    compat = labels.groups([t.label for t in state.tracks.values()] + [o.label for o in observations])
+    pools: dict[str, _LabelGroup] = {}
+    track_key = {tid: label_key(t.label) for tid, t in state.tracks.items()}
 
+    trusted = retriever is not None and calibration.informativeness >= config.reid.appearance_trusted_above
     with_emb = [i for i, e in enumerate(embeddings) if e is not None]
     retrieved: dict[int, list[tuple[str, float]]] = {}
-    if retriever is not None and with_emb:
+    if trusted and with_emb and retriever is not None:
         mat = np.vstack([e for i in with_emb if (e := embeddings[i]) is not None])
         for i, hits in zip(with_emb, retriever.query(mat, config.reid.top_k), strict=True):
             retrieved[i] = hits
 
     out: list[list[str]] = []
     for i, obs in enumerate(observations):
-        label = normalise_label(obs.label)
-        group = groups.get(label)
-        if group is None:
+        key = label_key(obs.label)
+        keys = compat.get(key, {key})
+        if key not in pools:
+            pools[key] = _LabelGroup([t for k in sorted(keys) for t in members.get(k, [])])
+        group = pools[key]
+        if not group.tracks:
             out.append([])
             continue
-        compatible = [(tid, s) for tid, s in retrieved.get(i, []) if track_label.get(tid) == label]
-        confident = bool(compatible) and max(s for _, s in compatible) >= config.reid.retrieval_min_similarity
+        hits = [(tid, s) for tid, s in retrieved.get(i, []) if track_key.get(tid) in keys]
+        confident = bool(hits) and calibration.posterior(max(s for _, s in hits)) >= 0.5
         if confident:
-            chosen = dict.fromkeys(tid for tid, _ in compatible)
-            chosen.update(dict.fromkeys(group.near(obs.centroid, NEAR_CANDIDATE_RADIUS_M)))
+            chosen = dict.fromkeys(tid for tid, _ in hits)
+            chosen.update(dict.fromkeys(group.near(obs.centroid, config.reid.near_candidate_radius_m)))
             out.append(list(chosen))
         else:
             out.append([t.track_id for t in group.tracks])
     return out
+
+
+def _vetoed(e: ev.Evidence, rc: Any) -> bool:
+    """Calibrated, informative appearance all but rules the pair out: another object, wherever it stands."""
+    return (
+        e.e_feature is not None
+        and e.feature_factor >= rc.appearance_trusted_above
+        and e.e_feature < rc.appearance_veto_posterior
+    )
 
 
 def _components(n_obs: int, edges: dict[tuple[int, str], float]) -> list[tuple[list[int], list[str]]]:
@@ -190,8 +203,17 @@ def associate(
     config: Config,
     judge: Judge,
     retriever: Retriever | None = None,
+    labels: LabelMatcher | None = None,
+    calibrations: Sequence[Calibration] | None = None,
 ) -> AssociationResult:
+    """Re-identify a session's observations. `calibrations` (one per observation) give appearance its meaning
+    here (without them, appearance carries no weight); `labels` decides label compatibility (keys only
+    without one)."""
     rc = config.reid
+    labels = labels or LabelMatcher()
+    if calibrations is None:
+        calibrations = [Calibration()] * len(observations)
+    calibration = calibrations[-1] if calibrations else Calibration()
     if not state.tracks or not config.use_reid:
         rule = "first observation of the environment" if config.use_reid else "re-identification disabled"
         return AssociationResult([Assignment(o, Decision.NEW_TRACK, rule=rule) for o in observations])
@@ -200,17 +222,17 @@ def associate(
         retriever = None
     elif retriever is None:
         retriever = ExactRetriever(list(state.tracks.values()))
-    cands = _candidates(state, observations, embeddings, config, retriever)
+    cands = _candidates(state, observations, embeddings, config, retriever, labels, calibration)
     fixed_v = None if config.use_volatility else 0.5
 
     pair: dict[tuple[int, str], ev.Evidence] = {}
     edges: dict[tuple[int, str], float] = {}
     for i, (obs, tids) in enumerate(zip(observations, cands, strict=True)):
         for tid in tids:
-            e = ev.compute(obs.centroid, embeddings[i], state.tracks[tid], session_index, rc, fixed_v)
+            e = ev.compute(obs.centroid, embeddings[i], state.tracks[tid], session_index, rc, calibrations[i], fixed_v)
             pair[(i, tid)] = e
             s = e.score(rc)
-            if s >= rc.reject_score and (e.e_feature is None or e.e_feature >= FEATURE_REJECT):
+            if s >= rc.reject_score and not _vetoed(e, rc):
                 edges[(i, tid)] = s
 
     assigned = _assign(edges, len(observations))
@@ -236,7 +258,8 @@ def associate(
         margin = s - max(competitors) if competitors else s
         explain = _explain(i, cands[i], pair, rc)
         explain["margin"] = round(margin, 4)
-        clear_look = e.e_feature is None or e.e_feature >= FEATURE_ACCEPT
+        # Calibrated appearance must not say "more likely another object" for a hard rule to match.
+        clear_look = e.e_feature is None or e.feature_factor == 0.0 or e.e_feature >= 0.5
         if s >= rc.accept_score and margin >= rc.clear_margin and clear_look:
             result.assignments.append(Assignment(obs, Decision.MATCH, proposed, s, "clear evidence", evidence=explain))
             continue
@@ -296,6 +319,7 @@ def _case(
             e_spatial=e.e_spatial,
             e_temporal=e.e_temporal,
             e_feature=e.e_feature if e.e_feature is not None else 0.5,
+            appearance_weight=e.feature_factor if e.e_feature is not None else 0.0,
             e_motion=e.e_motion,
             e_occlusion=e.e_occlusion,
             score=e.score(rc),

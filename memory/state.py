@@ -9,6 +9,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from ltmem.memory.calibration import CalibrationSamples
 from ltmem.memory.geometry import Vec3
 from ltmem.models import Hypothesis, Status
 
@@ -78,6 +79,10 @@ class EnvironmentState:
     """Index of the last session that was not held."""
     next_track_number: int = 1
     embedding_dim: int | None = None
+    calibration: CalibrationSamples = field(default_factory=CalibrationSamples)
+    """The appearance calibration's samples (replaced, never changed in place)."""
+    label_similarities: dict[tuple[str, str], float] = field(default_factory=dict)
+    """Text-model similarities of label pairs already computed (a cache the store persists)."""
 
     def new_track_id(self) -> str:
         track_id = f"T{self.next_track_number:04d}"
@@ -87,4 +92,8 @@ class EnvironmentState:
     def clone(self) -> EnvironmentState:
         """A copy the engine may change freely. Appearance arrays are shared: they are replaced, never
         written in place."""
-        return replace(self, tracks={tid: t.copy() for tid, t in self.tracks.items()})
+        return replace(
+            self,
+            tracks={tid: t.copy() for tid, t in self.tracks.items()},
+            label_similarities=dict(self.label_similarities),
+        )

@@ -12,10 +12,10 @@ MOVE lower V whenever V < 0.5, so a rarely-moving object would grow more static 
 
 from __future__ import annotations
 
-import re
 from collections.abc import Callable
 
 from ltmem.config import VolatilityConfig
+from ltmem.memory.labels import label_words
 from ltmem.models import EventType, Stability
 
 # P(E | v) at v = 1 (volatile) and v = 0 (static). APPEAR carries no evidence about volatility.
@@ -28,7 +28,7 @@ LIKELIHOODS: dict[EventType, tuple[float, float]] = {
 }
 
 # V0 by label: how often such an object is moved in an ordinary indoor space. Matched by whole words
-# on the normalised label, longest key first, so "office chair" beats "chair".
+# on the label's words (ltmem.memory.labels), longest key first, so "office chair" beats "chair".
 PRIORS: dict[str, float] = {
     "fridge": 0.03,
     "refrigerator": 0.03,
@@ -89,21 +89,13 @@ PRIORS: dict[str, float] = {
 }
 
 
-def normalise_label(label: str) -> str:
-    """Lower-case, single spaces, and a naive singular of the last word ("scissors" -> "scissor")."""
-    words = re.sub(r"[^a-z0-9 ]+", " ", label.lower()).split()
-    if words and len(words[-1]) > 3 and words[-1].endswith("s") and not words[-1].endswith("ss"):
-        words[-1] = words[-1][:-1]
-    return " ".join(words)
-
-
-_PRIOR_KEYS = sorted(((normalise_label(k), v) for k, v in PRIORS.items()), key=lambda kv: -len(kv[0]))
+_PRIOR_KEYS = sorted(((label_words(k), v) for k, v in PRIORS.items()), key=lambda kv: -len(kv[0]))
 
 
 def label_prior(label: str, config: VolatilityConfig | None = None) -> float:
     """V0 from the built-in table; the config's default for labels it does not know."""
     cfg = config or VolatilityConfig()
-    norm = f" {normalise_label(label)} "
+    norm = f" {label_words(label)} "
     for key, value in _PRIOR_KEYS:
         if f" {key} " in norm:
             return value

@@ -130,6 +130,26 @@ MIGRATIONS: list[tuple[str, str]] = [
         CREATE INDEX events_by_id ON events (environment, id);
         """,
     ),
+    (
+        "integrity-and-calibration",
+        """
+        -- The structural integrity check's outcome per session (status, anchors, residual, estimated error).
+        ALTER TABLE sessions ADD COLUMN integrity_json TEXT;
+        -- The appearance calibration's samples per environment, as of its last session.
+        CREATE TABLE calibration (
+            environment TEXT PRIMARY KEY,
+            samples_json TEXT NOT NULL
+        );
+        -- Text-model similarities of label pairs already computed (a cache: label compatibility needs no model
+        -- for labels the memory has seen).
+        CREATE TABLE label_similarity (
+            a TEXT NOT NULL,
+            b TEXT NOT NULL,
+            similarity REAL NOT NULL,
+            PRIMARY KEY (a, b)
+        );
+        """,
+    ),
 ]
 
 SCHEMA_VERSION = len(MIGRATIONS)

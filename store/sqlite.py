@@ -21,6 +21,7 @@ import numpy as np
 from pydantic import BaseModel
 
 from ltmem.errors import NotFoundError, StoreError
+from ltmem.memory.calibration import Calibration, CalibrationSamples
 from ltmem.memory.engine import SessionOutcome
 from ltmem.memory.state import EnvironmentState, PendingSession, TrackState
 from ltmem.models import (
@@ -246,6 +247,9 @@ class SqliteStore:
         if row is None:
             return state
         state.embedding_dim, state.last_session, state.last_applied_session, state.next_track_number = row
+        cal = self.conn.execute("SELECT samples_json FROM calibration WHERE environment = ?", (env,)).fetchone()
+        state.calibration = CalibrationSamples.from_json(json.loads(cal[0]) if cal else None)
+        state.label_similarities = self.label_similarities()
         for r in self.conn.execute(
             f"SELECT {_LIVE_COLUMNS}, appearance, support, pending_json"
             " FROM tracks WHERE environment = ? ORDER BY track_id",
@@ -262,6 +266,9 @@ class SqliteStore:
                 ],
             )
         return state
+
+    def label_similarities(self) -> dict[tuple[str, str], float]:
+        return {(a, b): float(v) for a, b, v in self.conn.execute("SELECT a, b, similarity FROM label_similarity")}
 
     def session_digest(self, env: str, index: int) -> str | None:
         row = self.conn.execute(
@@ -309,7 +316,7 @@ class SqliteStore:
             (env, st.embedding_dim, st.last_session, st.last_applied_session, st.next_track_number),
         )
         conn.execute(
-            "INSERT INTO sessions VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+            "INSERT INTO sessions VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
             (
                 env,
                 rec.index,
@@ -330,7 +337,15 @@ class SqliteStore:
                 rec.tokens_prompt,
                 rec.tokens_completion,
                 datetime.now(UTC).isoformat(timespec="seconds"),
+                None if rec.integrity is None else _j(rec.integrity),
             ),
+        )
+        conn.execute(
+            "INSERT OR REPLACE INTO calibration VALUES (?, ?)", (env, _j(st.calibration.to_json()))
+        )
+        conn.executemany(
+            "INSERT OR IGNORE INTO label_similarity VALUES (?, ?, ?)",
+            [(a, b, v) for (a, b), v in sorted(outcome.label_pairs.items())],
         )
         computed = computed_embeddings or {}
         conn.executemany(
@@ -419,7 +434,16 @@ class SqliteStore:
         )
 
     def delete_environment(self, conn: sqlite3.Connection, env: str) -> None:
-        for table in ("sessions", "tracks", "observations", "events", "volatility", "label_counts", "indexed_vectors"):
+        for table in (
+            "sessions",
+            "tracks",
+            "observations",
+            "events",
+            "volatility",
+            "label_counts",
+            "indexed_vectors",
+            "calibration",
+        ):
             conn.execute(f"DELETE FROM {table} WHERE environment = ?", (env,))
         conn.execute("DELETE FROM environments WHERE name = ?", (env,))
 
@@ -485,11 +509,12 @@ class SqliteStore:
                 judge_calls=r[11],
                 tokens_prompt=r[12],
                 tokens_completion=r[13],
+                integrity=None if r[14] is None else json.loads(r[14]),
             )
             for r in self.conn.execute(
                 "SELECT idx, session_id, recorded_at, metadata_json, held, anchor_displacement_m, anchors,"
-                " n_observations, matches, new_tracks, holds, judge_calls, tokens_prompt, tokens_completion"
-                " FROM sessions WHERE environment = ? ORDER BY idx",
+                " n_observations, matches, new_tracks, holds, judge_calls, tokens_prompt, tokens_completion,"
+                " integrity_json FROM sessions WHERE environment = ? ORDER BY idx",
                 (env,),
             )
         ]
@@ -615,25 +640,36 @@ class SqliteStore:
         sessions: list[ExportSession] = []
         tracks: list[ExportTrack] = []
         events: list[ExportEvent] = []
+        calibration: list[dict[str, Any]] = []
         with self.snapshot():
             for e in envs:
                 sessions += [
-                    ExportSession(environment=e, index=s.index, id=s.id, recorded_at=s.recorded_at, held=s.held)
+                    ExportSession(
+                        environment=e,
+                        index=s.index,
+                        id=s.id,
+                        recorded_at=s.recorded_at,
+                        held=s.held,
+                        integrity=s.integrity,
+                    )
                     for s in self.sessions(e)
                 ]
                 obs_by_track: dict[str, list[str]] = defaultdict(list)
-                for oid, tid in self.conn.execute(
-                    "SELECT observation_id, track_id FROM observations WHERE environment = ?"
+                labels_by_track: dict[str, dict[str, None]] = defaultdict(dict)
+                for oid, tid, label in self.conn.execute(
+                    "SELECT observation_id, track_id, label FROM observations WHERE environment = ?"
                     " AND track_id IS NOT NULL ORDER BY session, observation_id",
                     (e,),
                 ):
                     obs_by_track[tid].append(oid)
+                    labels_by_track[tid].setdefault(label, None)
                 for t in self.tracks(e):
                     tracks.append(
                         ExportTrack(
                             environment=e,
                             track_id=t.track_id,
                             label=t.label,
+                            label_variants=[lab for lab in labels_by_track.get(t.track_id, {}) if lab != t.label],
                             observation_ids=obs_by_track.get(t.track_id, []),
                             volatility=round(t.volatility, 6),
                             move_count=t.move_count,
@@ -659,4 +695,10 @@ class SqliteStore:
                             displacement_m=ev.displacement_m,
                         )
                     )
-        return Export(schema=EXPORT_SCHEMA, sessions=sessions, tracks=tracks, events=events)
+                calibration.append({"environment": e, "appearance": self.calibration(e).summary()})
+        return Export(schema=EXPORT_SCHEMA, sessions=sessions, tracks=tracks, events=events, calibration=calibration)
+
+    def calibration(self, env: str) -> Calibration:
+        """The environment's appearance calibration as of its last session."""
+        row = self.conn.execute("SELECT samples_json FROM calibration WHERE environment = ?", (env,)).fetchone()
+        return CalibrationSamples.from_json(json.loads(row[0]) if row else None).fit()

@@ -70,3 +70,10 @@ def get_embedder() -> TextEmbedder:
                 log.debug("loading sentence model from %s", path)
                 _embedder = TextEmbedder(SentenceTransformer(path, device="cpu"))
     return _embedder
+
+
+def label_similarity(left: Sequence[str], right: Sequence[str]) -> np.ndarray:
+    """Cosine similarities of two lists of label phrases under the shipped sentence model (the text model behind
+    label compatibility, ltmem.memory.labels); the model loads on the first call only."""
+    emb = get_embedder()
+    return emb.encode(list(left)) @ emb.encode(list(right)).T  # type: ignore[no-any-return]

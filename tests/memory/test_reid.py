@@ -32,17 +32,39 @@ def test_twins_with_the_same_label_and_look_keep_their_identities() -> None:
     assert {e.type for e in o2.events} == {EventType.NONE}
 
 
+CONTEXT = ["printer", "sofa", "fridge", "desk", "shelf"]
+
+
+def context(index: int) -> list[dict]:  # type: ignore[type-arg]
+    """Static objects of distinct labels and looks, seen in every session: what the calibration learns from."""
+    return [
+        obs(f"{n}{index}", n, (4.0 + 2 * k, 3.0, 0.5), look(100 + 17 * index + k, like=look(50 + k), cos=0.97))
+        for k, n in enumerate(CONTEXT)
+    ]
+
+
 def test_an_object_moves_while_another_of_its_label_appears_in_its_old_place() -> None:
+    red, blue = look(2), look(3)
+    history = [session(k, [obs(f"red{k}", "chair", (0, 0, 0.4), red), *context(k)]) for k in (1, 2, 3)]
+    s4 = session(4, [obs("blue4", "chair", (0, 0.05, 0.4), blue), obs("red4", "chair", (2.5, 1.0, 0.4), red),
+                     *context(4)])  # fmt: skip
+    _, outs = run(*history, s4)
+    red_track, o4 = track_of(outs[0], "red1"), outs[3]
+    assert track_of(o4, "red4") == red_track
+    assert track_of(o4, "blue4") != red_track
+    types = {(e.track_id, e.type) for e in o4.events}
+    assert (red_track, EventType.MOVE) in types
+    assert (track_of(o4, "blue4"), EventType.APPEAR) in types
+
+
+def test_before_appearance_is_calibrated_place_decides_a_swap_in_place() -> None:
+    # Two sessions, no history: nothing shows yet that looks tell objects apart here, so the chair in the old
+    # place keeps the identity (as label and geometry alone would), rather than trusting an uncalibrated cosine.
     red, blue = look(2), look(3)
     s1 = session(1, [obs("red1", "chair", (0, 0, 0.4), red)])
     s2 = session(2, [obs("blue2", "chair", (0, 0.05, 0.4), blue), obs("red2", "chair", (2.5, 1.0, 0.4), red)])
     _, (o1, o2) = run(s1, s2)
-    red_track = track_of(o1, "red1")
-    assert track_of(o2, "red2") == red_track
-    assert track_of(o2, "blue2") != red_track
-    types = {(e.track_id, e.type) for e in o2.events}
-    assert (red_track, EventType.MOVE) in types
-    assert (track_of(o2, "blue2"), EventType.APPEAR) in types
+    assert track_of(o2, "blue2") == track_of(o1, "red1")
 
 
 def test_assignment_is_globally_consistent_not_first_come() -> None:
@@ -65,12 +87,12 @@ def test_a_different_label_is_never_matched() -> None:
     assert sorted(e.type for e in o2.events) == [EventType.APPEAR, EventType.DISAPPEAR]
 
 
-def test_a_different_look_in_the_same_place_is_a_new_track() -> None:
-    _, (o1, o2) = run(
-        session(1, [obs("a", "bag", (1, 1, 0), look(9))]),
-        session(2, [obs("b", "bag", (1, 1, 0), look(10))]),
-    )
-    assert track_of(o2, "b") != track_of(o1, "a")
+def test_a_different_look_in_the_same_place_is_a_new_track_once_looks_are_calibrated() -> None:
+    history = [session(k, [obs(f"a{k}", "bag", (1, 1, 0), look(9)), *context(k)]) for k in (1, 2, 3)]
+    _, outs = run(*history, session(4, [obs("b", "bag", (1, 1, 0), look(10)), *context(4)]))
+    assert track_of(outs[3], "b") != track_of(outs[0], "a1")
+    cal = outs[2].state.calibration.fit()  # what session 4 was scored with
+    assert cal.informativeness > 0.5 and cal.posterior(0.97) > 0.9 > 0.1 > cal.posterior(0.1)
 
 
 def test_without_embeddings_label_and_geometry_decide() -> None:

@@ -1,4 +1,5 @@
-from ltmem.memory.volatility import label_prior, normalise_label, stability, update
+from ltmem.memory.labels import label_words
+from ltmem.memory.volatility import label_prior, stability, update
 from ltmem.models import EventType, Stability
 
 
@@ -30,7 +31,7 @@ def test_label_priors_prefer_the_longest_matching_class() -> None:
     assert label_prior("office chair") != label_prior("chair")
     assert label_prior("plant with white pot") == label_prior("plant")
     assert label_prior("zorblax") == 0.3
-    assert normalise_label("  Scissors ") == "scissor"
+    assert label_words("  Scissors ") == "scissor"
 
 
 def test_stability_classes() -> None:

@@ -156,7 +156,8 @@ def test_cli_ingest_and_export_round_trip(tmp_path: Path, capsys: pytest.Capture
     assert main(["export", "--memory", str(mem)]) == 0
     doc = json.loads(capsys.readouterr().out)
     assert doc["schema"] == "ltmem.export/v1"
-    assert {"environment", "index", "id", "recorded_at", "held"} == set(doc["sessions"][0])
+    assert {"environment", "index", "id", "recorded_at", "held", "integrity"} == set(doc["sessions"][0])
+    assert doc["sessions"][0]["integrity"]["status"] == "unverifiable"  # the first session has nothing to compare
     assert {"track_id", "label", "observation_ids", "volatility", "move_count", "state"} <= set(doc["tracks"][0])
     assert {"track_id", "session", "type", "observation_id", "position", "previous_position",
             "displacement_m"} <= set(doc["events"][0])

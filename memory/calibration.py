@@ -1,0 +1,311 @@
+"""Calibrated appearance evidence: what a cosine similarity means, learned per environment from its own data.
+
+Embedders differ: under one, the same object across sessions sits at cosine 0.95 and different objects at 0.3;
+under another (CLIP-like), different objects of a class sit at 0.8 and the same object under new light at 0.6.
+No absolute cosine threshold fits both, so the memory learns the meaning from two samples it can trust:
+
+- negatives: pairs of observations within one session are certainly different objects (label-compatible
+  pairs, the confusions re-identification must avoid, are kept apart and weigh more once there are enough);
+- positives: geometrically unambiguous matches: an observation with exactly one label-compatible track within
+  the track's motion tolerance, that track with no other compatible observation near it, and no other
+  compatible track or observation within three times that distance. Chosen by labels and geometry only,
+  never by appearance, so the sample is not biased by the decisions it calibrates.
+
+From the two samples (class-balanced), the ratio of their kernel densities (on Fisher's z = atanh(cos)), made
+monotone, gives P(same object | cosine) at even prior odds: that posterior is the E3 score. The samples' ROC AUC
+measures how informative appearance is here; its weight in the evidence combination is scaled by
+`informativeness` = (2 AUC - 1), shrunk while there are few positives. Where the distributions overlap,
+appearance's weight falls to zero by itself and re-identification rests on label and geometry alone; with one
+session only (no positives yet) it is zero.
+
+Samples are bounded (the most recent are kept), so the calibration follows an embedder or a light that drifts
+over months; the store persists them with the memory.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from ltmem.memory.labels import LabelMatcher, label_key
+from ltmem.models import Observation
+
+if TYPE_CHECKING:  # the state holds the samples; only the types are needed here
+    from ltmem.memory.state import EnvironmentState, TrackState
+
+MAX_POSITIVES = 2000
+MAX_NEGATIVES = 4000
+MAX_RESIDUALS = 1000
+NEGATIVE_PAIRS_PER_SESSION = 400
+"""Within-session pairs sampled per session (label-compatible ones first): enough to learn, cheap at 10k
+observations per session."""
+POSITIVE_PRIOR = 10.0
+"""Pseudo-count of positives: informativeness is shrunk by n / (n + POSITIVE_PRIOR)."""
+COMPATIBLE_PRIOR = 30.0
+"""Label-compatible negatives weigh alpha = m / (m + COMPATIBLE_PRIOR) of the negative distribution."""
+
+
+@dataclass
+class CalibrationSamples:
+    """The persisted state: recent cosines of each kind, oldest first."""
+
+    positives: list[float] = field(default_factory=list)
+    negatives: list[float] = field(default_factory=list)
+    compatible_negatives: list[float] = field(default_factory=list)
+    anchor_residuals_m: list[float] = field(default_factory=list)
+    """Distances of the integrity check's inliers after its fit, from verified sessions: how precisely this
+    memory's stable objects are placed, which the check's significance test needs."""
+
+    def extended(
+        self,
+        positives: list[float],
+        negatives: list[float],
+        compatible: list[float],
+        residuals: list[float] | None = None,
+    ) -> CalibrationSamples:
+        return CalibrationSamples(
+            (self.positives + positives)[-MAX_POSITIVES:],
+            (self.negatives + negatives)[-MAX_NEGATIVES:],
+            (self.compatible_negatives + compatible)[-MAX_NEGATIVES:],
+            (self.anchor_residuals_m + (residuals or []))[-MAX_RESIDUALS:],
+        )
+
+    def anchor_noise_m(self) -> float | None:
+        """Per-axis noise of anchor positions (RMS residual over the three axes), None before any."""
+        r = self.anchor_residuals_m
+        return math.sqrt(sum(x * x for x in r) / (3 * len(r))) if r else None
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "positives": [round(x, 4) for x in self.positives],
+            "negatives": [round(x, 4) for x in self.negatives],
+            "compatible_negatives": [round(x, 4) for x in self.compatible_negatives],
+            "anchor_residuals_m": [round(x, 4) for x in self.anchor_residuals_m],
+        }
+
+    @classmethod
+    def from_json(cls, data: dict[str, Any] | None) -> CalibrationSamples:
+        data = data or {}
+        return cls(
+            [float(x) for x in data.get("positives", [])],
+            [float(x) for x in data.get("negatives", [])],
+            [float(x) for x in data.get("compatible_negatives", [])],
+            [float(x) for x in data.get("anchor_residuals_m", [])],
+        )
+
+    def fit(self) -> Calibration:
+        return Calibration.fit(self)
+
+
+GRID = np.linspace(-1.0, 1.0, 201)
+"""Cosines at which the posterior is tabulated (and linearly interpolated between)."""
+Z_CLIP = 0.999
+
+
+def _density(z: np.ndarray, w: np.ndarray, grid: np.ndarray) -> np.ndarray:
+    """A weighted Gaussian kernel density on `grid`, bandwidth by Silverman's rule on the sample itself."""
+    n = len(z)
+    mean = float(np.sum(w * z) / np.sum(w))
+    std = math.sqrt(float(np.sum(w * (z - mean) ** 2) / np.sum(w)))
+    spread = max(std, 0.05 * (float(z.max() - z.min()) or 1.0), 1e-3)
+    h = 1.06 * spread * n ** (-0.2)
+    d = (grid[:, None] - z[None, :]) / h
+    return np.asarray(np.exp(-0.5 * d * d) @ w / (h * math.sqrt(2 * math.pi)))
+
+
+def _monotone(values: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """The closest non-decreasing sequence in weighted least squares (pool-adjacent-violators)."""
+    blocks: list[list[float]] = []  # [mean, weight, count]
+    for v, w in zip(values, weights, strict=True):
+        blocks.append([float(v), float(w), 1.0])
+        while len(blocks) > 1 and blocks[-2][0] > blocks[-1][0]:
+            m2, w2, c2 = blocks.pop()
+            m1, w1, c1 = blocks.pop()
+            blocks.append([(m1 * w1 + m2 * w2) / (w1 + w2), w1 + w2, c1 + c2])
+    return np.concatenate([np.full(int(c), m) for m, _, c in blocks])
+
+
+def _auc(pos: np.ndarray, neg: np.ndarray, neg_w: np.ndarray) -> float:
+    """P(positive cosine > negative cosine) with weighted negatives (ties count one half)."""
+    order = np.argsort(neg)
+    neg, neg_w = neg[order], neg_w[order]
+    cum = np.concatenate([[0.0], np.cumsum(neg_w)])
+    below = cum[np.searchsorted(neg, pos, side="left")]
+    upto = cum[np.searchsorted(neg, pos, side="right")]
+    return float(np.mean(below + 0.5 * (upto - below)) / cum[-1])
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """The fitted map cosine -> P(same object), and how much appearance may weigh here."""
+
+    knots_cos: tuple[float, ...] = ()
+    knots_posterior: tuple[float, ...] = ()
+    informativeness: float = 0.0
+    """In [0, 1]: (2 AUC - 1) shrunk by the number of positives; the factor on appearance's weight."""
+    auc: float | None = None
+    positives: int = 0
+    negatives: int = 0
+    compatible_negatives: int = 0
+    floor: float = 0.0
+    """Posteriors are kept in [floor, 1 - floor]: a finite sample never makes one cosine certain."""
+
+    @classmethod
+    def fit(cls, samples: CalibrationSamples) -> Calibration:
+        pos = np.asarray(samples.positives, dtype=np.float64)
+        neg_all = np.asarray(samples.negatives, dtype=np.float64)
+        comp = np.asarray(samples.compatible_negatives, dtype=np.float64)
+        n_pos, n_neg, n_comp = len(pos), len(neg_all), len(comp)
+        if n_pos == 0 or n_neg + n_comp == 0:
+            return cls(positives=n_pos, negatives=n_neg, compatible_negatives=n_comp)
+        alpha = n_comp / (n_comp + COMPATIBLE_PRIOR) if n_neg else 1.0
+        neg = np.concatenate([neg_all, comp])
+        neg_w = np.concatenate(
+            [np.full(n_neg, (1.0 - alpha) / max(n_neg, 1)), np.full(n_comp, alpha / max(n_comp, 1))]
+        )
+        auc = _auc(pos, neg, neg_w)
+        informativeness = max(0.0, 2.0 * auc - 1.0) * n_pos / (n_pos + POSITIVE_PRIOR)
+        # Class-balanced density ratio on Fisher's z = atanh(cos), smoothed by kernels (so that a cosine just
+        # outside the few positives seen so far is uncertain, not impossible), then made monotone.
+        zg = np.arctanh(np.clip(GRID, -Z_CLIP, Z_CLIP))
+        f_pos = _density(np.arctanh(np.clip(pos, -Z_CLIP, Z_CLIP)), np.full(n_pos, 1.0 / n_pos), zg)
+        f_neg = _density(np.arctanh(np.clip(neg, -Z_CLIP, Z_CLIP)), neg_w, zg)
+        # Where neither sample reaches, the posterior returns to even odds (a small density floor on both), and
+        # the monotone fit weighs each cosine by how much data lies there.
+        eps = 1e-3 * float(max(f_pos.max(), f_neg.max()))
+        post = (f_pos + eps) / (f_pos + f_neg + 2 * eps)
+        post = _monotone(post, f_pos + f_neg + 2 * eps)
+        floor = 1.0 / (min(n_pos, n_neg + n_comp) + 2.0)
+        post = np.clip(post, floor, 1.0 - floor)
+        return cls(
+            knots_cos=tuple(round(float(c), 6) for c in GRID),
+            knots_posterior=tuple(round(float(m), 6) for m in post),
+            informativeness=round(float(informativeness), 6),
+            auc=round(auc, 6),
+            positives=n_pos,
+            negatives=n_neg,
+            compatible_negatives=n_comp,
+            floor=floor,
+        )
+
+    def posterior(self, cosine: float) -> float:
+        """P(same object | cosine) at even prior odds; 0.5 (no information) before any calibration."""
+        if not self.knots_cos:
+            return 0.5
+        return float(np.interp(cosine, self.knots_cos, self.knots_posterior))
+
+    def posteriors(self, cosines: np.ndarray) -> np.ndarray:
+        if not self.knots_cos:
+            return np.full(np.shape(cosines), 0.5)
+        return np.interp(cosines, self.knots_cos, self.knots_posterior)
+
+    def cosine_at(self, posterior: float) -> float | None:
+        """The smallest cosine whose posterior reaches `posterior` (None when none does)."""
+        for c, p in zip(self.knots_cos, self.knots_posterior, strict=True):
+            if p >= posterior:
+                return c
+        return None
+
+    def summary(self) -> dict[str, Any]:
+        """What `ltmem export` and the judge show of the calibration."""
+        even = self.cosine_at(0.5)
+        return {
+            "positives": self.positives,
+            "negatives": self.negatives,
+            "compatible_negatives": self.compatible_negatives,
+            "auc": self.auc,
+            "informativeness": self.informativeness,
+            "cosine_at_even_odds": None if even is None else round(even, 4),
+            "curve": [
+                [round(c, 3), round(self.posterior(c), 3)] for c in (-0.5, 0.0, 0.3, 0.5, 0.6, 0.7, 0.8, 0.9, 0.95, 1.0)
+            ]
+            if self.knots_cos
+            else [],
+        }
+
+
+def _negative_pairs(
+    keys: dict[int, str], compat: dict[str, set[str]], rng: np.random.Generator, budget: int
+) -> tuple[list[tuple[int, int]], list[tuple[int, int]]]:
+    """Within-session observation pairs (observation indices): label-compatible ones, up to half the budget,
+    and random pairs of incompatible labels for the rest."""
+    groups: dict[str, list[int]] = {}
+    for i, k in sorted(keys.items()):
+        groups.setdefault(k, []).append(i)
+    compatible: set[tuple[int, int]] = set()
+    for key, members in groups.items():
+        partners = sorted({j for k in compat.get(key, {key}) for j in groups.get(k, [])})
+        compatible.update((i, j) for i in members for j in partners if i < j)
+    comp = sorted(compatible)
+    half = budget // 2
+    if len(comp) > half:
+        comp = [comp[int(k)] for k in sorted(rng.choice(len(comp), size=half, replace=False))]
+    ids = np.asarray(sorted(keys))
+    others: list[tuple[int, int]] = []
+    seen: set[tuple[int, int]] = set()
+    if len(ids) >= 2:
+        for a, b in rng.integers(0, len(ids), size=(budget - len(comp), 2)):
+            i, j = sorted((int(ids[a]), int(ids[b])))
+            if i == j or (i, j) in seen or keys[j] in compat.get(keys[i], {keys[i]}):
+                continue
+            seen.add((i, j))
+            others.append((i, j))
+    return comp, others
+
+
+def collect_samples(
+    state: EnvironmentState,
+    observations: Sequence[Observation],
+    embeddings: Sequence[np.ndarray | None],
+    labels: LabelMatcher,
+    tolerance: Callable[[TrackState], float],
+    seed: int,
+) -> tuple[dict[int, float], list[float], list[float]]:
+    """This session's positives (by observation index), negatives and label-compatible negatives, chosen
+    without looking at appearance."""
+    keys = {i: label_key(o.label) for i, o in enumerate(observations) if embeddings[i] is not None}
+    if not keys:
+        return {}, [], []
+    emb = {i: np.asarray(embeddings[i], dtype=np.float64) for i in keys}
+    tracks = [t for t in state.tracks.values() if t.position is not None]
+    compat = labels.groups([observations[i].label for i in keys] + [t.label for t in tracks])
+    comp_pairs, other_pairs = _negative_pairs(keys, compat, np.random.default_rng(seed), NEGATIVE_PAIRS_PER_SESSION)
+    compatible_neg = [float(emb[i] @ emb[j]) for i, j in comp_pairs]
+    negatives = [float(emb[i] @ emb[j]) for i, j in other_pairs]
+
+    # Positives: geometrically unambiguous matches with the previous session's tracks.
+    track_groups: dict[str, list[TrackState]] = {}
+    for t in tracks:
+        track_groups.setdefault(label_key(t.label), []).append(t)
+    obs_groups: dict[str, list[int]] = {}
+    for i, k in keys.items():
+        obs_groups.setdefault(k, []).append(i)
+    positives: dict[int, float] = {}
+    for key, members in sorted(obs_groups.items()):
+        compatible_keys = sorted(compat.get(key, {key}))
+        pool = [t for k in compatible_keys for t in track_groups.get(k, [])]
+        if not pool:
+            continue
+        rivals = [j for k in compatible_keys for j in obs_groups.get(k, [])]
+        places = np.array([t.position for t in pool], dtype=np.float64)
+        rival_places = np.array([observations[j].centroid for j in rivals], dtype=np.float64)
+        for i in members:
+            d = np.linalg.norm(places - np.asarray(observations[i].centroid), axis=1)
+            best = int(np.argmin(d))
+            t = pool[best]
+            tol = tolerance(t)
+            if (
+                d[best] > tol
+                or t.appearance is None
+                or t.multi_hypothesis
+                or t.last_seen_session != state.last_applied_session
+                or int(np.sum(d <= 3 * tol)) > 1
+                or int(np.sum(np.linalg.norm(rival_places - places[best], axis=1) <= 3 * tol)) > 1
+            ):
+                continue
+            positives[i] = float(emb[i] @ t.appearance)
+    return positives, negatives, compatible_neg

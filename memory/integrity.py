@@ -1,0 +1,278 @@
+"""Structural integrity check: is this session's frame the memory's frame?
+
+Before any update, the session's frame error is estimated as a rigid transform (a yaw about the vertical axis
+plus a 3-D translation, observed = R p + t) by a robust fit over correspondences between the session's
+observations and stable tracks (volatility at most `anchor_max_volatility`, a committed place, not gone).
+Correspondences come from label compatibility and geometry only (every compatible pair within
+`search_radius_m`), so the check needs no appearance threshold and works without embeddings.
+
+1. RANSAC, deterministic: hypotheses from one correspondence (a pure shift), from pairs of correspondences
+   (yaw and shift; pairs whose lengths disagree are skipped), and the identity. Each is scored by the number
+   of correspondences it explains within `inlier_radius_m` (one per observation and per track).
+2. The best hypothesis is refined by least squares on its inliers (twice, re-selecting inliers).
+3. Its shift at the anchors' centroid and its yaw are tested against the residual noise of the fit: the
+   session is held when the shift exceeds tau_align and `z` standard errors, or when the yaw moves the anchors
+   by more than `tau_rotation_m` on average and exceeds `z` standard errors. Noise is measured in the session
+   itself, so a memory with noisy positions needs more evidence than a precise one.
+
+Anchors that really moved are outliers of the fit; a third of them moving leaves the check intact. With fewer
+than `min_anchors` inliers the session is `unverifiable` and passes unchanged.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ltmem.config import AlignmentConfig
+from ltmem.memory.labels import LabelMatcher, label_key
+from ltmem.memory.state import EnvironmentState
+from ltmem.models import IntegrityStatus, Observation, Status
+
+
+@dataclass(frozen=True)
+class RigidCorrection:
+    """observed = R(yaw) p + t: the session's frame error (apply `undo` to bring observations back)."""
+
+    yaw_rad: float
+    translation_m: tuple[float, float, float]
+
+    def apply(self, points: np.ndarray) -> np.ndarray:
+        c, s = math.cos(self.yaw_rad), math.sin(self.yaw_rad)
+        rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        return np.asarray(points, dtype=np.float64) @ rot.T + np.asarray(self.translation_m)
+
+    def undo(self, points: np.ndarray) -> np.ndarray:
+        c, s = math.cos(self.yaw_rad), math.sin(self.yaw_rad)
+        rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        return (np.asarray(points, dtype=np.float64) - np.asarray(self.translation_m)) @ rot
+
+
+@dataclass(frozen=True)
+class IntegrityCheck:
+    status: IntegrityStatus
+    anchors: int
+    """Correspondences the fit explains (inliers)."""
+    correspondences: int = 0
+    residual_m: float | None = None
+    """RMS distance of the inliers after the fit."""
+    shift_m: float | None = None
+    """How far the estimated frame error moves the anchors' centroid."""
+    yaw_deg: float | None = None
+    correction: RigidCorrection | None = None
+    anchor_ids: tuple[str, ...] = ()
+    reason: str = ""
+    residuals_m: tuple[float, ...] = ()
+    """Each inlier's distance after the fit (a verified session's residuals teach the memory its noise)."""
+
+    @property
+    def held(self) -> bool:
+        return self.status == IntegrityStatus.HELD
+
+    def details(self) -> dict[str, Any]:
+        """The outcome as stored with the session and exported."""
+        out: dict[str, Any] = {"status": self.status.value, "anchors": self.anchors}
+        if self.residual_m is not None:
+            out["residual_m"] = round(self.residual_m, 4)
+        if self.shift_m is not None:
+            out["shift_m"] = round(self.shift_m, 4)
+        if self.yaw_deg is not None:
+            out["yaw_deg"] = round(self.yaw_deg, 3)
+        if self.correction is not None and self.status != IntegrityStatus.VERIFIED:
+            out["translation_m"] = [round(v, 4) for v in self.correction.translation_m]
+        if self.reason:
+            out["reason"] = self.reason
+        return out
+
+
+def _fit(p: np.ndarray, q: np.ndarray) -> RigidCorrection:
+    """Least-squares yaw + translation with q ~ R p + t (Kabsch in the horizontal plane, mean in z)."""
+    pc, qc = p.mean(axis=0), q.mean(axis=0)
+    a, b = p[:, :2] - pc[:2], q[:, :2] - qc[:2]
+    yaw = math.atan2(float(np.sum(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0])), float(np.sum(a * b)))
+    c, s = math.cos(yaw), math.sin(yaw)
+    t = (qc[0] - (c * pc[0] - s * pc[1]), qc[1] - (s * pc[0] + c * pc[1]), qc[2] - pc[2])
+    return RigidCorrection(yaw, (float(t[0]), float(t[1]), float(t[2])))
+
+
+def _inliers(
+    corr: RigidCorrection | None, p: np.ndarray, q: np.ndarray, oi: np.ndarray, ti: np.ndarray, radius: float
+) -> tuple[np.ndarray, float]:
+    """Indices of correspondences explained within `radius`, one per observation and per track (closest
+    first), and their summed squared residual."""
+    pred = p if corr is None else corr.apply(p)
+    res = np.linalg.norm(pred - q, axis=1)
+    cand = np.flatnonzero(res <= radius)
+    cand = cand[np.argsort(res[cand], kind="stable")]
+    used_o: set[int] = set()
+    used_t: set[int] = set()
+    keep = []
+    for k in cand:
+        o, t = int(oi[k]), int(ti[k])
+        if o in used_o or t in used_t:
+            continue
+        used_o.add(o)
+        used_t.add(t)
+        keep.append(int(k))
+    idx = np.asarray(keep, dtype=np.int64)
+    return idx, float(np.sum(res[idx] ** 2)) if len(idx) else 0.0
+
+
+def _hypotheses(
+    p: np.ndarray, q: np.ndarray, unique: np.ndarray, config: AlignmentConfig, seed: int
+) -> list[tuple[RigidCorrection, int]]:
+    """Frame hypotheses with the size of the sample each was made from (1: a shift, 2: yaw and shift)."""
+    n = len(p)
+    hyps = [(RigidCorrection(0.0, tuple(float(v) for v in q[k] - p[k])), 1) for k in range(n)]  # type: ignore[arg-type]
+    rng = np.random.default_rng(seed)
+    # Pairs: every pair of label-unique correspondences when they are few, plus random pairs up to a budget.
+    first = np.flatnonzero(unique)
+    pairs: list[tuple[int, int]] = []
+    if 2 <= len(first) <= 40:
+        pairs = [(int(a), int(b)) for i, a in enumerate(first) for b in first[i + 1 :]]
+    budget = max(0, config.ransac_hypotheses - len(pairs))
+    if n >= 2 and budget:
+        draws = rng.integers(0, n, size=(budget, 2))
+        pairs += [(int(a), int(b)) for a, b in draws if a != b]
+    max_yaw = math.radians(config.max_yaw_deg)
+    for a, b in pairs:
+        dp, dq = p[b, :2] - p[a, :2], q[b, :2] - q[a, :2]
+        lp, lq = float(np.hypot(*dp)), float(np.hypot(*dq))
+        if lp < 2 * config.inlier_radius_m or abs(lp - lq) > 2 * config.inlier_radius_m:
+            continue
+        corr = _fit(p[[a, b]], q[[a, b]])
+        if abs(corr.yaw_rad) <= max_yaw:
+            hyps.append((corr, 2))
+    return hyps
+
+
+def _stable(state: EnvironmentState, config: AlignmentConfig) -> list[Any]:
+    out = [
+        t
+        for t in state.tracks.values()
+        if t.volatility <= config.anchor_max_volatility
+        and t.position is not None
+        and not t.multi_hypothesis
+        and t.status != Status.ABSENT
+    ]
+    out.sort(key=lambda t: t.track_id)
+    if len(out) > config.max_anchors:
+        # A deterministic, evenly spread subset: the fit needs a few hundred anchors, not all.
+        step = len(out) / config.max_anchors
+        out = [out[int(k * step)] for k in range(config.max_anchors)]
+    return out
+
+
+def check(
+    state: EnvironmentState,
+    observations: Sequence[Observation],
+    labels: LabelMatcher,
+    config: AlignmentConfig,
+    seed: int = 0,
+    noise_m: float | None = None,
+) -> IntegrityCheck:
+    """Estimate the session's frame error against Live memory and decide verified / held / unverifiable.
+    `noise_m` is the per-axis anchor noise earlier verified sessions showed (the fit's own estimate is used
+    when larger: a few anchors can fit their noise away)."""
+    anchors = _stable(state, config)
+    if not anchors:
+        why = "first session of the environment" if not state.tracks else "no stable track to compare with"
+        return IntegrityCheck(IntegrityStatus.UNVERIFIABLE, 0, reason=why)
+    anchor_pos = np.array([t.position for t in anchors], dtype=np.float64)
+    obs_pos = np.array([o.centroid for o in observations], dtype=np.float64).reshape(-1, 3)
+    groups = labels.groups([t.label for t in anchors] + [o.label for o in observations])
+    anchor_keys = [label_key(t.label) for t in anchors]
+    by_key: dict[str, list[int]] = {}
+    for j, k in enumerate(anchor_keys):
+        by_key.setdefault(k, []).append(j)
+    oi_list, ti_list = [], []
+    for i, o in enumerate(observations):
+        for k in sorted(groups.get(label_key(o.label), set())):
+            for j in by_key.get(k, []):
+                if np.linalg.norm(obs_pos[i] - anchor_pos[j]) <= config.search_radius_m:
+                    oi_list.append(i)
+                    ti_list.append(j)
+    n_corr = len(oi_list)
+    if n_corr < config.min_anchors:
+        why = f"{n_corr} anchor correspondences, fewer than {config.min_anchors}"
+        return IntegrityCheck(IntegrityStatus.UNVERIFIABLE, 0, n_corr, reason=why)
+    oi, ti = np.asarray(oi_list), np.asarray(ti_list)
+    p, q = anchor_pos[ti], obs_pos[oi]
+    # A correspondence is label-unique when neither side has another compatible partner.
+    o_count = np.bincount(oi, minlength=len(observations))
+    t_count = np.bincount(ti, minlength=len(anchors))
+    unique = (o_count[oi] == 1) & (t_count[ti] == 1)
+
+    radius = config.inlier_radius_m
+    id_idx, _ = _inliers(None, p, q, oi, ti, radius)
+    # A frame error replaces the identity only when it explains `model_margin` more correspondences, and at
+    # least two beyond the sample it was made from: with a handful of anchors, one moved object plus one noisy
+    # large one would otherwise "explain" a yaw.
+    best: RigidCorrection | None = None
+    best_idx, best_sse = id_idx, math.inf
+    for h, sample in _hypotheses(p, q, unique, config, seed):
+        idx, sse = _inliers(h, p, q, oi, ti, radius)
+        if len(idx) < max(config.min_anchors, sample + 2) or len(idx) < len(id_idx) + config.model_margin:
+            continue
+        if best is None or len(idx) > len(best_idx) or (len(idx) == len(best_idx) and sse < best_sse - 1e-12):
+            best, best_idx, best_sse = h, idx, sse
+    if len(best_idx) < config.min_anchors:
+        return IntegrityCheck(
+            IntegrityStatus.UNVERIFIABLE,
+            len(best_idx),
+            n_corr,
+            reason=f"only {len(best_idx)} anchors agree on any frame, fewer than {config.min_anchors}",
+        )
+    corr = best or RigidCorrection(0.0, (0.0, 0.0, 0.0))
+    idx = best_idx
+    for _ in range(2):
+        corr = _fit(p[idx], q[idx])
+        idx, _sse = _inliers(corr, p, q, oi, ti, radius)
+        if len(idx) < config.min_anchors:
+            idx = best_idx
+            corr = _fit(p[idx], q[idx])
+            break
+    n = len(idx)
+    pi, qi = p[idx], q[idx]
+    res = corr.apply(pi) - qi
+    dof = max(1, 3 * n - 4)
+    sigma = max(math.sqrt(float(np.sum(res**2)) / dof), noise_m or 0.0)
+    rms = math.sqrt(float(np.mean(np.sum(res**2, axis=1))))
+    centroid = pi.mean(axis=0)
+    shift_vec = corr.apply(centroid[None, :])[0] - centroid
+    shift = float(np.linalg.norm(shift_vec))
+    radii = np.linalg.norm(pi[:, :2] - centroid[:2], axis=1)
+    spread = math.sqrt(float(np.sum(radii**2)))
+    yaw = corr.yaw_rad
+    # Standard errors of the fitted shift (per anchor noise over sqrt(n)) and yaw (noise over the spread).
+    se_shift = sigma / math.sqrt(n)
+    se_yaw = sigma / spread if spread > 0 else math.inf
+    floor = config.noise_floor_m
+    shifted = shift > config.tau_align_m and shift > config.z * max(se_shift, floor / math.sqrt(n))
+    rotated = (
+        abs(yaw) * float(np.mean(radii)) > config.tau_rotation_m
+        and abs(yaw) > config.z * max(se_yaw, floor / spread if spread > 0 else math.inf)
+    )
+    ids = tuple(sorted(anchors[int(ti[k])].track_id for k in idx))
+    status = IntegrityStatus.HELD if (shifted or rotated) else IntegrityStatus.VERIFIED
+    reason = ""
+    if status == IntegrityStatus.HELD:
+        parts = [f"shift {shift:.2f} m"] if shifted else []
+        parts += [f"yaw {math.degrees(yaw):.1f} deg"] if rotated else []
+        reason = " and ".join(parts) + f" over {n} anchors"
+    return IntegrityCheck(
+        status,
+        n,
+        n_corr,
+        residual_m=rms,
+        shift_m=shift,
+        yaw_deg=math.degrees(yaw),
+        correction=corr,
+        anchor_ids=ids,
+        reason=reason,
+        residuals_m=tuple(round(float(x), 4) for x in np.linalg.norm(res, axis=1)),
+    )

@@ -1,0 +1,69 @@
+"""Appearance calibration: cosines mean what this environment's own data says they mean."""
+
+import numpy as np
+from support.scenes import look, obs, session
+
+from ltmem.memory.calibration import MAX_POSITIVES, CalibrationSamples
+from ltmem.memory.engine import process_session
+from ltmem.memory.state import EnvironmentState
+
+
+def samples(pos: np.ndarray, neg: np.ndarray, comp: np.ndarray | None = None) -> CalibrationSamples:
+    return CalibrationSamples(pos.tolist(), neg.tolist(), [] if comp is None else comp.tolist())
+
+
+def test_separable_distributions_give_a_sharp_monotone_posterior() -> None:
+    rng = np.random.default_rng(0)
+    cal = samples(rng.normal(0.9, 0.03, 200), rng.normal(0.3, 0.1, 400)).fit()
+    assert cal.auc is not None and cal.auc > 0.99
+    assert cal.informativeness > 0.9
+    assert cal.posterior(0.95) > 0.95 and cal.posterior(0.3) < 0.05
+    grid = np.linspace(-1, 1, 81)
+    assert np.all(np.diff(cal.posteriors(grid)) >= -1e-12)  # never less likely the same when more similar
+    assert 0.4 < (cal.cosine_at(0.5) or 0) < 0.85
+
+
+def test_overlapping_distributions_make_appearance_weigh_nothing() -> None:
+    # CLIP-like: different objects at 0.8, the same object anywhere from 0.6 to 0.95.
+    rng = np.random.default_rng(1)
+    cal = samples(rng.uniform(0.6, 0.95, 300), rng.normal(0.78, 0.05, 600)).fit()
+    assert cal.informativeness < 0.15
+    assert abs(cal.posterior(0.8) - 0.5) < 0.3
+
+
+def test_the_same_object_less_similar_than_other_objects_is_not_rewarded() -> None:
+    # An embedder under which look-alikes beat the same object under new light: appearance carries no weight.
+    rng = np.random.default_rng(2)
+    cal = samples(rng.normal(0.6, 0.05, 300), rng.normal(0.3, 0.1, 300), rng.normal(0.8, 0.03, 300)).fit()
+    assert cal.informativeness == 0.0
+
+
+def test_degenerate_samples_carry_no_information() -> None:
+    flat = samples(np.full(50, 1.0), np.full(50, 1.0)).fit()
+    assert flat.informativeness == 0.0 and abs(flat.posterior(1.0) - 0.5) < 0.05
+    assert CalibrationSamples().fit().posterior(0.99) == 0.5
+    assert CalibrationSamples([0.9], [], []).fit().informativeness == 0.0
+
+
+def test_one_session_gives_negatives_only_and_no_weight() -> None:
+    s1 = session(1, [obs(f"o{k}", f"thing{k}", (k, 0, 0), look(k)) for k in range(6)])
+    out = process_session(EnvironmentState("room"), s1)
+    cal = out.state.calibration
+    assert cal.positives == [] and len(cal.negatives) == 15  # every pair of six different objects
+    assert cal.fit().informativeness == 0.0
+
+
+def test_the_sample_is_bounded_and_keeps_the_most_recent() -> None:
+    s = CalibrationSamples([0.0] * MAX_POSITIVES, [], []).extended([1.0] * 10, [0.5], [])
+    assert len(s.positives) == MAX_POSITIVES and s.positives[-10:] == [1.0] * 10
+    assert CalibrationSamples.from_json(s.to_json()) == s
+
+
+def test_positives_are_chosen_by_label_and_place_not_by_look() -> None:
+    # The mug is unique and stays put: a positive, even though its look changed completely.
+    s1 = session(1, [obs("m1", "mug", (0, 0, 0), look(1)), obs("p1", "printer", (3, 0, 0), look(2))])
+    s2 = session(2, [obs("m2", "mug", (0.02, 0, 0), look(3)), obs("p2", "printer", (3, 0.01, 0), look(2))])
+    state = process_session(EnvironmentState("room"), s1).state
+    out = process_session(state, s2)
+    pos = sorted(round(x, 3) for x in out.state.calibration.positives)
+    assert pos == sorted([round(float(np.dot(look(1), look(3))), 3), 1.0])
