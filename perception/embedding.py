@@ -2,7 +2,10 @@
 
 - `ClassicalEmbedder` (the default): opencv colour histograms in HSV and CIE Lab over the masked
   pixels, a gradient-orientation histogram for texture, and a few shape cues of the mask. Deterministic,
-  no model file, 96 dimensions.
+  no model file, 96 dimensions. Without a mask (a whole frame in which the object is roughly centred)
+  every pixel's histogram vote is weighted by a centred Gaussian (sigma 0.15 of the frame's width and
+  height), so the object outweighs a background that changes when the object moves; a mask, when given,
+  takes precedence (its pixels vote equally, nothing else votes).
 - `OnnxEmbedder(model_path)`: any image encoder exported to ONNX (for example a DINOv2 or CLIP vision
   tower), run on the CPU with onnxruntime; the crop is resized and normalised with ImageNet statistics.
 
@@ -29,6 +32,7 @@ __all__ = [
     "ClassicalEmbedder",
     "Embedder",
     "OnnxEmbedder",
+    "centre_weights",
     "cosine",
     "describe",
     "embed_image_file",
@@ -117,6 +121,13 @@ def _hellinger_block(hist: np.ndarray) -> np.ndarray:
     return s / n if n > 1e-12 else s
 
 
+def centre_weights(height: int, width: int, sigma: float) -> np.ndarray:
+    """A separable Gaussian over an image, 1 at its centre; `sigma` is a fraction of each side."""
+    ys = (np.arange(height, dtype=np.float64) - (height - 1) / 2.0) / max(sigma * height, 1e-9)
+    xs = (np.arange(width, dtype=np.float64) - (width - 1) / 2.0) / max(sigma * width, 1e-9)
+    return np.exp(-0.5 * ys**2)[:, None] * np.exp(-0.5 * xs**2)[None, :]
+
+
 class ClassicalEmbedder:
     """Colour (HSV hue-saturation, grey levels, Lab a*b*), texture and shape cues of the masked pixels.
 
@@ -124,6 +135,15 @@ class ClassicalEmbedder:
     chromatic/achromatic share 1, Lab a*b* 4x4 (16), lightness 8, gradient orientation 8 (texture),
     shape cues 7 (mask aspect ratio, fill of its box, solidity, log Hu moments 1-4). Total 96. Each block
     is weighted; the whole vector is unit-norm.
+
+    Object over background: with no mask, each pixel votes into the histograms with the weight of a
+    centred Gaussian whose sigma is `centre_sigma` times the frame's width (x) and height (y); with 0.15
+    about half of the weight falls in the central third of the width and of the height. Object-centred
+    frames (a robot's keyframe of the object it observes) then describe the object, not the room behind
+    it, which changes when the object moves. `centre_sigma=None` weights every pixel equally (the
+    descriptor before centre weighting; `python -m ltmem.evals.bench_embedding` compares both on the
+    authors' real frames). With a mask the weighting is off: the mask already says which pixels are the
+    object.
     """
 
     HUE_BINS = 12
@@ -136,7 +156,17 @@ class ClassicalEmbedder:
     MAX_PIXELS = 120_000
     """Larger crops are downsampled before the histograms (speed; histograms barely change)."""
 
-    def __init__(self, *, weights: dict[str, float] | None = None, min_saturation: int = 40, min_value: int = 40):
+    CENTRE_SIGMA = 0.15
+    """Default `centre_sigma`: best ROC AUC on the demo frames of both labs; 0.1 to 0.2 score within 0.01."""
+
+    def __init__(
+        self,
+        *,
+        weights: dict[str, float] | None = None,
+        min_saturation: int = 40,
+        min_value: int = 40,
+        centre_sigma: float | None = CENTRE_SIGMA,
+    ):
         self._weights = {"hs": 1.0, "gray": 0.5, "chroma": 0.3, "ab": 0.7, "light": 0.5, "orient": 0.4, "shape": 0.3}
         if weights:
             unknown = set(weights) - set(self._weights)
@@ -145,6 +175,9 @@ class ClassicalEmbedder:
             self._weights.update(weights)
         self.min_saturation = int(min_saturation)
         self.min_value = int(min_value)
+        if centre_sigma is not None and not (math.isfinite(centre_sigma) and centre_sigma > 0):
+            raise ValueError(f"centre_sigma must be a positive number or None, got {centre_sigma!r}")
+        self.centre_sigma = None if centre_sigma is None else float(centre_sigma)
 
     @property
     def name(self) -> str:
@@ -183,42 +216,52 @@ class ClassicalEmbedder:
             if not cm.any():
                 return _unit(np.zeros(self.dim, dtype=np.float32))
 
+        # Per-pixel vote weights: a centred Gaussian on a whole frame, uniform over a mask's pixels.
+        if mask is None and self.centre_sigma is not None:
+            pix_w = centre_weights(crop.shape[0], crop.shape[1], self.centre_sigma)
+        else:
+            pix_w = np.ones(crop.shape[:2], dtype=np.float64)
+        wv = pix_w[cm]
+
         hsv = cv2.cvtColor(crop, cv2.COLOR_BGR2HSV)
         lab = cv2.cvtColor(crop, cv2.COLOR_BGR2Lab)
         h = hsv[:, :, 0][cm].astype(np.int64)  # 0..179
         s = hsv[:, :, 1][cm].astype(np.int64)
         v = hsv[:, :, 2][cm].astype(np.int64)
         chromatic = (s >= self.min_saturation) & (v >= self.min_value)
+        chroma_frac = float(wv[chromatic].sum() / wv.sum())
 
         hb = np.minimum(h * self.HUE_BINS // 180, self.HUE_BINS - 1)
         sat_span = 256 - self.min_saturation
         sb = np.minimum((s - self.min_saturation).clip(0) * self.SAT_BINS // sat_span, self.SAT_BINS - 1)
-        hs_hist = np.bincount((hb * self.SAT_BINS + sb)[chromatic], minlength=self.HUE_BINS * self.SAT_BINS)
+        hs_hist = np.bincount(
+            (hb * self.SAT_BINS + sb)[chromatic], weights=wv[chromatic], minlength=self.HUE_BINS * self.SAT_BINS
+        )
         vb = np.minimum(v * self.VALUE_BINS // 256, self.VALUE_BINS - 1)
-        gray_hist = np.bincount(vb[~chromatic], minlength=self.VALUE_BINS)
-        chroma_share = np.array([2.0 * float(chromatic.mean()) - 1.0])
+        gray_hist = np.bincount(vb[~chromatic], weights=wv[~chromatic], minlength=self.VALUE_BINS)
+        chroma_share = np.array([2.0 * chroma_frac - 1.0])
 
         a = lab[:, :, 1][cm].astype(np.int64)
         b = lab[:, :, 2][cm].astype(np.int64)
         # a*, b* are offset by 128 in 8-bit Lab; most real colours fall within +-64 of neutral.
         ab_edges = np.clip((np.stack([a, b]) - 64) * self.AB_BINS // 128, 0, self.AB_BINS - 1)
-        ab_hist = np.bincount(ab_edges[0] * self.AB_BINS + ab_edges[1], minlength=self.AB_BINS**2)
+        ab_hist = np.bincount(ab_edges[0] * self.AB_BINS + ab_edges[1], weights=wv, minlength=self.AB_BINS**2)
         lb = np.minimum(lab[:, :, 0][cm].astype(np.int64) * self.L_BINS // 256, self.L_BINS - 1)
-        l_hist = np.bincount(lb, minlength=self.L_BINS)
+        l_hist = np.bincount(lb, weights=wv, minlength=self.L_BINS)
 
         gray = cv2.cvtColor(crop, cv2.COLOR_BGR2GRAY).astype(np.float32)
         gx = cv2.Sobel(gray, cv2.CV_32F, 1, 0, ksize=3)
         gy = cv2.Sobel(gray, cv2.CV_32F, 0, 1, ksize=3)
         inner = cv2.erode(cm.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
-        mag = np.hypot(gx, gy)[inner]
+        mag = np.hypot(gx, gy)[inner] * pix_w[inner]
         ang = np.mod(np.arctan2(gy, gx)[inner], math.pi)  # orientation, sign-free
         ob = np.minimum((ang * self.ORIENT_BINS / math.pi).astype(np.int64), self.ORIENT_BINS - 1)
         orient_hist = np.bincount(ob, weights=mag, minlength=self.ORIENT_BINS)
 
         w = self._weights
         parts = [
-            w["hs"] * _hellinger_block(hs_hist) * math.sqrt(max(float(chromatic.mean()), 0.05)),
-            w["gray"] * _hellinger_block(gray_hist) * math.sqrt(max(float((~chromatic).mean()), 0.05)),
+            w["hs"] * _hellinger_block(hs_hist) * math.sqrt(max(chroma_frac, 0.05)),
+            w["gray"] * _hellinger_block(gray_hist) * math.sqrt(max(1.0 - chroma_frac, 0.05)),
             w["chroma"] * chroma_share,
             w["ab"] * _hellinger_block(ab_hist),
             w["light"] * _hellinger_block(l_hist),
@@ -374,7 +417,8 @@ def read_image(path: str | Path) -> np.ndarray:
 
 
 def embed_image_file(path: str | Path, embedder: Embedder | None = None, mask: np.ndarray | None = None) -> np.ndarray:
-    """Embed an image file: the whole frame unless a mask is given; the classical embedder by default."""
+    """Embed an image file: the whole frame unless a mask is given; the classical embedder by default
+    (which, without a mask, weights the frame's centre over its borders: see `ClassicalEmbedder`)."""
     image = read_image(path)
     if embedder is None:
         embedder = ClassicalEmbedder()

@@ -2,16 +2,20 @@
 
 from __future__ import annotations
 
-import itertools
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from ltmem.errors import InputError
-from ltmem.perception.embedding import ClassicalEmbedder, Embedder, OnnxEmbedder, cosine, embed_image_file
-
-DEMO = Path(__file__).resolve().parents[3] / "shared" / "data" / "ltmem-demo" / "observations"
+from ltmem.perception.embedding import (
+    ClassicalEmbedder,
+    Embedder,
+    OnnxEmbedder,
+    centre_weights,
+    cosine,
+    embed_image_file,
+)
 
 
 def _scene(color_bgr: tuple[int, int, int], shape: str = "box", seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
@@ -83,7 +87,60 @@ def test_mask_restricts_the_descriptor_to_the_object() -> None:
     img2 = img.copy()
     img2[mask == 0] = (0, 200, 0)  # change only the background
     assert cosine(emb.embed(img, mask), emb.embed(img2, mask)) > 0.999
-    assert cosine(emb.embed(img), emb.embed(img2)) < 0.9
+    uniform = ClassicalEmbedder(centre_sigma=None)
+    assert cosine(uniform.embed(img), uniform.embed(img2)) < 0.9
+
+
+def _framed(obj_bgr: tuple[int, int, int], bg_bgr: tuple[int, int, int], *, seed: int = 0) -> np.ndarray:
+    """A 180x240 frame: a textured background and a centred object covering a fifth of the frame."""
+    rng = np.random.default_rng(seed)
+    img = np.clip(np.array(bg_bgr)[None, None, :] + rng.integers(-20, 21, size=(180, 240, 3)), 0, 255)
+    yy, xx = np.mgrid[:180, :240]
+    disc = (yy - 90) ** 2 + (xx - 120) ** 2 < 48**2
+    img[disc] = np.clip(np.array(obj_bgr)[None, :] + rng.integers(-12, 13, size=(int(disc.sum()), 3)), 0, 255)
+    return img.astype(np.uint8)
+
+
+def test_without_a_mask_the_centred_object_outweighs_the_background() -> None:
+    base = _framed((30, 30, 200), (150, 140, 130), seed=1)  # red object on grey-blue
+    new_background = _framed((30, 30, 200), (40, 170, 60), seed=2)  # same object, green room
+    new_object = _framed((200, 60, 30), (150, 140, 130), seed=3)  # blue object, same room
+    centred = ClassicalEmbedder()
+    assert cosine(centred.embed(base), centred.embed(new_background)) > 0.7
+    assert (
+        cosine(centred.embed(base), centred.embed(new_background))
+        > cosine(centred.embed(base), centred.embed(new_object)) + 0.3
+    )
+    # Weighting every pixel equally (the descriptor before) lets the background dominate instead.
+    uniform = ClassicalEmbedder(centre_sigma=None)
+    assert cosine(uniform.embed(base), uniform.embed(new_background)) < cosine(
+        uniform.embed(base), uniform.embed(new_object)
+    )
+
+
+def test_a_mask_takes_precedence_over_the_centre_weighting() -> None:
+    img, mask = _scene((20, 20, 200))
+    weighted = ClassicalEmbedder(centre_sigma=0.1).embed(img, mask)
+    assert np.array_equal(weighted, ClassicalEmbedder(centre_sigma=None).embed(img, mask))
+    # The masked object in a corner of a larger frame: every mask pixel votes equally wherever it sits.
+    big = np.full((240, 320, 3), 120, dtype=np.uint8)
+    big_mask = np.zeros((240, 320), dtype=np.uint8)
+    big[:120, :160] = img
+    big_mask[:120, :160] = mask
+    emb = ClassicalEmbedder()
+    assert cosine(emb.embed(big, big_mask), emb.embed(img, mask)) > 0.999
+    assert cosine(emb.embed(big), emb.embed(img)) < 0.9  # unmasked, the centre of `big` is background
+
+
+def test_centre_weights_peak_at_the_centre_and_scale_with_each_side() -> None:
+    w = centre_weights(101, 201, 0.15)
+    assert w.shape == (101, 201) and w[50, 100] == pytest.approx(1.0) and np.allclose(w, w[::-1, ::-1])
+    one_sigma = float(np.exp(-0.5))  # at 0.15 of each side from the centre: 30 px across, 15 px down
+    assert w[50, 130] == pytest.approx(one_sigma, rel=0.02) and w[65, 100] == pytest.approx(one_sigma, rel=0.02)
+    assert w[0, 0] < 1e-4
+    for bad in (0.0, -1.0, float("nan")):
+        with pytest.raises(ValueError, match="centre_sigma"):
+            ClassicalEmbedder(centre_sigma=bad)
 
 
 def test_empty_mask_still_gives_a_unit_vector() -> None:
@@ -141,15 +198,25 @@ def test_embed_image_file_reads_png_and_names_bad_files(tmp_path: Path) -> None:
         embed_image_file(tmp_path / "absent.webp")
 
 
-@pytest.mark.skipif(not DEMO.is_dir(), reason=f"real demo frames not available at {DEMO}")
-def test_real_frames_same_object_across_sessions_is_more_similar_than_different_objects() -> None:
-    emb = ClassicalEmbedder()
-    for env in sorted(p for p in DEMO.iterdir() if p.is_dir()):
-        vecs = {
-            obj.name: np.array([embed_image_file(f, emb) for f in sorted(obj.glob("*.webp"))[:5]])
-            for obj in sorted(env.iterdir())
-            if obj.is_dir()
-        }
-        same = [float(s) for v in vecs.values() for s in (v @ v.T)[np.triu_indices(len(v), 1)]]
-        diff = [float(s) for a, b in itertools.combinations(vecs.values(), 2) for s in (a @ b.T).ravel()]
-        assert np.mean(same) > np.mean(diff) + 0.1, env.name
+def test_roc_auc_counts_ties_half() -> None:
+    from ltmem.evals.bench_embedding import roc_auc
+
+    assert roc_auc([0.9, 0.8], [0.1, 0.2, 0.3]) == 1.0
+    assert roc_auc([0.1], [0.9]) == 0.0
+    assert roc_auc([0.5, 0.5], [0.5]) == 0.5
+    assert roc_auc([0.9, 0.4], [0.5, 0.1]) == 0.75
+
+
+def test_real_frames_same_object_separates_from_different_objects_even_when_it_moved(demo_data: Path) -> None:
+    """The uniform (pre-centre-weighting) descriptor scored AUC 0.81 / 0.82 and 0.64 / 0.65 on moved pairs."""
+    from ltmem.evals.bench_embedding import evaluate, variants
+
+    default = next(iter(variants()))  # the first variant is the default descriptor
+    results = evaluate(demo_data, names=[default, "uniform (before)"])
+    for env in ("lab-s", "lab-l"):
+        new = results[default]["environments"][env]
+        old = results["uniform (before)"]["environments"][env]
+        assert new["auc"] >= 0.85 > old["auc"], env
+        assert new["auc_moved"] >= 0.78 > old["auc_moved"], env
+        assert new["auc_stayed"] >= old["auc_stayed"], env
+        assert new["auc_vs_same_session"] >= 0.85, env
