@@ -181,7 +181,8 @@ class ClassicalEmbedder:
 
     @property
     def name(self) -> str:
-        return "classical-hsv-lab-v1"
+        # v2: unmasked frames are centre-weighted (v1 weighted every pixel alike); masked output is unchanged.
+        return "classical-hsv-lab-v1" if self.centre_sigma is None else "classical-hsv-lab-v2"
 
     @property
     def dim(self) -> int:

@@ -62,7 +62,7 @@ def test_perceive_writes_valid_session_files_and_a_report(recordings: Path, tmp_
         loaded = load_session(f)
         assert loaded.session.observations and loaded.document["coverage"]["boxes"]
         meta = loaded.document["session"]["metadata"]["perception"]
-        assert meta["embedder"] == "classical-hsv-lab-v1" and meta["alignment"]["flagged"] is False
+        assert meta["embedder"] == "classical-hsv-lab-v2" and meta["alignment"]["flagged"] is False
         dims = {len(o["embedding"]) for o in loaded.document["observations"]}
         assert dims == {meta["embedding_dim"]}
     report = json.loads((out / "alignment-report.json").read_text())
