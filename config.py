@@ -18,7 +18,8 @@ class EvidenceWeights:
     temporal: float = 0.20
     """E2 temporal continuity across consecutive sessions."""
     feature: float = 0.45
-    """E3 appearance similarity: the primary signal."""
+    """E3 appearance: weight relative to the rest, w3 / (1 - w3), on its calibrated log-odds (see
+    ltmem.memory.evidence; the calibration's informativeness scales it further)."""
     motion: float = 0.15
     """E4 motion consistency conditioned on the track's volatility."""
     occlusion: float = 0.15
@@ -46,7 +47,9 @@ class ReidConfig:
     """Calibrated informativeness (ltmem.memory.calibration) from which appearance is trusted to pre-filter
     candidates (top k plus the tracks nearby; below it every compatible track is a candidate) and to veto."""
     appearance_veto_posterior: float = 0.1
-    """With trusted appearance, a pair whose calibrated P(same | cosine) is below this is inadmissible."""
+    """With trusted appearance, a pair whose calibrated P(same | cosine) is below this is inadmissible..."""
+    appearance_veto_min_compatible: int = 10
+    """...once the calibration holds at least this many label-compatible negatives (look-alikes seen apart)."""
     near_candidate_radius_m: float = 1.0
     """Compatible tracks whose place lies within this distance are candidates whatever retrieval returned."""
     spatial_scale_m: float = 1.5
@@ -59,6 +62,8 @@ class ReidConfig:
     """E4 Gaussian width for a fully volatile track (V = 1)."""
     occlusion_absent_score: float = 0.6
     """E5 of a track seen gone: a return stays possible, with less support than plain continuity."""
+    lone_pair_prior: float = 0.9
+    """Prior probability that the only compatible observation of a session is the only compatible track."""
     label_threshold: float = 0.70
     """Text-model cosine at or above which two labels with different keys are compatible (ltmem.memory.labels)."""
     accept_score: float = 0.72

@@ -6,10 +6,12 @@ No absolute cosine threshold fits both, so the memory learns the meaning from tw
 
 - negatives: pairs of observations within one session are certainly different objects (label-compatible
   pairs, the confusions re-identification must avoid, are kept apart and weigh more once there are enough);
-- positives: geometrically unambiguous matches: an observation with exactly one label-compatible track within
-  the track's motion tolerance, that track with no other compatible observation near it, and no other
-  compatible track or observation within three times that distance. Chosen by labels and geometry only,
-  never by appearance, so the sample is not biased by the decisions it calibrates.
+- positives: unambiguous matches with a track seen in the previous session: the only observation of its labels
+  for the only track of its labels, wherever it now stands (so that objects that moved, and were seen against
+  another background or light, are in the sample too); or an observation with exactly one label-compatible
+  track within the track's motion tolerance and no other compatible track or observation within three times
+  that distance. Chosen by labels and geometry only, never by appearance, so the sample is not biased by the
+  decisions it calibrates.
 
 From the two samples (class-balanced), the ratio of their kernel densities (on Fisher's z = atanh(cos)), made
 monotone, gives P(same object | cosine) at even prior odds: that posterior is the E3 score. The samples' ROC AUC
@@ -32,7 +34,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ltmem.memory.labels import LabelMatcher, label_key
-from ltmem.models import Observation
+from ltmem.models import Observation, Status
 
 if TYPE_CHECKING:  # the state holds the samples; only the types are needed here
     from ltmem.memory.state import EnvironmentState, TrackState
@@ -293,6 +295,12 @@ def collect_samples(
         rivals = [j for k in compatible_keys for j in obs_groups.get(k, [])]
         places = np.array([t.position for t in pool], dtype=np.float64)
         rival_places = np.array([observations[j].centroid for j in rivals], dtype=np.float64)
+        if len(pool) == 1 and len(rivals) == 1:
+            t = pool[0]
+            recent = t.last_seen_session == state.last_applied_session
+            if t.appearance is not None and t.status != Status.ABSENT and recent:
+                positives[rivals[0]] = float(emb[rivals[0]] @ t.appearance)
+            continue
         for i in members:
             d = np.linalg.norm(places - np.asarray(observations[i].centroid), axis=1)
             best = int(np.argmin(d))

@@ -1,4 +1,13 @@
-"""The five re-identification evidence scores E1..E5 (paper, Table II), each in [0, 1]."""
+"""The five re-identification evidence scores E1..E5 (paper, Table II), each in [0, 1], and their combination.
+
+E1, E2, E4 and E5 are combined by the paper's weights (renormalised over the four). Appearance enters as what its
+calibration makes it, a probability: its log-odds, scaled by the calibration's informativeness (and by the
+paper's weight of appearance relative to the rest, w3 / (1 - w3)), are added to the log-odds of the geometric
+score. An uncalibrated or ambiguous cosine (E3 = 0.5) or an uninformative embedder (informativeness 0) leaves
+the score exactly as label and geometry make it; a weighted sum would drag it toward 0.5 instead.
+A lone pair (the only compatible track for the only compatible observation) starts from the prior odds
+`lone_pair_prior`: a different object of the same label replacing the one that left is the rarer story.
+"""
 
 from __future__ import annotations
 
@@ -28,8 +37,11 @@ class Evidence:
     cosine: float | None
     feature_factor: float = 1.0
     """How much appearance may weigh here (the calibration's informativeness, in [0, 1])."""
+    lone: bool = False
+    """The only compatible track for the only compatible observation of the session."""
 
-    def score(self, config: ReidConfig) -> float:
+    def geometric(self, config: ReidConfig) -> float:
+        """E1, E2, E4, E5 by the paper's weights, renormalised over the four."""
         w = config.weights
         total = (
             w.spatial * self.e_spatial
@@ -37,11 +49,16 @@ class Evidence:
             + w.motion * self.e_motion
             + w.occlusion * self.e_occlusion
         )
-        norm = w.spatial + w.temporal + w.motion + w.occlusion
+        return total / (w.spatial + w.temporal + w.motion + w.occlusion)
+
+    def score(self, config: ReidConfig) -> float:
+        odds = _logit(self.geometric(config))
         if self.e_feature is not None:
-            total += w.feature * self.feature_factor * self.e_feature
-            norm += w.feature * self.feature_factor
-        return total / norm
+            w3 = config.weights.feature
+            odds += self.feature_factor * w3 / (1.0 - w3) * _logit(self.e_feature)
+        if self.lone:
+            odds += _logit(config.lone_pair_prior)
+        return 1.0 / (1.0 + math.exp(-odds))
 
     def as_dict(self, config: ReidConfig) -> dict[str, float | None]:
         return {
@@ -50,11 +67,17 @@ class Evidence:
             "E3": None if self.e_feature is None else round(self.e_feature, 4),
             "E4": round(self.e_motion, 4),
             "E5": round(self.e_occlusion, 4),
+            "geometric": round(self.geometric(config), 4),
             "score": round(self.score(config), 4),
             "distance_m": round(self.distance_m, 4),
             "cosine": None if self.cosine is None else round(self.cosine, 4),
             "appearance_weight": round(self.feature_factor, 4),
         }
+
+
+def _logit(p: float) -> float:
+    p = min(1.0 - 1e-6, max(1e-6, p))
+    return math.log(p / (1.0 - p))
 
 
 def motion_sigma(volatility: float, config: ReidConfig) -> float:
@@ -69,6 +92,7 @@ def compute(
     config: ReidConfig,
     calibration: Calibration,
     volatility: float | None = None,
+    lone: bool = False,
 ) -> Evidence:
     """Evidence that an observation at `session` is `track`. `volatility` overrides the track's (ablation)."""
     refs = track.reference_positions()
@@ -87,4 +111,4 @@ def compute(
     # E5: absence explained by missing coverage (unobserved) keeps a track fully eligible; a confirmed
     # disappearance still allows a return, with less support than plain continuity.
     e5 = config.occlusion_absent_score if track.status == Status.ABSENT else 1.0
-    return Evidence(e1, e2, e3, e4, e5, d, cos, calibration.informativeness)
+    return Evidence(e1, e2, e3, e4, e5, d, cos, calibration.informativeness, lone)

@@ -6,9 +6,10 @@ integrity check's anchors, calibration, queries) goes through this module:
 
 - `label_key` is equality up to case, punctuation, articles, spacing and a plural ("The White-Boards" and
   "whiteboard" share the key "whiteboard").
-- `LabelMatcher.compatible` is compatibility: the same key; or one label a more specific form of the other
-  ("chair" / "office chair", "bin" / "trash bin") unless their colour words disagree ("green chair" /
-  "red chair"); or a sentence-embedding cosine of at least `threshold` between the two labels (synonyms).
+- `LabelMatcher.compatible` is compatibility: the same key; or one label's head phrase (before a relational word:
+  "white chair near trashbin" names a chair) a more specific form of the other's ("chair" / "office chair",
+  "bin" / "trash bin") unless their colour words disagree ("green chair" / "red chair"); or a
+  sentence-embedding cosine of at least `threshold` between the two labels (synonyms).
 
 The text model is injected (`LabelSimilarity`), so the core stays free of models; without one only keys and
 the specific-form rule decide. Similarities already computed are kept (`known`) so that the store can persist
@@ -81,14 +82,30 @@ def label_key(text: str) -> str:
     return label_words(text).replace(" ", "")
 
 
+RELATIONS = frozenset(
+    "near with on in by at of under behind beside next between above below from for inside outside".split()
+)
+"""Words that start a relational tail ("white chair near trashbin", "plant with white pot"): the object named is
+the head phrase before it."""
+
+
+def head_words(phrase: str) -> list[str]:
+    """The head phrase of normalised label words: everything before the first relational word."""
+    words = phrase.split()
+    for k, w in enumerate(words):
+        if k and w in RELATIONS:
+            return words[:k]
+    return words
+
+
 def _colours(words: Sequence[str]) -> frozenset[str]:
     return frozenset(w for w in words if w in COLOUR_WORDS)
 
 
 def _structural(a: str, b: str) -> bool | None:
     """What the words alone settle about two label phrases with different keys: False on a colour conflict,
-    True when one is a more specific form of the other, None when only meaning can tell."""
-    wa, wb = a.split(), b.split()
+    True when one head phrase is a more specific form of the other, None when only meaning can tell."""
+    wa, wb = head_words(a), head_words(b)
     ca, cb = _colours(wa), _colours(wb)
     if ca and cb and ca != cb:
         return False

@@ -14,7 +14,7 @@
 
 from __future__ import annotations
 
-from collections import defaultdict
+from collections import Counter, defaultdict
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
@@ -144,11 +144,31 @@ def _candidates(
     return out
 
 
-def _vetoed(e: ev.Evidence, rc: Any) -> bool:
-    """Calibrated, informative appearance all but rules the pair out: another object, wherever it stands."""
+def _lone_pairs(state: EnvironmentState, observations: Sequence[Observation], labels: LabelMatcher) -> dict[int, str]:
+    """Observations that are the only one of their compatible labels, facing the only such track."""
+    compat = labels.groups([t.label for t in state.tracks.values()] + [o.label for o in observations])
+    tracks: dict[str, list[str]] = defaultdict(list)
+    for t in state.tracks.values():
+        tracks[label_key(t.label)].append(t.track_id)
+    obs_keys = [label_key(o.label) for o in observations]
+    per_key = Counter(obs_keys)
+    out: dict[int, str] = {}
+    for i, key in enumerate(obs_keys):
+        keys = compat.get(key, {key})
+        pool = [tid for k in keys for tid in tracks.get(k, [])]
+        if len(pool) == 1 and sum(per_key[k] for k in keys) == 1:
+            out[i] = pool[0]
+    return out
+
+
+def _vetoed(e: ev.Evidence, calibration: Calibration, rc: Any) -> bool:
+    """Calibrated, informative appearance all but rules the pair out: another object, wherever it stands. Only
+    once the environment has shown look-alike candidates apart (label-compatible negatives): that objects of
+    different classes look different says little about two objects of one label."""
     return (
         e.e_feature is not None
         and e.feature_factor >= rc.appearance_trusted_above
+        and calibration.compatible_negatives >= rc.appearance_veto_min_compatible
         and e.e_feature < rc.appearance_veto_posterior
     )
 
@@ -225,14 +245,18 @@ def associate(
     cands = _candidates(state, observations, embeddings, config, retriever, labels, calibration)
     fixed_v = None if config.use_volatility else 0.5
 
+    lone = _lone_pairs(state, observations, labels)
     pair: dict[tuple[int, str], ev.Evidence] = {}
     edges: dict[tuple[int, str], float] = {}
     for i, (obs, tids) in enumerate(zip(observations, cands, strict=True)):
         for tid in tids:
-            e = ev.compute(obs.centroid, embeddings[i], state.tracks[tid], session_index, rc, calibrations[i], fixed_v)
+            track = state.tracks[tid]
+            e = ev.compute(
+                obs.centroid, embeddings[i], track, session_index, rc, calibrations[i], fixed_v, lone.get(i) == tid
+            )
             pair[(i, tid)] = e
             s = e.score(rc)
-            if s >= rc.reject_score and not _vetoed(e, rc):
+            if s >= rc.reject_score and not _vetoed(e, calibrations[i], rc):
                 edges[(i, tid)] = s
 
     assigned = _assign(edges, len(observations))

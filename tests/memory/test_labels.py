@@ -36,6 +36,7 @@ def test_without_a_text_model_keys_and_specific_forms_decide() -> None:
     assert m.compatible("chair", "office chair") and m.compatible("trash bin", "bin")
     assert not m.compatible("green chair", "red chair")  # colours disagree
     assert not m.compatible("couch", "sofa")  # a synonym needs the text model
+    assert m.compatible("plant with white pot", "plant") and m.compatible("white chair near trashbin", "chair")
 
 
 @pytest.fixture(scope="module")
@@ -73,6 +74,8 @@ NON_SYNONYMS = [
     ("keyboard", "laptop"),
     ("white board", "white desk"),
     ("green chair", "red chair"),
+    ("white chair near trashbin", "trashbin"),
+    ("plant with white pot", "pot"),
 ]
 
 

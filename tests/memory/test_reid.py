@@ -32,13 +32,14 @@ def test_twins_with_the_same_label_and_look_keep_their_identities() -> None:
     assert {e.type for e in o2.events} == {EventType.NONE}
 
 
-CONTEXT = ["printer", "sofa", "fridge", "desk", "shelf"]
+CONTEXT = ["printer", "sofa", "fridge", "desk", "shelf", "box", "box", "box", "box", "box"]
 
 
 def context(index: int) -> list[dict]:  # type: ignore[type-arg]
-    """Static objects of distinct labels and looks, seen in every session: what the calibration learns from."""
+    """Static objects seen in every session, five of one label that look different: what the calibration learns
+    from (the same object looks alike from session to session; objects of one label look apart)."""
     return [
-        obs(f"{n}{index}", n, (4.0 + 2 * k, 3.0, 0.5), look(100 + 17 * index + k, like=look(50 + k), cos=0.97))
+        obs(f"c{k}-{index}", n, (4.0 + 2 * k, 3.0, 0.5), look(100 + 17 * index + k, like=look(50 + k), cos=0.97))
         for k, n in enumerate(CONTEXT)
     ]
 
