@@ -12,7 +12,7 @@ Correspondences come from label compatibility and geometry only (every compatibl
 2. The best hypothesis is refined by least squares on its inliers (twice, re-selecting inliers).
 3. Its shift at the anchors' centroid and its yaw are tested against the residual noise of the fit: the
    session is held when the shift exceeds tau_align and `z` standard errors, or when the yaw moves the anchors
-   by more than `tau_rotation_m` on average and exceeds `z` standard errors. Noise is measured in the session
+   by more than `tau_rotation_m` (the farthest anchor) and exceeds `z` standard errors. Noise is measured in the session
    itself, so a memory with noisy positions needs more evidence than a precise one.
 
 Anchors that really moved are outliers of the fit; a third of them moving leaves the check intact. With fewer
@@ -254,7 +254,7 @@ def check(
     floor = config.noise_floor_m
     shifted = shift > config.tau_align_m and shift > config.z * max(se_shift, floor / math.sqrt(n))
     rotated = (
-        abs(yaw) * float(np.mean(radii)) > config.tau_rotation_m
+        abs(yaw) * float(np.max(radii)) > config.tau_rotation_m
         and abs(yaw) > config.z * max(se_yaw, floor / spread if spread > 0 else math.inf)
     )
     ids = tuple(sorted(anchors[int(ti[k])].track_id for k in idx))

@@ -1,0 +1,115 @@
+"""The structural integrity check: a robust rigid fit of the session's frame error against stable tracks."""
+
+import math
+
+import numpy as np
+import pytest
+from support.scenes import obs, session
+
+from ltmem.config import AlignmentConfig, Config
+from ltmem.memory.engine import process_session
+from ltmem.memory.integrity import RigidCorrection, check
+from ltmem.memory.labels import LabelMatcher
+from ltmem.memory.state import EnvironmentState, TrackState
+from ltmem.models import EventType, IntegrityStatus, Observation, Status
+
+LABELS = ["fridge", "sofa", "printer", "shelf", "desk", "cabinet", "white board", "sink", "oven"]
+CENTRE = np.array([4.0, 3.0, 0.0])
+
+
+def room(n: int = 9, seed: int = 0) -> tuple[EnvironmentState, np.ndarray]:
+    """Stable tracks spread over an 8 x 6 m room."""
+    rng = np.random.default_rng(seed)
+    places = np.column_stack([rng.uniform(0.5, 7.5, n), rng.uniform(0.5, 5.5, n), rng.uniform(0.2, 1.0, n)])
+    state = EnvironmentState("room", last_session=1, last_applied_session=1)
+    for k in range(n):
+        tid = f"T{k + 1:04d}"
+        state.tracks[tid] = TrackState(tid, LABELS[k], 1, 0.05, 0.05, Status.PRESENT, tuple(places[k]), 1)  # type: ignore[arg-type]
+    return state, places
+
+
+def observe(places: np.ndarray, corr: RigidCorrection | None, noise: float, seed: int) -> list[Observation]:
+    rng = np.random.default_rng(seed)
+    pts = places + rng.normal(0, noise, places.shape)
+    if corr is not None:
+        pts = corr.apply(pts - CENTRE) + CENTRE  # the frame error turns about the room's centre
+    return [Observation(id=f"o{k}", label=LABELS[k], centroid=tuple(p)) for k, p in enumerate(pts)]  # type: ignore[arg-type]
+
+
+def run_check(observations: list[Observation], state: EnvironmentState, **kw: object):  # type: ignore[no-untyped-def]
+    return check(state, observations, LabelMatcher(), AlignmentConfig(**kw), seed=7)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("shift", [0.5, 0.8, 1.5, 3.0])
+def test_a_shifted_session_is_held_with_its_estimated_shift(shift: float) -> None:
+    state, places = room()
+    corr = RigidCorrection(0.0, (shift * math.cos(1.0), shift * math.sin(1.0), 0.02))
+    out = run_check(observe(places, corr, 0.05, 1), state)
+    assert out.status is IntegrityStatus.HELD
+    assert out.shift_m == pytest.approx(shift, abs=0.08)
+    assert out.anchors >= 8
+
+
+@pytest.mark.parametrize("yaw_deg", [3.0, 6.0, 15.0])
+def test_a_yaw_error_without_shift_is_held_with_its_estimated_rotation(yaw_deg: float) -> None:
+    state, places = room()
+    out = run_check(observe(places, RigidCorrection(math.radians(yaw_deg), (0.0, 0.0, 0.0)), 0.05, 2), state)
+    assert out.status is IntegrityStatus.HELD
+    assert out.yaw_deg == pytest.approx(yaw_deg, abs=0.8)
+
+
+def test_healthy_sessions_are_verified_with_their_residual() -> None:
+    state, places = room()
+    for seed in range(20):
+        out = run_check(observe(places, None, 0.08, 100 + seed), state)
+        assert out.status is IntegrityStatus.VERIFIED, out.details()
+        assert out.residual_m is not None and out.residual_m < 0.3
+
+
+def test_a_third_of_the_anchors_really_moving_changes_nothing() -> None:
+    state, places = room()
+    moved = places.copy()
+    moved[[1, 4, 7]] += np.array([[1.2, -0.8, 0], [-1.5, 0.3, 0], [0.4, 1.9, 0]])
+    assert run_check(observe(moved, None, 0.05, 3), state).status is IntegrityStatus.VERIFIED
+    corr = RigidCorrection(math.radians(4.0), (0.6, -0.3, 0.0))
+    out = run_check(observe(moved, corr, 0.05, 4), state)
+    assert out.status is IntegrityStatus.HELD and out.yaw_deg == pytest.approx(4.0, abs=1.0)
+
+
+def test_too_few_anchors_is_unverifiable_and_passes() -> None:
+    state, places = room(n=2)
+    out = run_check(observe(places, RigidCorrection(0.0, (1.0, 0.0, 0.0)), 0.02, 5), state)
+    assert out.status is IntegrityStatus.UNVERIFIABLE and not out.held and "fewer than 3" in out.reason
+
+
+def test_precise_data_needs_less_evidence_than_noisy_data() -> None:
+    # 2 degrees: held when stable objects are placed to 2 cm, not when the memory knows them to 20 cm.
+    state, places = room()
+    obs_ = observe(places, RigidCorrection(math.radians(2.0), (0.0, 0.0, 0.0)), 0.02, 6)
+    assert check(state, obs_, LabelMatcher(), AlignmentConfig(), seed=1, noise_m=0.02).held
+    assert not check(state, obs_, LabelMatcher(), AlignmentConfig(), seed=1, noise_m=0.2).held
+
+
+def test_realign_applies_the_correction_and_processes_the_session() -> None:
+    names = LABELS[:6]
+    places = {n: (1.0 + k, 1.0 + (k % 3), 0.5) for k, n in enumerate(names)}
+    s1 = session(1, [obs(f"{n}1", n, places[n]) for n in names])
+    s2 = session(2, [obs(f"{n}2", n, places[n]) for n in names])
+    corr = RigidCorrection(math.radians(5.0), (0.8, -0.4, 0.0))
+    bad = {n: tuple(corr.apply(np.array([p]))[0]) for n, p in places.items()}
+    moved = dict(bad, sofa=tuple(corr.apply(np.array([[5.0, 5.0, 0.5]]))[0]))
+    s3 = session(3, [obs(f"{n}3", n, moved[n]) for n in names])
+    config = Config(alignment=AlignmentConfig(realign=True))
+    state = EnvironmentState("room")
+    outs = []
+    for s in (s1, s2, s3):
+        out = process_session(state, s, config=config)
+        state, outs = out.state, [*outs, out]
+    third = outs[2]
+    assert third.record.integrity["status"] == "realigned" and not third.record.held
+    assert third.record.integrity["yaw_deg"] == pytest.approx(5.0, abs=0.2)
+    types = {(e.track_id, e.type) for e in third.events}
+    sofa = next(t.track_id for t in state.tracks.values() if t.label == "sofa")
+    assert (sofa, EventType.MOVE) in types  # the real change inside the corrected session is detected
+    assert sum(1 for _, t in types if t is EventType.MOVE) == 1
+    assert np.allclose(state.tracks[sofa].position, (5.0, 5.0, 0.5), atol=1e-6)
