@@ -43,6 +43,19 @@ def configure(parser: argparse.ArgumentParser) -> None:
         metavar="SEEDS",
         help="also generate lab scenarios at the simulator's default difficulty for these seeds (e.g. 1-10)",
     )
+    parser.add_argument(
+        "--stress",
+        action="store_true",
+        help="run the robustness suite instead: simulator stress families x full / no-appearance / naive",
+    )
+    parser.add_argument(
+        "--seeds",
+        type=int,
+        default=None,
+        metavar="N",
+        help="--stress: seeds 1..N per level (default 5)",
+    )
+    parser.add_argument("--quick", action="store_true", help="--stress: one seed and one level per family")
     parser.add_argument("--json", type=Path, metavar="OUT", help="write the summary JSON here")
     parser.add_argument("--plots", type=Path, metavar="DIR", help="write PNG plots into this folder")
     parser.add_argument(
@@ -68,8 +81,14 @@ def run(args: argparse.Namespace) -> int:
     from ltmem.evals import harness
 
     dirs: list[Path] = list(args.dirs)
+    if args.stress:
+        if dirs or args.simulate or args.ltmem_demo:
+            raise InputError("--stress simulates its own scenes: give no folders, --simulate or --ltmem-demo")
+        return _stress(args)
+    if args.seeds is not None or args.quick:
+        raise InputError("--seeds and --quick go with --stress")
     if not dirs and not args.simulate and not args.ltmem_demo:
-        raise InputError("give scenario folders, --simulate SEEDS, or --ltmem-demo PATH")
+        raise InputError("give scenario folders, --simulate SEEDS, --ltmem-demo PATH or --stress")
     out_doc: dict[str, object] = {}
     with tempfile.TemporaryDirectory(prefix="ltmem-eval-scenarios-") as tmp:
         if args.simulate:
@@ -118,4 +137,32 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(out_doc, indent=1) + "\n", encoding="utf-8")
+    return 0
+
+
+def _stress(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from ltmem.errors import InputError
+    from ltmem.evals import stress
+
+    seeds = stress.DEFAULT_SEEDS if args.seeds is None else args.seeds
+    if seeds < 1:
+        raise InputError("--seeds must be at least 1", field="--seeds")
+
+    def progress(jobs: list[tuple[stress.Family, stress.Level, int]]) -> object:
+        bar = tqdm(jobs, desc="stress", unit="scene", file=sys.stderr)
+        for job in bar:
+            bar.set_postfix_str(f"{job[0].name} {job[1].name} seed {job[2]}")
+            yield job
+
+    report = stress.run_stress(seeds, quick=args.quick, workdir=args.workdir, progress=progress)  # type: ignore[arg-type]
+    print(stress.format_table(report))
+    if args.plots:
+        from ltmem.evals.plots import plot_stress
+
+        print(f"\nplots: {plot_stress(report, args.plots / 'stress.png')}")
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(report.to_json(), indent=1) + "\n", encoding="utf-8")
     return 0

@@ -17,6 +17,7 @@ examples:
   ltmem simulate --seed 1 --out runs/lab1
   ltmem simulate --seed 7 --out runs/hard --noise 1.5 --occlusion 2 --misaligned 2 --twins 2
   ltmem simulate --seed 3 --out runs/parking --scene parking
+  ltmem simulate --seed 1 --out runs/stress --embedder clip-like --label-variants 0.1 --misalign-yaw 6
 """
 
 
@@ -37,6 +38,13 @@ def _non_negative_int(text: str) -> int:
         raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
     if value < 0:
         raise argparse.ArgumentTypeError(f"must be >= 0, got {text}")
+    return value
+
+
+def _unit_interval(text: str) -> float:
+    value = _non_negative_float(text)
+    if value > 1:
+        raise argparse.ArgumentTypeError(f"must be between 0 and 1, got {text}")
     return value
 
 
@@ -91,6 +99,61 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--embedding-dim", type=int, default=32, metavar="D", help="dimension of the appearance embeddings (default 32)"
     )
+    stress = parser.add_argument_group("stress options (lab only; defaults: the simulator's usual scene)")
+    stress.add_argument(
+        "--appearance-cos",
+        type=_unit_interval,
+        default=None,
+        metavar="C",
+        help="target cosine between two observations of one object in different sessions (default: from --noise)",
+    )
+    stress.add_argument(
+        "--embedder",
+        choices=("default", "clip-like"),
+        default="default",
+        help="clip-like: every embedding in a narrow cone (different objects at 0.7-0.85, the same object "
+        "0.6-0.95): appearance nearly uninformative",
+    )
+    stress.add_argument(
+        "--label-variants",
+        type=_unit_interval,
+        default=0.0,
+        metavar="RATE",
+        help="chance that an observation's label is a variant: synonym, plural, case, spacing (e.g. 0.1)",
+    )
+    stress.add_argument(
+        "--misalign-shift",
+        type=_non_negative_float,
+        default=None,
+        metavar="M",
+        help="misaligned sessions shifted by M metres in a random horizontal direction",
+    )
+    stress.add_argument(
+        "--misalign-yaw",
+        type=_non_negative_float,
+        default=None,
+        metavar="DEG",
+        help="misaligned sessions rotated by DEG degrees about the room's centre (with --misalign-shift or alone)",
+    )
+    stress.add_argument(
+        "--move-range",
+        type=_non_negative_float,
+        nargs=2,
+        default=None,
+        metavar=("LO", "HI"),
+        help="draw move distances of semi-static and volatile objects from [LO, HI] metres",
+    )
+    stress.add_argument(
+        "--unobserved-changes",
+        action="store_true",
+        help="also move and remove objects inside a session's unobserved region (dated when next observed)",
+    )
+    stress.add_argument(
+        "--change-in-misaligned",
+        action="store_true",
+        help="move one object inside each misaligned session (dated to the next regular session)",
+    )
+    stress.add_argument("--twins-mixed", action="store_true", help="one twin of each pair static, the other volatile")
     parser.add_argument(
         "--render",
         action="store_true",
@@ -122,6 +185,15 @@ def run(args: argparse.Namespace) -> int:
         misaligned=args.misaligned,
         twins=args.twins,
         embedding_dim=args.embedding_dim,
+        appearance_cos=args.appearance_cos,
+        embedder=args.embedder,
+        label_variants=args.label_variants,
+        misalign_shift_m=args.misalign_shift,
+        misalign_yaw_deg=args.misalign_yaw,
+        move_range_m=tuple(args.move_range) if args.move_range else None,
+        unobserved_changes=args.unobserved_changes,
+        change_in_misaligned=args.change_in_misaligned,
+        twins_mixed=args.twins_mixed,
     )
     out: Path = args.out
     written = write_simulation(result, out)

@@ -26,6 +26,24 @@ TWIN_COS = 0.995
 OBSERVATION_COS = 0.95
 """Typical cosine between a session's observed embedding and the object's true one (noise = 1)."""
 
+# The clip-like embedder (`embedder="clip-like"`): every vector sits in a narrow cone around one shared
+# direction g, as CLIP's do; a vector is sqrt(CLIP_CONE_COS) g + sqrt(1 - CLIP_CONE_COS) r with a residual r
+# orthogonal to g, and only the residual carries identity and takes the light's noise. Two vectors then have
+# cosine CLIP_CONE_COS + (1 - CLIP_CONE_COS) x (the cosine of their residuals).
+CLIP_CONE_COS = 0.6
+"""Cosine that any two clip-like vectors share through the common direction."""
+CLIP_CLASS_COS = 0.6
+"""Residual cosine between two labels' directions."""
+CLIP_LABEL_COS = 0.9
+"""Residual cosine between two objects of one label."""
+CLIP_LIGHT_COS = (0.85, 0.97)
+"""Range of one observation's residual cosine to its object's (drawn uniformly) in familiar light."""
+CLIP_NEW_LIGHT_COS = (0.1, 0.6)
+"""The same range under new light, which an observation meets with chance P_CLIP_NEW_LIGHT."""
+P_CLIP_NEW_LIGHT = 0.25
+"""Measured over observations in different sessions (dimension 32): different objects of one label at cosine
+~0.82 (5-95%: 0.60-0.93), of different labels ~0.73 (0.57-0.85), the same object ~0.84 (0.61-0.96)."""
+
 
 @dataclass(frozen=True)
 class CatalogEntry:
@@ -125,8 +143,18 @@ def random_unit(rng: np.random.Generator, dim: int) -> np.ndarray:
 def mix_appearance(rng: np.random.Generator, shared: np.ndarray, cos_shared: float) -> np.ndarray:
     """A unit vector with cosine `cos_shared` to `shared` (up to the random overlap of the rest)."""
     raw = np.asarray(rng.normal(size=shared.shape[0]), dtype=float)
-    own = unit(raw - float(raw @ shared) * shared)
-    return unit(np.sqrt(cos_shared) * shared + np.sqrt(1.0 - cos_shared) * own)
+    return blend(shared, raw, cos_shared)
+
+
+def blend(shared: np.ndarray, own: np.ndarray, cos_shared: float) -> np.ndarray:
+    """The unit vector sqrt(cos_shared) shared + sqrt(1 - cos_shared) own', own' being `own` made orthogonal to
+    `shared`: two blends of one shared vector have cosine ~`cos_shared`."""
+    return unit(np.sqrt(cos_shared) * shared + np.sqrt(1.0 - cos_shared) * orthogonal(own, shared))
+
+
+def orthogonal(v: np.ndarray, axis: np.ndarray) -> np.ndarray:
+    """`v` without its component along the unit vector `axis`, normalised."""
+    return unit(v - float(v @ axis) * axis)
 
 
 def perturb(rng: np.random.Generator, v: np.ndarray, cos: float) -> np.ndarray:
@@ -138,10 +166,52 @@ def perturb(rng: np.random.Generator, v: np.ndarray, cos: float) -> np.ndarray:
     return unit(v + rng.normal(scale=scale, size=dim))
 
 
+def target_observation_cos(same_object_cos: float) -> float:
+    """Cosine of each observation to the truth that gives two observations of one object `same_object_cos`."""
+    return float(np.sqrt(same_object_cos))
+
+
 def observation_cos(noise: float) -> float:
     """Expected cosine of an observed embedding to the truth: OBSERVATION_COS at noise 1, 1 at noise 0."""
     spread = (1.0 / OBSERVATION_COS**2 - 1.0) * noise**2
     return float(1.0 / np.sqrt(1.0 + spread))
+
+
+@dataclass(frozen=True)
+class ClipBasis:
+    """The two shared directions of the clip-like embedder (see CLIP_CONE_COS)."""
+
+    common: np.ndarray
+    """g: the direction every vector shares."""
+    class_axis: np.ndarray
+    """A residual direction (orthogonal to g) that every label's residual shares by CLIP_CLASS_COS."""
+
+    @classmethod
+    def draw(cls, rng: np.random.Generator, dim: int) -> ClipBasis:
+        common = random_unit(rng, dim)
+        return cls(common, orthogonal(rng.normal(size=dim), common))
+
+    def cone(self, residual: np.ndarray) -> np.ndarray:
+        return unit(np.sqrt(CLIP_CONE_COS) * self.common + np.sqrt(1.0 - CLIP_CONE_COS) * residual)
+
+    def label_residual(self, raw: np.ndarray) -> np.ndarray:
+        """A label's residual direction, from a random vector."""
+        return orthogonal(blend(self.class_axis, raw, CLIP_CLASS_COS), self.common)
+
+    def object_vector(self, rng: np.random.Generator, label_residual: np.ndarray) -> np.ndarray:
+        """An object's true vector: its residual shares CLIP_LABEL_COS with its label's."""
+        return self.cone(orthogonal(mix_appearance(rng, label_residual, CLIP_LABEL_COS), self.common))
+
+    def observe(self, rng: np.random.Generator, truth: np.ndarray, residual_cos: float) -> np.ndarray:
+        """An observed vector: the truth's residual perturbed to `residual_cos`, the shared part kept."""
+        residual = orthogonal(truth, self.common)
+        return self.cone(orthogonal(perturb(rng, residual, residual_cos), self.common))
+
+    @staticmethod
+    def residual_cos(same_object_cos: float) -> float:
+        """The residual cosine per observation that gives two observations of one object `same_object_cos`."""
+        share = (same_object_cos - CLIP_CONE_COS) / (1.0 - CLIP_CONE_COS)
+        return float(np.sqrt(min(1.0, max(share, 0.05**2))))
 
 
 def make_object(entry: CatalogEntry, object_id: str, appearance: np.ndarray, label: str | None = None) -> SceneObject:

@@ -20,12 +20,18 @@ One JSON document per scenario, written beside its `sessions/` folder as `ground
   absent): the physical truth, also in misaligned sessions (where observations are offset) and in sessions where
   the object lay outside the coverage.
 - `observations` maps every observation id of every session file to the object that produced it.
-- `events` lists every state change and nothing else (NONE left out), derived from the placements:
-  APPEAR (first presence), MOVE (present in consecutive non-misaligned sessions, displaced), DISAPPEAR (first
-  session absent after presence), REAPPEAR (present again after a DISAPPEAR, in place or elsewhere). Misaligned
-  sessions hold no events: the session after one is compared with the state before it. The simulator scripts a
-  change only where both the old and the new position are inside the session's coverage, so every event is
-  observable. `position` / `previous_position` are the true positions (null where absent), rounded to 4 decimals.
+- `events` lists every state change and nothing else (NONE left out), derived from the placements as an ideal
+  observer of the sessions would date them: per object, the last observed state (a position, or absent) is
+  compared with what each session observes. APPEAR (first observed presence), MOVE (observed at another place
+  than last observed), DISAPPEAR (absent, or elsewhere unobserved, while the place where it was last observed
+  is inside the coverage), REAPPEAR (observed again after a DISAPPEAR, in place or elsewhere); an object whose
+  place the session did not observe keeps its last observed state. So a change scripted where the robot could
+  not see it (`unobserved_changes`) is dated to the first later session that observes it, and misaligned
+  sessions hold no events: the session after one is compared with the state before it (a change made inside a
+  misaligned session is dated to the next regular session). At the simulator's default options every change is
+  scripted where both the old and the new position are inside the session's coverage, so each event falls in
+  the session of the change. `position` / `previous_position` are the true positions (null where absent),
+  rounded to 4 decimals.
 - `misaligned_sessions`: sessions whose observations are offset by a rigid transform with no real change.
 - `qa`: questions with exact structured answers (one schema per `type`; see `ltmem.evals.qa`). An item may carry
   `accept`: a list of other answers that are equally correct (ties, e.g. several objects that never changed for
@@ -80,7 +86,7 @@ def derive_events(scene: Scene) -> list[dict[str, Any]]:
     """Every state change of every object, in session order then object order (see module docstring)."""
     events: list[dict[str, Any]] = []
     last: dict[str, Vec3 | None] = {}
-    """Per object: its position in the last non-misaligned session (None: absent); missing: never seen."""
+    """Per object: where a regular session last observed it (None: observed absent); missing: never seen."""
     gone_from: dict[str, Vec3] = {}
     for session in scene.sessions:
         if session.misalignment is not None:
@@ -88,7 +94,7 @@ def derive_events(scene: Scene) -> list[dict[str, Any]]:
         now = placements_by_object(session)
         for obj in scene.objects:
             placement = now.get(obj.id)
-            pos = placement.position if placement else None
+            pos = placement.position if placement and observed(session, placement.position) else None
             kind: str | None = None
             previous: Vec3 | None = None
             if obj.id not in last:
@@ -100,6 +106,8 @@ def derive_events(scene: Scene) -> list[dict[str, Any]]:
                 if before is not None and pos is not None and distance(before, pos) > 1e-9:
                     kind, previous = "MOVE", before
                 elif before is not None and pos is None:
+                    if not observed(session, before):
+                        continue  # neither the object nor its last place in view: nothing known has changed
                     kind, previous = "DISAPPEAR", before
                     gone_from[obj.id] = before
                 elif before is None and pos is not None:

@@ -28,6 +28,8 @@ log = logging.getLogger(__name__)
 
 METHODS = ("full", "geometric", "no-reid", "no-volatility", "full+llm")
 """Every method, in the order tables list them."""
+EXTRA_METHODS = ("naive",)
+"""Methods `run_method` also runs that `ltmem eval` does not list: the robustness suite's naive tracker."""
 
 PAPER: dict[str, tuple[float | None, float | None, float | None]] = {
     "full": (0.910, 0.820, 0.600),
@@ -172,15 +174,15 @@ def run_method(
 ) -> MethodRun:
     """Build a fresh memory for one method in a new folder inside `workdir` and score it. (A new folder each
     time: Chroma caches its client per path within a process, so a deleted and recreated path breaks it.)"""
-    if method not in METHODS:
+    if method not in METHODS + EXTRA_METHODS:
         raise InputError(f"unknown method {method!r}; methods: {', '.join(METHODS)}", field="--method")
     started = time.perf_counter()
     truth = scenario.ground_truth
-    if method == "geometric":
-        from ltmem.evals.baselines import geometric_export
+    if method in ("geometric", "naive"):
+        from ltmem.evals.baselines import geometric_export, naive_export
 
         docs = [json.loads(p.read_text(encoding="utf-8")) for p in scenario.session_paths]
-        export = geometric_export(docs)
+        export = geometric_export(docs) if method == "geometric" else naive_export(docs)
         return MethodRun(
             scenario.name,
             method,

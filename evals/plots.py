@@ -9,6 +9,8 @@
 - `occupancy.png`: for each parking scenario, observed cars per session (memory) against the truth, with
   weekday and time of day.
 - Replay: `replay-volatility.png` (ours against the authors' V_t for four objects) and `replay-<env>-<object>.png`.
+- Robustness suite (`ltmem eval --stress --plots DIR`): `stress.png`, event F1 of `full`, `no-appearance` and
+  `naive` per family and level, with the misaligned sessions `full` caught under each misalignment level.
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
     from ltmem.evals.harness import Evaluation, MethodRun, Scenario
+    from ltmem.evals.stress import StressReport
 
 EVENT_STYLE: dict[str, tuple[str, str]] = {
     "APPEAR": ("o", "#2ca02c"),
@@ -436,3 +439,44 @@ def write_replay_plots(report: dict[str, Any], out_dir: str | Path) -> list[Path
         fig.suptitle(f"{env} {name} ({how}): our events (labels) and V_t against the authors' V_t", fontsize=11)
         written.append(_save(fig, out / f"replay-{env}-{_slug(name)}.png"))
     return written
+
+
+# -- robustness suite ----------------------------------------------------------------------------------------------
+
+
+def plot_stress(report: StressReport, path: Path) -> Path:
+    """Grouped bars: event F1 of each stress method per family / level; families separated by gaps."""
+    plt = _pyplot()
+    from ltmem.evals.stress import STRESS_METHODS
+
+    results = report.results
+    xs: list[float] = []
+    x = 0.0
+    for i, r in enumerate(results):
+        if i and r.family != results[i - 1].family:
+            x += 0.6
+        xs.append(x)
+        x += 1.0
+    width = 0.8 / len(STRESS_METHODS)
+    colours = plt.get_cmap("tab10")
+    fig, ax = plt.subplots(figsize=(max(9.0, 0.42 * x + 2), 4.8))
+    for k, m in enumerate(STRESS_METHODS):
+        offset = (k - (len(STRESS_METHODS) - 1) / 2) * width
+        ax.bar([v + offset for v in xs], [r.f1(m) for r in results], width * 0.92, color=colours(k), label=m)
+    for v, r in zip(xs, results, strict=True):
+        check = r.integrity.get("full", {})
+        if check.get("misaligned"):
+            ax.text(v, 1.02, f"{check['caught']}/{check['misaligned']}", ha="center", va="bottom", fontsize=6)
+    ax.set_xticks(xs)
+    ax.set_xticklabels([f"{r.family}\n{r.level}" for r in results], rotation=90, fontsize=7)
+    ax.set_ylim(0, 1.12)
+    ax.set_ylabel("event F1")
+    n = len(report.seeds)
+    ax.set_title(
+        f"Robustness suite ({n} seed{'s' if n != 1 else ''} per level; "
+        "numbers above: misaligned sessions held by full)",
+        fontsize=9,
+    )
+    ax.legend(fontsize=8, ncol=3, loc="lower left", frameon=False)
+    ax.grid(axis="y", alpha=0.25)
+    return _save(fig, path)

@@ -24,15 +24,16 @@ from __future__ import annotations
 import json
 import math
 import re
-from dataclasses import dataclass, field
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
 from datetime import datetime, timedelta
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
 from ltmem.errors import InputError
-from ltmem.evals import catalog
+from ltmem.evals import catalog, label_variants
 from ltmem.evals.catalog import CatalogEntry
 from ltmem.evals.groundtruth import build_ground_truth, derive_events, observed
 from ltmem.evals.qa import lab_questions, parking_questions
@@ -60,6 +61,60 @@ every other volatile object moves at most two times fewer, so that "which moved 
 P_VOLATILE_DISAPPEAR = 0.1
 P_VOLATILE_REAPPEAR = 0.5
 P_REAPPEAR_IN_PLACE = 0.4
+P_HIDDEN_CHANGE = 0.6
+"""With `unobserved_changes`: chance that a movable object lying in a session's unobserved region changes
+there (a volatile one disappears or moves, a semi-static one moves) beyond its scheduled moves."""
+
+Embedder = Literal["default", "clip-like"]
+EMBEDDERS: tuple[str, ...] = ("default", "clip-like")
+LABEL_STREAM, EMBEDDER_STREAM = 1, 2
+"""Random streams of their own (seeded by (seed, stream)) for the label variants and the clip-like embedder's
+draws, so that switching either on leaves every other draw, and so the scene, as it was."""
+
+
+@dataclass(frozen=True)
+class Variations:
+    """Stress options of the lab scene (`ltmem eval --stress`); the defaults are the simulator's own behaviour."""
+
+    appearance_cos: float | None = None
+    """Target cosine between two observations of one object in different sessions (None: from `noise`)."""
+    embedder: Embedder = "default"
+    """`clip-like`: every vector in a narrow cone (catalog.CLIP_CONE_COS), appearance nearly uninformative."""
+    label_variants: float = 0.0
+    """Chance that an observation's label is an open-vocabulary variant (ltmem.evals.label_variants)."""
+    misalign_shift_m: float | None = None
+    """Translation of each misaligned session, metres in a random horizontal direction."""
+    misalign_yaw_deg: float | None = None
+    """Rotation of each misaligned session about the room's centre, degrees (random sign)."""
+    move_range_m: tuple[float, float] | None = None
+    """Distances of semi-static and volatile moves, drawn uniformly (None: catalog.MIN_MOVE_M..MAX_MOVE_M)."""
+    unobserved_changes: bool = False
+    """Script moves and disappearances of objects inside a session's unobserved region."""
+    change_in_misaligned: bool = False
+    """Script one real move inside each misaligned session."""
+    twins_mixed: bool = False
+    """One twin of each pair static, the other volatile."""
+
+    @property
+    def misalign_set(self) -> bool:
+        return self.misalign_shift_m is not None or self.misalign_yaw_deg is not None
+
+    def validate(self) -> None:
+        if self.appearance_cos is not None and not 0.0 < self.appearance_cos <= 1.0:
+            raise InputError("appearance cosine must be in (0, 1]", field="appearance_cos")
+        if self.embedder not in EMBEDDERS:
+            raise InputError(f"unknown embedder {self.embedder!r}; choose one of {', '.join(EMBEDDERS)}",
+                             field="embedder")
+        if not 0.0 <= self.label_variants <= 1.0:
+            raise InputError("label-variant rate must be between 0 and 1", field="label_variants")
+        for name in ("misalign_shift_m", "misalign_yaw_deg"):
+            value = getattr(self, name)
+            if value is not None and (value < 0 or not math.isfinite(value)):
+                raise InputError(f"{name} must be a finite number >= 0", field=name)
+        if self.move_range_m is not None:
+            lo, hi = self.move_range_m
+            if not (0.0 < lo <= hi and math.isfinite(hi)):
+                raise InputError("move range must be 0 < LO <= HI (metres)", field="move_range_m")
 
 
 @dataclass
@@ -135,12 +190,29 @@ def stamp(rng: np.random.Generator, day: datetime, tod: str) -> tuple[str, dict[
     return at.strftime("%Y-%m-%dT%H:%M:00Z"), {"weekday": WEEKDAYS[at.weekday()], "time_of_day": tod}
 
 
-def random_misalignment(rng: np.random.Generator) -> Misalignment:
+def random_misalignment(
+    rng: np.random.Generator,
+    shift_m: float | None = None,
+    yaw_deg: float | None = None,
+    centre: Vec3 = (0.0, 0.0, 0.0),
+) -> Misalignment:
+    """A 0.5-0.8 m translation plus a 0.3-1 degree yaw about the origin; or, when `shift_m` or `yaw_deg` is
+    given, exactly that translation (random horizontal direction) and that yaw about `centre` (random sign),
+    the other one zero. Both draw the same random numbers."""
     angle = rng.uniform(0.0, 2 * math.pi)
     norm = rng.uniform(0.5, 0.8)
-    yaw = math.radians(rng.uniform(0.3, 1.0)) * (1 if rng.random() < 0.5 else -1)
-    t = (norm * math.cos(angle), norm * math.sin(angle), float(rng.normal(0.0, 0.02)))
-    return Misalignment(translation_m=t, yaw_rad=yaw)
+    magnitude = math.radians(rng.uniform(0.3, 1.0))
+    sign = 1 if rng.random() < 0.5 else -1
+    yaw = magnitude * sign
+    dz = float(rng.normal(0.0, 0.02))
+    if shift_m is None and yaw_deg is None:
+        return Misalignment(translation_m=(norm * math.cos(angle), norm * math.sin(angle), dz), yaw_rad=yaw)
+    norm, yaw = shift_m or 0.0, math.radians(yaw_deg or 0.0) * sign
+    c, s = math.cos(yaw), math.sin(yaw)
+    # R (p - centre) + centre + shift  =  R p + (centre - R centre + shift)
+    tx = centre[0] - (c * centre[0] - s * centre[1]) + norm * math.cos(angle)
+    ty = centre[1] - (s * centre[0] + c * centre[1]) + norm * math.sin(angle)
+    return Misalignment(translation_m=(tx, ty, 0.0), yaw_rad=yaw)
 
 
 def apply_misalignment(m: Misalignment, p: Vec3) -> Vec3:
@@ -191,9 +263,23 @@ class _Plan:
 
 class _LabBuilder:
     def __init__(
-        self, rng: np.random.Generator, n_objects: int, n_sessions: int, noise: float, occlusion: float, dim: int
+        self,
+        rng: np.random.Generator,
+        n_objects: int,
+        n_sessions: int,
+        noise: float,
+        occlusion: float,
+        dim: int,
+        variations: Variations = Variations(),
+        clip: catalog.ClipBasis | None = None,
     ) -> None:
         self.rng = rng
+        self.var = variations
+        self.clip = clip
+        self.pending: set[str] = set()
+        """Objects changed where the session could not see (or inside a misaligned session), not yet seen since."""
+        self.reveal = False
+        """Whether the next regular session must observe the whole room (to reveal a hidden change)."""
         self.T = n_sessions
         self.noise = noise
         self.occlusion = occlusion
@@ -231,7 +317,10 @@ class _LabBuilder:
             entries += [(catalog.by_label(dup_label), None)] * 2
         twin_pool = [catalog.TWIN_CATALOG[int(i)] for i in rng.permutation(len(catalog.TWIN_CATALOG))]
         for k in range(n_twins):
-            entries += [(twin_pool[k], f"twin{k}")] * 2
+            if self.var.twins_mixed:  # one twin never moves, the other is volatile
+                entries += [(replace(twin_pool[k], volatility_class=c), f"twin{k}") for c in ("static", "volatile")]
+            else:
+                entries += [(twin_pool[k], f"twin{k}")] * 2
 
         label_vec: dict[str, np.ndarray] = {}
         twin_vec: dict[str, np.ndarray] = {}
@@ -239,9 +328,12 @@ class _LabBuilder:
         twin_ids: dict[str, list[str]] = {}
         for n, (entry, twin) in enumerate(shuffled, start=1):
             oid = f"obj{n:02d}"
-            shared = label_vec.setdefault(entry.label, catalog.random_unit(rng, self.dim))
+            raw = catalog.random_unit(rng, self.dim)
+            shared = label_vec.setdefault(entry.label, raw if self.clip is None else self.clip.label_residual(raw))
             if twin and twin in twin_vec:
                 appearance = catalog.mix_appearance(rng, twin_vec[twin], catalog.TWIN_COS**2)  # cosine exactly TWIN_COS
+            elif self.clip is not None:
+                appearance = self.clip.object_vector(rng, shared)
             else:
                 appearance = catalog.mix_appearance(rng, shared, catalog.LABEL_COS)
                 if twin:
@@ -322,14 +414,17 @@ class _LabBuilder:
         state: dict[str, Placement],
         region: _Region | None,
         old: Vec3 | None = None,
+        hidden: bool = False,
     ) -> bool:
+        """Whether `pos` is free for the object: in the room, clear of others, and observable in the session
+        (`hidden`: inside the unobserved region instead), in both cases clear of the region's boundary."""
         obj = self.plans[oid].obj
         r = catalog.footprint_radius_m(obj.size_m)
         X, Y, _ = self.room
         hx, hy, _ = (v / 2 + 0.01 for v in _aabb(obj.size_m, yaw))
         if not (hx <= pos[0] <= X - hx and hy <= pos[1] <= Y - hy):
             return False
-        if region is not None and (region.contains(pos) or region.clearance(pos) < self._margin(oid)):
+        if region is not None and (region.contains(pos) != hidden or region.clearance(pos) < self._margin(oid)):
             return False
         twin = self.plans[oid].twin
         for other, placement in state.items():
@@ -376,17 +471,24 @@ class _LabBuilder:
                 return True
         return False
 
-    def _move(self, oid: str, state: dict[str, Placement], region: _Region | None, min_d: float | None = None) -> bool:
+    def _move(
+        self, oid: str, state: dict[str, Placement], region: _Region | None, min_d: float | None = None,
+        hidden: bool = False,
+    ) -> bool:
+        """Move a present object by a scripted distance to a free place (`hidden`: inside the unobserved region)."""
         rng = self.rng
         cls = self.plans[oid].obj.volatility_class
         old = state[oid]
-        lo = catalog.MIN_MOVE_M[cls] if min_d is None else min_d
-        hi = max(lo + 0.5, catalog.MAX_MOVE_M[cls])
+        if self.var.move_range_m is not None:
+            lo, hi = self.var.move_range_m
+        else:
+            lo = catalog.MIN_MOVE_M[cls] if min_d is None else min_d
+            hi = max(lo + 0.5, catalog.MAX_MOVE_M[cls])
         for _ in range(200):
             angle, d = rng.uniform(-math.pi, math.pi), rng.uniform(lo, hi)
             pos = (old.position[0] + d * math.cos(angle), old.position[1] + d * math.sin(angle), old.position[2])
             yaw = rng.uniform(-math.pi, math.pi)
-            if self._free(oid, pos, yaw, state, region, old=old.position):
+            if self._free(oid, pos, yaw, state, region, old=old.position, hidden=hidden):
                 state[oid] = _placement(oid, pos, yaw)
                 self.moves[oid] = self.moves.get(oid, 0) + 1
                 return True
@@ -427,9 +529,17 @@ class _LabBuilder:
         calendar = session_calendar(rng, T)
         truths: list[SessionTruth] = []
         state: dict[str, Placement] = {}
+        centre: Vec3 = (self.room[0] / 2, self.room[1] / 2, 0.0)
         for t in range(1, T + 1):
             recorded_at, metadata = calendar[t - 1]
             if t in misaligned:
+                if self.var.change_in_misaligned:
+                    self._change_unseen(state)
+                offset = (
+                    random_misalignment(rng, self.var.misalign_shift_m, self.var.misalign_yaw_deg, centre)
+                    if self.var.misalign_set
+                    else random_misalignment(rng)
+                )
                 truths.append(
                     SessionTruth(
                         index=t,
@@ -438,12 +548,14 @@ class _LabBuilder:
                         metadata=metadata,
                         placements=sorted(state.values(), key=lambda p: p.object_id),
                         coverage=coverage_boxes(self.room, None),
-                        misalignment=random_misalignment(rng),
+                        misalignment=offset,
                     )
                 )
                 continue
             region = None
-            if t >= 2 and rng.random() < min(0.9, P_OCCLUDED_SESSION * self.occlusion):
+            reveal, self.reveal = self.reveal, False
+            held_back, self.pending = (self.pending, set()) if reveal else (set(), self.pending)
+            if t >= 2 and not reveal and rng.random() < min(0.9, P_OCCLUDED_SESSION * self.occlusion):
                 region = self._choose_region(state)
             if t == 1:
                 first = sorted(
@@ -456,7 +568,8 @@ class _LabBuilder:
             else:
                 for i in rng.permutation(len(self.plans)):
                     oid = sorted(self.plans)[int(i)]
-                    self._step(oid, t, state, region)
+                    if oid not in held_back:  # a hidden change is seen as it was before anything else happens
+                        self._step(oid, t, state, region)
             truths.append(
                 SessionTruth(
                     index=t,
@@ -470,6 +583,40 @@ class _LabBuilder:
         objects = [self.plans[o].obj for o in sorted(self.plans)]
         return Scene(environment=LAB_ENVIRONMENT, room_size_m=self.room, objects=objects, sessions=truths)
 
+    def _change_unseen(self, state: dict[str, Placement]) -> None:
+        """Inside a misaligned session: move one present movable object (the truth dates it to the next regular
+        session, which then observes the whole room)."""
+        movable = [
+            o for o in sorted(state) if self.plans[o].obj.volatility_class != "static" and not self.plans[o].most_moved
+        ]
+        for i in self.rng.permutation(len(movable)):
+            oid = movable[int(i)]
+            if self._move(oid, state, None):
+                self.pending.add(oid)
+                self.reveal = True
+                return
+
+    def _hidden_change(self, oid: str, t: int, state: dict[str, Placement], region: _Region) -> None:
+        """With `unobserved_changes`, for a movable object inside the unobserved region: maybe change it there
+        (its scheduled moves, or by P_HIDDEN_CHANGE a disappearance or a move of a volatile object, an extra move
+        of a semi-static one)."""
+        rng = self.rng
+        plan = self.plans[oid]
+        due = sum(1 for s in plan.move_sessions if s <= t) - self.moves.get(oid, 0)
+        changed = False
+        if due > 0:
+            changed = self._move(oid, state, region, hidden=True)
+        elif not plan.most_moved and rng.random() < P_HIDDEN_CHANGE:
+            if plan.obj.volatility_class == "volatile" and rng.random() < 0.5:
+                self.gone_from[oid] = state.pop(oid)
+                plan.forced_disappear = None
+                changed = True
+            elif self.moves.get(oid, 0) < plan.max_moves:
+                changed = self._move(oid, state, region, hidden=True)
+        if changed:
+            self.pending.add(oid)
+            self.reveal = True
+
     def _step(self, oid: str, t: int, state: dict[str, Placement], region: _Region | None) -> None:
         rng = self.rng
         plan = self.plans[oid]
@@ -479,6 +626,9 @@ class _LabBuilder:
                 self._place(oid, state, region)  # deferred to the next session when it fails
             return
         if cls == "static":
+            return
+        if self.var.unobserved_changes and region is not None and oid in state and region.contains(state[oid].position):
+            self._hidden_change(oid, t, state, region)  # nothing else happens where the session cannot see
             return
         if cls == "semi-static" or plan.most_moved:
             # scheduled moves not yet made (one that met an unobservable or misaligned session comes later)
@@ -538,19 +688,40 @@ def _aabb(size: Vec3, yaw: float) -> Vec3:
 _SHAPE_FILL = {"box": 1.0, "cylinder": math.pi / 4, "sphere": math.pi / 6}
 
 
-def observe_scene(rng: np.random.Generator, scene: Scene, noise: float) -> tuple[list[dict[str, Any]], dict[str, str]]:
-    """Session documents for every session of `scene`, and the observation -> object map."""
+Embed = Callable[[np.random.Generator, np.ndarray], np.ndarray]
+"""An observed embedding from the object's true appearance vector (drawing from the generator it is given)."""
+
+
+def default_embed(noise: float) -> Embed:
+    obs_cos = catalog.observation_cos(noise)
+    return lambda rng, truth: catalog.perturb(rng, truth, obs_cos)
+
+
+def observe_scene(
+    rng: np.random.Generator,
+    scene: Scene,
+    noise: float,
+    *,
+    embed: Embed | None = None,
+    relabel: Callable[[str], str] | None = None,
+) -> tuple[list[dict[str, Any]], dict[str, str]]:
+    """Session documents for every session of `scene`, and the observation -> object map. `embed` draws the
+    observed embeddings (default: perturbed to catalog.observation_cos(noise)); `relabel` names each
+    observation's object (default: its label)."""
     docs: list[dict[str, Any]] = []
     truth: dict[str, str] = {}
     objects = {o.id: o for o in scene.objects}
-    obs_cos = catalog.observation_cos(noise)
+    embed = embed or default_embed(noise)
     for session in scene.sessions:
         rows: list[tuple[str, dict[str, Any]]] = []
         for placement in session.placements:
             if not observed(session, placement.position):
                 continue
             obj = objects[placement.object_id]
-            rows.append((obj.id, _observation(rng, obj, placement, session.misalignment, noise, obs_cos)))
+            row = _observation(rng, obj, placement, session.misalignment, noise, embed)
+            if relabel is not None:
+                row["label"] = relabel(obj.label)
+            rows.append((obj.id, row))
         observations = []
         for k, i in enumerate(rng.permutation(len(rows))):
             oid, row = rows[int(i)]
@@ -580,7 +751,7 @@ def _observation(
     placement: Placement,
     misalignment: Misalignment | None,
     noise: float,
-    obs_cos: float,
+    embed: Embed,
 ) -> dict[str, Any]:
     sigma, sigma_z = catalog.position_sigma_m(obj.size_m, noise), catalog.vertical_sigma_m(obj.size_m, noise)
     dx, dy = rng.normal(0.0, sigma, size=2) if sigma > 0 else (0.0, 0.0)
@@ -597,7 +768,7 @@ def _observation(
     shrink = 1.0 - noise * rng.uniform(0.0, 0.2, size=3)
     extent = [max(0.005, b * max(0.5, float(f))) for b, f in zip(box, shrink, strict=True)]
     volume = _SHAPE_FILL[obj.shape] * extent[0] * extent[1] * extent[2]
-    embedding = catalog.perturb(rng, np.asarray(obj.appearance), obs_cos)
+    embedding = embed(rng, np.asarray(obj.appearance))
     largest = max(obj.size_m)
     confidence = float(np.clip(rng.normal(0.93 if largest >= 0.3 else 0.85, 0.04), 0.3, 0.999))
     frames = int(round(6 + 25 * min(largest, 1.5))) + int(rng.integers(0, 10))
@@ -628,14 +799,36 @@ def simulate(
     misaligned: int = 1,
     twins: int = 1,
     embedding_dim: int = 32,
+    appearance_cos: float | None = None,
+    embedder: Embedder = "default",
+    label_variants: float = 0.0,
+    misalign_shift_m: float | None = None,
+    misalign_yaw_deg: float | None = None,
+    move_range_m: tuple[float, float] | None = None,
+    unobserved_changes: bool = False,
+    change_in_misaligned: bool = False,
+    twins_mixed: bool = False,
 ) -> SimulationResult:
     """Simulate `sessions` visits to an environment; reproducible from `seed`.
 
     `objects` is the number of objects in the lab (default 12, twins included) or of parking slots (default 36).
     `noise` scales position, size and appearance noise; `occlusion` the chance that a session leaves part of the
     room unobserved; `misaligned` is the number of misaligned sessions and `twins` of identical pairs (lab only:
-    the parking scene is fully observed and aligned).
+    the parking scene is fully observed and aligned). The remaining options stress the lab scene (lab only; see
+    `Variations`); at their defaults the output is the simulator's usual one.
     """
+    variations = Variations(
+        appearance_cos=appearance_cos,
+        embedder=embedder,
+        label_variants=label_variants,
+        misalign_shift_m=misalign_shift_m,
+        misalign_yaw_deg=misalign_yaw_deg,
+        move_range_m=move_range_m,
+        unobserved_changes=unobserved_changes,
+        change_in_misaligned=change_in_misaligned,
+        twins_mixed=twins_mixed,
+    )
+    variations.validate()
     if scene not in SCENES:
         raise InputError(f"unknown scene {scene!r}; choose one of {', '.join(SCENES)}", field="scene")
     if not 1 <= sessions <= 999:
@@ -652,6 +845,8 @@ def simulate(
     if scene == "parking":
         from ltmem.evals.parking import build_parking_scene
 
+        if variations != Variations():
+            raise InputError("the stress options apply to the lab scene only", field="scene")
         built = build_parking_scene(rng, slots=objects or 36, sessions=sessions, dim=embedding_dim)
         docs, obs_truth = observe_scene(rng, built, noise)
         events = derive_events(built)
@@ -660,14 +855,55 @@ def simulate(
         n_objects = 12 if objects is None else objects
         if not 4 <= n_objects <= 500:
             raise InputError("a lab scene holds between 4 and 500 objects", field="objects")
-        builder = _LabBuilder(rng, n_objects, sessions, noise, occlusion, embedding_dim)
+        light = np.random.default_rng((seed, EMBEDDER_STREAM)) if variations.embedder == "clip-like" else None
+        clip = catalog.ClipBasis.draw(light, embedding_dim) if light is not None else None
+        builder = _LabBuilder(rng, n_objects, sessions, noise, occlusion, embedding_dim, variations, clip)
         builder.compose(n_objects, twins)
         built = builder.build(misaligned)
-        docs, obs_truth = observe_scene(rng, built, noise)
+        docs, obs_truth = observe_scene(
+            rng,
+            built,
+            noise,
+            embed=_embedder(variations, noise, clip, light),
+            relabel=_relabeler(variations, seed),
+        )
         events = derive_events(built)
         qa = lab_questions(rng, built, events, noise=noise)
     truth = build_ground_truth(built, obs_truth, events, qa)
     return SimulationResult(scene=built, sessions=docs, ground_truth=truth, seed=seed)
+
+
+def _embedder(
+    variations: Variations, noise: float, clip: catalog.ClipBasis | None, light: np.random.Generator | None
+) -> Embed:
+    target = variations.appearance_cos
+    if clip is not None and light is not None:
+        fixed = None if target is None else clip.residual_cos(target)
+
+        def clip_embed(rng: np.random.Generator, truth: np.ndarray) -> np.ndarray:
+            if fixed is not None:
+                return clip.observe(rng, truth, fixed)
+            new_light = light.random() < catalog.P_CLIP_NEW_LIGHT
+            residual_cos = float(light.uniform(*(catalog.CLIP_NEW_LIGHT_COS if new_light else catalog.CLIP_LIGHT_COS)))
+            return clip.observe(rng, truth, residual_cos)
+
+        return clip_embed
+    if target is None:
+        return default_embed(noise)
+    obs_cos = catalog.target_observation_cos(target)
+    return lambda rng, truth: catalog.perturb(rng, truth, obs_cos)
+
+
+def _relabeler(variations: Variations, seed: int) -> Callable[[str], str] | None:
+    rate = variations.label_variants
+    if rate <= 0:
+        return None
+    labels = np.random.default_rng((seed, LABEL_STREAM))
+
+    def relabel(label: str) -> str:
+        return label_variants.draw_variant(labels, label) if labels.random() < rate else label
+
+    return relabel
 
 
 def session_filename(environment: str, index: int, total: int) -> str:

@@ -1,0 +1,306 @@
+"""The robustness suite behind `ltmem eval --stress`: the simulator's stress options, family by family.
+
+For every family and level (`FAMILIES`) and every seed, the lab scene is simulated with the level's options and
+three methods are scored on it with the harness's own pieces (`harness.run_method`, `metrics`):
+
+- `full`: the reasoning layer with its defaults;
+- `no-appearance`: `full` on the same sessions with every `embedding` and `image` field removed;
+- `naive`: the label-only nearest-neighbour tracker of `ltmem.evals.baselines`.
+
+Memories use exact retrieval (no Chroma index, `use_chroma=False`) and answer no questions, for speed. Figures
+per level are pooled over its seeds as `harness.pooled` pools them (event counts summed before the ratios). The
+integrity check is scored on `full`'s export (and on `no-appearance`'s, in the JSON): a misaligned session is
+caught when its export session is `held`; a healthy session held is a held session that is not misaligned.
+
+Appearance and label levels of one seed share the same scene: their draws come from random streams of their
+own (see `ltmem.evals.simulate.Variations`), so a column compares like with like.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import tempfile
+import time
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from ltmem.evals import harness
+from ltmem.evals.harness import MethodRun, Scenario
+from ltmem.evals.simulate import simulate, write_simulation
+
+STRESS_METHODS = ("full", "no-appearance", "naive")
+"""The three methods of every row, in column order."""
+APPEARANCE_FIELDS = ("embedding", "image")
+"""Observation fields that `no-appearance` removes."""
+DEFAULT_SEEDS = 5
+
+
+@dataclass(frozen=True)
+class Level:
+    name: str
+    options: dict[str, Any]
+    """Keyword arguments of `ltmem.evals.simulate.simulate`."""
+    quick: bool = False
+    """Part of `--quick`."""
+
+
+@dataclass(frozen=True)
+class Family:
+    name: str
+    description: str
+    levels: tuple[Level, ...]
+
+
+def _levels(key: str, values: Iterable[Any], names: Iterable[str], quick: Iterable[Any]) -> tuple[Level, ...]:
+    """One level per value of one simulate option; those in `quick` are part of `--quick`."""
+    keep = set(quick)
+    return tuple(Level(n, {key: v}, v in keep) for v, n in zip(values, names, strict=True))
+
+
+FAMILIES: tuple[Family, ...] = (
+    Family("default", "the simulator's default difficulty", (Level("default", {}, True),)),
+    Family(
+        "appearance",
+        "appearance noise: the same object's cosine across sessions",
+        _levels("appearance_cos", (0.95, 0.8, 0.65, 0.5), ("cos 0.95", "cos 0.80", "cos 0.65", "cos 0.50"), (0.5,)),
+    ),
+    Family(
+        "clip-like",
+        "a CLIP-like embedder: every vector in a narrow cone, appearance nearly uninformative",
+        (
+            Level("dim 32", {"embedder": "clip-like"}, True),
+            Level("dim 512", {"embedder": "clip-like", "embedding_dim": 512}),
+        ),
+    ),
+    Family(
+        "labels",
+        "open-vocabulary label variants (synonyms, plurals, case, spacing) per observation",
+        _levels("label_variants", (0.0, 0.05, 0.1, 0.2), ("0%", "5%", "10%", "20%"), (0.2,)),
+    ),
+    Family(
+        "shift",
+        "one misaligned session, shifted horizontally",
+        _levels("misalign_shift_m", (0.3, 0.5, 1.5, 3.0), ("0.3 m", "0.5 m", "1.5 m", "3 m"), (1.5,)),
+    ),
+    Family(
+        "yaw",
+        "one misaligned session, rotated about the room's centre (no shift)",
+        _levels("misalign_yaw_deg", (2.0, 3.0, 6.0, 15.0), ("2 deg", "3 deg", "6 deg", "15 deg"), (6.0,)),
+    ),
+    Family(
+        "two misaligned",
+        "two misaligned sessions in one run",
+        (
+            Level("1.5 m x2", {"misaligned": 2, "misalign_shift_m": 1.5}, True),
+            Level("6 deg x2", {"misaligned": 2, "misalign_yaw_deg": 6.0}),
+        ),
+    ),
+    Family(
+        "moves",
+        "move distances near the motion tolerance (default band 0.5-1.0 m)",
+        (
+            Level("0.3-0.5 m", {"move_range_m": (0.3, 0.5)}),
+            Level("0.5-1.0 m", {"move_range_m": (0.5, 1.0)}, True),
+            Level("1.0-1.5 m", {"move_range_m": (1.0, 1.5)}),
+        ),
+    ),
+    Family(
+        "unobserved",
+        "changes the robot could not see: in an unobserved region, or inside a misaligned session",
+        (
+            Level("hidden", {"unobserved_changes": True, "occlusion": 2.0}, True),
+            Level("in misaligned", {"change_in_misaligned": True}),
+        ),
+    ),
+    Family(
+        "twins",
+        "twins whose volatilities differ: one static, one volatile",
+        (
+            Level("1 pair", {"twins_mixed": True}, True),
+            Level("2 pairs", {"twins_mixed": True, "twins": 2}),
+        ),
+    ),
+)
+
+
+@dataclass
+class LevelResult:
+    family: str
+    level: str
+    options: dict[str, Any]
+    seeds: list[int]
+    runs: dict[str, list[MethodRun]] = field(default_factory=dict)
+    """Per method: one run per seed."""
+    integrity: dict[str, dict[str, int]] = field(default_factory=dict)
+    """Per memory method: misaligned, caught, healthy, healthy_held (sessions, over the seeds)."""
+    events: int = 0
+    """True events over the seeds."""
+
+    def f1(self, method: str) -> float:
+        return float(harness.pooled(self.runs[method])["event_f1"])
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "family": self.family,
+            "level": self.level,
+            "options": self.options,
+            "seeds": self.seeds,
+            "events": self.events,
+            "methods": {
+                m: {
+                    **{k: v for k, v in harness.pooled(runs).items() if not k.startswith("qa_") and k != "tokens"},
+                    "per_seed_f1": [r.events.f1 for r in runs],
+                }
+                for m, runs in self.runs.items()
+            },
+            "integrity": self.integrity,
+        }
+
+
+@dataclass
+class StressReport:
+    seeds: list[int]
+    quick: bool
+    results: list[LevelResult]
+    seconds: float
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "suite": "ltmem.stress/v1",
+            "seeds": self.seeds,
+            "quick": self.quick,
+            "retrieval": "exact (no Chroma index)",
+            "methods": list(STRESS_METHODS),
+            "seconds": round(self.seconds, 1),
+            "levels": [r.to_json() for r in self.results],
+        }
+
+
+Progress = Callable[[list[tuple[Family, Level, int]]], Iterable[tuple[Family, Level, int]]]
+
+
+def selected_levels(quick: bool = False) -> list[tuple[Family, Level]]:
+    return [(f, lv) for f in FAMILIES for lv in f.levels if lv.quick or not quick]
+
+
+def strip_appearance(document: dict[str, Any]) -> dict[str, Any]:
+    """A session document without any observation's `embedding` or `image` field."""
+    observations = [{k: v for k, v in o.items() if k not in APPEARANCE_FIELDS} for o in document["observations"]]
+    return {**document, "observations": observations}
+
+
+def _write_plain(folder: Path, plain: Path) -> None:
+    """Copy a scenario folder with appearance removed from every session file."""
+    (plain / "sessions").mkdir(parents=True, exist_ok=True)
+    for path in sorted((folder / "sessions").glob("*.json")):
+        doc = strip_appearance(json.loads(path.read_text(encoding="utf-8")))
+        (plain / "sessions" / path.name).write_text(json.dumps(doc, separators=(",", ":")) + "\n", encoding="utf-8")
+    shutil.copyfile(folder / "ground_truth.json", plain / "ground_truth.json")
+
+
+def integrity(export: dict[str, Any], ground_truth: dict[str, Any]) -> dict[str, int]:
+    """Misaligned sessions and how many were held; healthy sessions and how many were held."""
+    env = ground_truth["environment"]
+    held = {s["index"] for s in export.get("sessions", []) if s.get("environment", env) == env and s["held"]}
+    misaligned = set(ground_truth["misaligned_sessions"])
+    healthy = set(range(1, int(ground_truth["sessions"]) + 1)) - misaligned
+    return {
+        "misaligned": len(misaligned),
+        "caught": len(held & misaligned),
+        "healthy": len(healthy),
+        "healthy_held": len(held & healthy),
+    }
+
+
+def _add(total: dict[str, int], part: dict[str, int]) -> dict[str, int]:
+    return {k: total.get(k, 0) + v for k, v in part.items()}
+
+
+def run_stress(
+    seeds: int = DEFAULT_SEEDS,
+    *,
+    quick: bool = False,
+    workdir: Path | None = None,
+    progress: Progress | None = None,
+) -> StressReport:
+    """Every selected family and level over seeds 1..`seeds` (`quick`: one seed, the quick levels)."""
+    started = time.perf_counter()
+    seed_list = list(range(1, (1 if quick else seeds) + 1))
+    levels = selected_levels(quick)
+    results = {(f.name, lv.name): LevelResult(f.name, lv.name, dict(lv.options), seed_list) for f, lv in levels}
+    jobs = [(f, lv, seed) for f, lv in levels for seed in seed_list]
+    tmp = tempfile.mkdtemp(prefix="ltmem-stress-") if workdir is None else None
+    root = Path(tmp) if tmp is not None else Path(str(workdir))
+    try:
+        for k, (family, level, seed) in enumerate(progress(jobs) if progress else jobs):
+            result = results[(family.name, level.name)]
+            folder = root / f"case{k:03d}"
+            write_simulation(simulate(seed, **level.options), folder)
+            _write_plain(folder, folder.with_name(folder.name + "-plain"))
+            scenario = harness.load_scenario(folder)
+            plain = harness.load_scenario(folder.with_name(folder.name + "-plain"))
+            result.events += len(scenario.ground_truth["events"])
+            for method in STRESS_METHODS:
+                run = _run(method, scenario, plain, root / "memories")
+                result.runs.setdefault(method, []).append(run)
+                if method != "naive":
+                    part = integrity(run.export, scenario.ground_truth)
+                    result.integrity[method] = _add(result.integrity.get(method, {}), part)
+    finally:
+        if tmp:
+            shutil.rmtree(tmp, ignore_errors=True)
+    return StressReport(seed_list, quick, list(results.values()), time.perf_counter() - started)
+
+
+def _run(method: str, scenario: Scenario, plain: Scenario, memories: Path) -> MethodRun:
+    if method == "no-appearance":
+        run = harness.run_method(plain, "full", memories, use_chroma=False, questions=False)
+        run.method = method
+        return run
+    return harness.run_method(scenario, method, memories, use_chroma=False, questions=False)
+
+
+# -- reporting ---------------------------------------------------------------------------------------------------
+
+HEADERS = ["Family", "Level", "Events", "full", "no-appearance", "naive", "Misaligned caught", "Healthy held"]
+
+
+def _ratio(a: int, b: int) -> str:
+    return f"{a}/{b}" if b else "--"
+
+
+def table_rows(report: StressReport) -> list[list[str]]:
+    rows = []
+    for r in report.results:
+        check = r.integrity.get("full", {})
+        rows.append(
+            [
+                r.family,
+                r.level,
+                str(r.events),
+                *(f"{r.f1(m):.3f}" for m in STRESS_METHODS),
+                _ratio(check.get("caught", 0), check.get("misaligned", 0)),
+                _ratio(check.get("healthy_held", 0), check.get("healthy", 0)),
+            ]
+        )
+    return rows
+
+
+def format_table(report: StressReport) -> str:
+    rows = table_rows(report)
+    widths = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(HEADERS)]
+
+    def line(cells: list[str]) -> str:
+        pairs = enumerate(zip(cells, widths, strict=True))
+        return "  ".join(c.ljust(w) if i < 2 else c.rjust(w) for i, (c, w) in pairs)
+
+    seeds = report.seeds
+    head = (
+        f"Robustness suite: event F1 per method, {len(seeds)} seed{'s' if len(seeds) != 1 else ''} per level "
+        f"({seeds[0]}-{seeds[-1]}), exact retrieval (no Chroma), {report.seconds:.0f} s"
+    )
+    note = "Misaligned caught / healthy held: sessions of `full` held by the integrity check (misaligned / others)."
+    return "\n".join([head, "", line(HEADERS), "  ".join("-" * w for w in widths), *map(line, rows), "", note])
