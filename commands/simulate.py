@@ -49,6 +49,8 @@ def _unit_interval(text: str) -> float:
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
+    from ltmem.evals.variations import EMBEDDERS
+
     parser.formatter_class = argparse.RawDescriptionHelpFormatter
     parser.epilog = EPILOG
     parser.add_argument("--seed", type=int, required=True, help="random seed; everything follows from it")
@@ -109,7 +111,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     )
     stress.add_argument(
         "--embedder",
-        choices=("default", "clip-like"),
+        choices=EMBEDDERS,
         default="default",
         help="clip-like: every embedding in a narrow cone (different objects at 0.7-0.85, the same object "
         "0.6-0.95): appearance nearly uninformative",

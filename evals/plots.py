@@ -469,7 +469,7 @@ def plot_stress(report: StressReport, path: Path) -> Path:
             ax.text(v, 1.02, f"{check['caught']}/{check['misaligned']}", ha="center", va="bottom", fontsize=6)
     ax.set_xticks(xs)
     ax.set_xticklabels([f"{r.family}\n{r.level}" for r in results], rotation=90, fontsize=7)
-    ax.set_ylim(0, 1.12)
+    ax.set_ylim(0, 1.22)
     ax.set_ylabel("event F1")
     n = len(report.seeds)
     ax.set_title(
@@ -477,6 +477,6 @@ def plot_stress(report: StressReport, path: Path) -> Path:
         "numbers above: misaligned sessions held by full)",
         fontsize=9,
     )
-    ax.legend(fontsize=8, ncol=3, loc="lower left", frameon=False)
+    ax.legend(fontsize=8, ncol=3, loc="upper center", frameon=False)
     ax.grid(axis="y", alpha=0.25)
     return _save(fig, path)

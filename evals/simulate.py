@@ -16,6 +16,9 @@ The lab scene (environment "lab-sim", room 8 x 6 x 3 m, larger for many objects)
   observed, and no change is ever scripted where it could not be seen.
 - Misaligned sessions (never session 1 or 2) repeat the previous placements, observed through a rigid offset
   (0.5-0.8 m translation plus a small yaw about the origin).
+The stress options (ltmem.evals.variations.Variations) change these rules one by one: appearance noise, a
+clip-like embedder, label variants, the misalignment's shift and yaw, move distances, changes where the robot
+could not see them or inside a misaligned session, twins of differing volatility.
 The parking scene is described in ltmem.evals.parking.
 """
 
@@ -28,16 +31,17 @@ from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from datetime import datetime, timedelta
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 
 from ltmem.errors import InputError
-from ltmem.evals import catalog, label_variants
+from ltmem.evals import catalog
 from ltmem.evals.catalog import CatalogEntry
 from ltmem.evals.groundtruth import build_ground_truth, derive_events, observed
 from ltmem.evals.qa import lab_questions, parking_questions
 from ltmem.evals.scene import Box6, Misalignment, Placement, Scene, SceneObject, SessionTruth, Vec3
+from ltmem.evals.variations import Embed, Embedder, Variations, default_embed
 
 SESSION_SCHEMA = "ltmem.session/v1"
 LAB_ENVIRONMENT = "lab-sim"
@@ -64,58 +68,6 @@ P_REAPPEAR_IN_PLACE = 0.4
 P_HIDDEN_CHANGE = 0.6
 """With `unobserved_changes`: chance that a movable object lying in a session's unobserved region changes
 there (a volatile one disappears or moves, a semi-static one moves) beyond its scheduled moves."""
-
-Embedder = Literal["default", "clip-like"]
-EMBEDDERS: tuple[str, ...] = ("default", "clip-like")
-LABEL_STREAM, EMBEDDER_STREAM = 1, 2
-"""Random streams of their own (seeded by (seed, stream)) for the label variants and the clip-like embedder's
-draws, so that switching either on leaves every other draw, and so the scene, as it was."""
-
-
-@dataclass(frozen=True)
-class Variations:
-    """Stress options of the lab scene (`ltmem eval --stress`); the defaults are the simulator's own behaviour."""
-
-    appearance_cos: float | None = None
-    """Target cosine between two observations of one object in different sessions (None: from `noise`)."""
-    embedder: Embedder = "default"
-    """`clip-like`: every vector in a narrow cone (catalog.CLIP_CONE_COS), appearance nearly uninformative."""
-    label_variants: float = 0.0
-    """Chance that an observation's label is an open-vocabulary variant (ltmem.evals.label_variants)."""
-    misalign_shift_m: float | None = None
-    """Translation of each misaligned session, metres in a random horizontal direction."""
-    misalign_yaw_deg: float | None = None
-    """Rotation of each misaligned session about the room's centre, degrees (random sign)."""
-    move_range_m: tuple[float, float] | None = None
-    """Distances of semi-static and volatile moves, drawn uniformly (None: catalog.MIN_MOVE_M..MAX_MOVE_M)."""
-    unobserved_changes: bool = False
-    """Script moves and disappearances of objects inside a session's unobserved region."""
-    change_in_misaligned: bool = False
-    """Script one real move inside each misaligned session."""
-    twins_mixed: bool = False
-    """One twin of each pair static, the other volatile."""
-
-    @property
-    def misalign_set(self) -> bool:
-        return self.misalign_shift_m is not None or self.misalign_yaw_deg is not None
-
-    def validate(self) -> None:
-        if self.appearance_cos is not None and not 0.0 < self.appearance_cos <= 1.0:
-            raise InputError("appearance cosine must be in (0, 1]", field="appearance_cos")
-        if self.embedder not in EMBEDDERS:
-            raise InputError(f"unknown embedder {self.embedder!r}; choose one of {', '.join(EMBEDDERS)}",
-                             field="embedder")
-        if not 0.0 <= self.label_variants <= 1.0:
-            raise InputError("label-variant rate must be between 0 and 1", field="label_variants")
-        for name in ("misalign_shift_m", "misalign_yaw_deg"):
-            value = getattr(self, name)
-            if value is not None and (value < 0 or not math.isfinite(value)):
-                raise InputError(f"{name} must be a finite number >= 0", field=name)
-        if self.move_range_m is not None:
-            lo, hi = self.move_range_m
-            if not (0.0 < lo <= hi and math.isfinite(hi)):
-                raise InputError("move range must be 0 < LO <= HI (metres)", field="move_range_m")
-
 
 @dataclass
 class SimulationResult:
@@ -270,11 +222,11 @@ class _LabBuilder:
         noise: float,
         occlusion: float,
         dim: int,
-        variations: Variations = Variations(),
+        variations: Variations | None = None,
         clip: catalog.ClipBasis | None = None,
     ) -> None:
         self.rng = rng
-        self.var = variations
+        self.var = variations or Variations()
         self.clip = clip
         self.pending: set[str] = set()
         """Objects changed where the session could not see (or inside a misaligned session), not yet seen since."""
@@ -688,15 +640,6 @@ def _aabb(size: Vec3, yaw: float) -> Vec3:
 _SHAPE_FILL = {"box": 1.0, "cylinder": math.pi / 4, "sphere": math.pi / 6}
 
 
-Embed = Callable[[np.random.Generator, np.ndarray], np.ndarray]
-"""An observed embedding from the object's true appearance vector (drawing from the generator it is given)."""
-
-
-def default_embed(noise: float) -> Embed:
-    obs_cos = catalog.observation_cos(noise)
-    return lambda rng, truth: catalog.perturb(rng, truth, obs_cos)
-
-
 def observe_scene(
     rng: np.random.Generator,
     scene: Scene,
@@ -855,55 +798,22 @@ def simulate(
         n_objects = 12 if objects is None else objects
         if not 4 <= n_objects <= 500:
             raise InputError("a lab scene holds between 4 and 500 objects", field="objects")
-        light = np.random.default_rng((seed, EMBEDDER_STREAM)) if variations.embedder == "clip-like" else None
-        clip = catalog.ClipBasis.draw(light, embedding_dim) if light is not None else None
-        builder = _LabBuilder(rng, n_objects, sessions, noise, occlusion, embedding_dim, variations, clip)
+        clip = variations.clip_basis(seed, embedding_dim)
+        basis = clip[0] if clip else None
+        builder = _LabBuilder(rng, n_objects, sessions, noise, occlusion, embedding_dim, variations, basis)
         builder.compose(n_objects, twins)
         built = builder.build(misaligned)
         docs, obs_truth = observe_scene(
             rng,
             built,
             noise,
-            embed=_embedder(variations, noise, clip, light),
-            relabel=_relabeler(variations, seed),
+            embed=variations.embed(noise, clip),
+            relabel=variations.relabeler(seed),
         )
         events = derive_events(built)
         qa = lab_questions(rng, built, events, noise=noise)
     truth = build_ground_truth(built, obs_truth, events, qa)
     return SimulationResult(scene=built, sessions=docs, ground_truth=truth, seed=seed)
-
-
-def _embedder(
-    variations: Variations, noise: float, clip: catalog.ClipBasis | None, light: np.random.Generator | None
-) -> Embed:
-    target = variations.appearance_cos
-    if clip is not None and light is not None:
-        fixed = None if target is None else clip.residual_cos(target)
-
-        def clip_embed(rng: np.random.Generator, truth: np.ndarray) -> np.ndarray:
-            if fixed is not None:
-                return clip.observe(rng, truth, fixed)
-            new_light = light.random() < catalog.P_CLIP_NEW_LIGHT
-            residual_cos = float(light.uniform(*(catalog.CLIP_NEW_LIGHT_COS if new_light else catalog.CLIP_LIGHT_COS)))
-            return clip.observe(rng, truth, residual_cos)
-
-        return clip_embed
-    if target is None:
-        return default_embed(noise)
-    obs_cos = catalog.target_observation_cos(target)
-    return lambda rng, truth: catalog.perturb(rng, truth, obs_cos)
-
-
-def _relabeler(variations: Variations, seed: int) -> Callable[[str], str] | None:
-    rate = variations.label_variants
-    if rate <= 0:
-        return None
-    labels = np.random.default_rng((seed, LABEL_STREAM))
-
-    def relabel(label: str) -> str:
-        return label_variants.draw_variant(labels, label) if labels.random() < rate else label
-
-    return relabel
 
 
 def session_filename(environment: str, index: int, total: int) -> str:

@@ -13,12 +13,13 @@ integrity check is scored on `full`'s export (and on `no-appearance`'s, in the J
 caught when its export session is `held`; a healthy session held is a held session that is not misaligned.
 
 Appearance and label levels of one seed share the same scene: their draws come from random streams of their
-own (see `ltmem.evals.simulate.Variations`), so a column compares like with like.
+own (see `ltmem.evals.variations`), so a column compares like with like.
 """
 
 from __future__ import annotations
 
 import json
+import re
 import shutil
 import tempfile
 import time
@@ -235,9 +236,9 @@ def run_stress(
     tmp = tempfile.mkdtemp(prefix="ltmem-stress-") if workdir is None else None
     root = Path(tmp) if tmp is not None else Path(str(workdir))
     try:
-        for k, (family, level, seed) in enumerate(progress(jobs) if progress else jobs):
+        for family, level, seed in progress(jobs) if progress else jobs:
             result = results[(family.name, level.name)]
-            folder = root / f"case{k:03d}"
+            folder = root / re.sub(r"[^a-z0-9.]+", "-", f"{family.name}-{level.name}-seed{seed}".lower())
             write_simulation(simulate(seed, **level.options), folder)
             _write_plain(folder, folder.with_name(folder.name + "-plain"))
             scenario = harness.load_scenario(folder)
@@ -265,7 +266,8 @@ def _run(method: str, scenario: Scenario, plain: Scenario, memories: Path) -> Me
 
 # -- reporting ---------------------------------------------------------------------------------------------------
 
-HEADERS = ["Family", "Level", "Events", "full", "no-appearance", "naive", "Misaligned caught", "Healthy held"]
+HEADERS = ["Family", "Level", "Events", "full", "no-appearance", "naive", "Misaligned caught", "Healthy held",
+           "(no-appearance)"]
 
 
 def _ratio(a: int, b: int) -> str:
@@ -275,7 +277,7 @@ def _ratio(a: int, b: int) -> str:
 def table_rows(report: StressReport) -> list[list[str]]:
     rows = []
     for r in report.results:
-        check = r.integrity.get("full", {})
+        check, plain = r.integrity.get("full", {}), r.integrity.get("no-appearance", {})
         rows.append(
             [
                 r.family,
@@ -284,6 +286,8 @@ def table_rows(report: StressReport) -> list[list[str]]:
                 *(f"{r.f1(m):.3f}" for m in STRESS_METHODS),
                 _ratio(check.get("caught", 0), check.get("misaligned", 0)),
                 _ratio(check.get("healthy_held", 0), check.get("healthy", 0)),
+                f"{_ratio(plain.get('caught', 0), plain.get('misaligned', 0))}, "
+                f"{_ratio(plain.get('healthy_held', 0), plain.get('healthy', 0))}",
             ]
         )
     return rows
@@ -302,5 +306,8 @@ def format_table(report: StressReport) -> str:
         f"Robustness suite: event F1 per method, {len(seeds)} seed{'s' if len(seeds) != 1 else ''} per level "
         f"({seeds[0]}-{seeds[-1]}), exact retrieval (no Chroma), {report.seconds:.0f} s"
     )
-    note = "Misaligned caught / healthy held: sessions of `full` held by the integrity check (misaligned / others)."
+    note = (
+        "Misaligned caught / healthy held: sessions of `full` held by the integrity check (misaligned ones / the "
+        "others);\n(no-appearance): the same two for `full` with appearance removed."
+    )
     return "\n".join([head, "", line(HEADERS), "  ".join("-" * w for w in widths), *map(line, rows), "", note])

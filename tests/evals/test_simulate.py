@@ -444,3 +444,226 @@ def test_cli_render_hands_the_scene_to_the_renderer(
 
 def test_a_single_session_parking_lot_asks_no_busiest_or_quietest_question() -> None:
     assert simulate(1, scene="parking", sessions=1).ground_truth["qa"] == []
+
+
+# -- stress options (ltmem eval --stress) --------------------------------------------------------------------------
+
+
+def _embeddings(result: SimulationResult) -> list[tuple[str, int, np.ndarray]]:
+    """(object, session, unit embedding) per observation."""
+    truth = result.ground_truth["observations"]
+    return [
+        (truth[o["id"]], d["session"]["index"], np.asarray(o["embedding"]) / np.linalg.norm(o["embedding"]))
+        for d in result.sessions
+        for o in d["observations"]
+    ]
+
+
+def _pair_cosines(results: list[SimulationResult]) -> dict[str, list[float]]:
+    """Cosines between observations of different sessions: same object, other object of its label, other label."""
+    out: dict[str, list[float]] = {"same": [], "label": [], "other": []}
+    for result in results:
+        labels = {o.id: o.label for o in result.scene.objects}
+        rows = _embeddings(result)
+        for i, (a, s, e) in enumerate(rows):
+            for b, t, f in rows[i + 1 :]:
+                if s != t:
+                    kind = "same" if a == b else "label" if labels[a] == labels[b] else "other"
+                    out[kind].append(float(e @ f))
+    return out
+
+
+def test_stress_options_at_their_defaults_leave_the_output_unchanged() -> None:
+    explicit = simulate(
+        3, appearance_cos=None, embedder="default", label_variants=0.0, misalign_shift_m=None, misalign_yaw_deg=None,
+        move_range_m=None, unobserved_changes=False, change_in_misaligned=False, twins_mixed=False,
+    )
+    plain = simulate(3)
+    assert explicit.sessions == plain.sessions and explicit.ground_truth == plain.ground_truth
+
+
+@pytest.mark.parametrize("target", [0.5, 0.8, 0.95])
+def test_appearance_cos_sets_the_same_objects_cosine_across_sessions(target: float) -> None:
+    cos = _pair_cosines([simulate(seed, appearance_cos=target) for seed in (1, 2)])
+    assert float(np.mean(cos["same"])) == pytest.approx(target, abs=0.03)
+
+
+def test_appearance_and_label_options_keep_the_scene_and_change_only_what_they_say() -> None:
+    base = simulate(4)
+    for kwargs in ({"appearance_cos": 0.6}, {"label_variants": 0.2}, {"embedder": "clip-like"}):
+        varied = simulate(4, **kwargs)
+        assert varied.ground_truth["events"] == base.ground_truth["events"]
+        for d, e in zip(base.sessions, varied.sessions, strict=True):
+            assert [o["centroid"] for o in d["observations"]] == [o["centroid"] for o in e["observations"]]
+            changed = {k for a, b in zip(d["observations"], e["observations"], strict=True) for k in a if a[k] != b[k]}
+            assert changed <= {"embedding", "label"}
+
+
+def test_the_clip_like_embedder_makes_appearance_nearly_uninformative() -> None:
+    cos = _pair_cosines([simulate(seed, embedder="clip-like", objects=16, twins=0) for seed in (1, 2)])
+    assert 0.68 <= float(np.mean(cos["other"])) <= 0.8, "different classes share most of their direction"
+    assert 0.74 <= float(np.mean(cos["label"])) <= 0.88, "different objects of one class, higher still"
+    same = cos["same"]
+    assert float(np.percentile(same, 5)) < 0.7 and float(np.percentile(same, 95)) > 0.92, "the light spreads it"
+    assert float(np.mean(same)) - float(np.mean(cos["label"])) < 0.1
+    default = _pair_cosines([simulate(1, objects=16, twins=0)])
+    assert float(np.mean(default["other"])) < 0.1
+
+
+def test_label_variants_replace_labels_at_the_rate_with_realistic_variants() -> None:
+    from ltmem.evals.label_variants import KIND_WEIGHTS, variants
+
+    for rate in (0.05, 0.2):
+        replaced = total = 0
+        for seed in (1, 2, 3):
+            result = simulate(seed, label_variants=rate)
+            labels = {o.id: o.label for o in result.scene.objects}
+            assert [o["label"] for o in result.ground_truth["objects"]] == [o.label for o in result.scene.objects]
+            for d in result.sessions:
+                for o in d["observations"]:
+                    canonical = labels[result.ground_truth["observations"][o["id"]]]
+                    total += 1
+                    if o["label"] != canonical:
+                        replaced += 1
+                        assert any(o["label"] in variants(canonical, k) for k in KIND_WEIGHTS), o["label"]
+        assert replaced / total == pytest.approx(rate, abs=0.04)
+    named = ("sofa", "fridge", "trash bin", "white board", "backpack", "mug")
+    synonyms = {v for label in named for kind in ("synonym", "spacing") for v in variants(label, kind)}  # type: ignore[arg-type]
+    assert {"couch", "refrigerator", "trash can", "whiteboard", "rucksack", "cup"} <= synonyms
+    assert variants("fridge", "case")[0] == "FRIDGE" and variants("shelf", "plural") == ("shelves",)
+
+
+def _misaligned_offsets(result: SimulationResult) -> list[tuple[Any, list[tuple[float, float]]]]:
+    """Per misaligned session: (misalignment, [(distance of the true position to the room's centre, offset)])."""
+    room = result.scene.room_size_m
+    out = []
+    for index in result.ground_truth["misaligned_sessions"]:
+        session = result.scene.sessions[index - 1]
+        truth = placements_by_object(session)
+        rows = []
+        for o in result.sessions[index - 1]["observations"]:
+            p = truth[result.ground_truth["observations"][o["id"]]].position
+            rows.append((math.dist(p[:2], (room[0] / 2, room[1] / 2)), math.dist(o["centroid"], p)))
+        out.append((session.misalignment, rows))
+    return out
+
+
+def test_yaw_misalignment_rotates_about_the_room_centre_by_the_expected_amounts() -> None:
+    result = simulate(5, noise=0.0, misaligned=2, misalign_yaw_deg=6.0)
+    offsets = _misaligned_offsets(result)
+    assert len(offsets) == 2, "two misaligned sessions in one run"
+    for m, rows in offsets:
+        assert abs(math.degrees(m.yaw_rad)) == pytest.approx(6.0)
+        for r, d in rows:
+            assert d == pytest.approx(2 * r * math.sin(math.radians(3.0)), abs=2e-3)  # a chord of angle 6 degrees
+    assert max(d for _, rows in offsets for _, d in rows) > 0.3
+
+
+def test_shift_misalignment_offsets_every_observation_by_the_shift() -> None:
+    for shift, yaw in ((1.5, None), (0.3, 15.0)):
+        result = simulate(5, noise=0.0, misalign_shift_m=shift, misalign_yaw_deg=yaw)
+        ((m, rows),) = _misaligned_offsets(result)
+        if yaw is None:
+            assert m.yaw_rad == 0.0
+            assert all(d == pytest.approx(shift, abs=2e-3) for _, d in rows)
+        else:
+            chord = [2 * r * math.sin(math.radians(yaw / 2)) for r, _ in rows]
+            assert all(abs(d - c) <= shift + 2e-3 for (_, d), c in zip(rows, chord, strict=True))
+
+
+def test_move_range_draws_every_scripted_move_from_the_range() -> None:
+    distances = []
+    for seed in (1, 2, 3):
+        for e in simulate(seed, move_range_m=(0.3, 0.6)).ground_truth["events"]:
+            if e["type"] == "MOVE":
+                distances.append(math.dist(e["position"], e["previous_position"]))
+    assert len(distances) >= 20
+    assert all(0.3 - 1e-3 <= d <= 0.6 + 1e-3 for d in distances)
+
+
+def _regular(result: SimulationResult) -> list[Any]:
+    return [s for s in result.scene.sessions if s.misalignment is None]
+
+
+def test_unobserved_changes_are_dated_to_the_first_session_that_observes_them() -> None:
+    hidden = 0
+    for seed in range(1, 6):
+        result = simulate(seed, unobserved_changes=True, occlusion=2.0)
+        sessions = _regular(result)
+        for e in result.ground_truth["events"]:
+            if e["type"] not in ("MOVE", "DISAPPEAR"):
+                continue
+            state = [(p.position if (p := placements_by_object(s).get(e["object"])) else None) for s in sessions]
+            k = next(i for i, s in enumerate(sessions) if s.index == e["session"])
+            start = k  # the regular session in which the object really changed
+            while start > 0 and state[start - 1] == state[k]:
+                start -= 1
+            if start == k:
+                continue
+            hidden += 1
+            place = tuple(e["position"] if e["type"] == "MOVE" else e["previous_position"])
+            assert all(not observed(sessions[i], place) for i in range(start, k)), e
+            assert observed(sessions[k], place), e
+    assert hidden >= 5, "the option scripts changes where the robot could not see them"
+
+
+def test_a_change_inside_a_misaligned_session_is_expected_in_the_next_regular_session() -> None:
+    for seed in (1, 2, 3):
+        result = simulate(seed, change_in_misaligned=True, misaligned=2)
+        gt = result.ground_truth
+        for index in gt["misaligned_sessions"]:
+            before = placements_by_object(result.scene.sessions[index - 2])
+            during = placements_by_object(result.scene.sessions[index - 1])
+            (moved,) = [o for o in during if during[o].position != before[o].position]
+            events = [e for e in gt["events"] if e["object"] == moved and e["session"] == index + 1]
+            assert [e["type"] for e in events] in (["MOVE"], ["DISAPPEAR"]), events
+            assert events[0]["previous_position"] == list(before[moved].position)
+
+
+def test_mixed_twins_are_one_static_and_one_volatile_twin() -> None:
+    for seed in (1, 2):
+        result = simulate(seed, twins_mixed=True, twins=2)
+        objects = {o.id: o for o in result.scene.objects}
+        pairs = [
+            (a, b) for a in objects.values() for b in objects.values()
+            if a.id < b.id and a.label == b.label and float(np.dot(a.appearance, b.appearance)) > 0.98
+        ]
+        assert len(pairs) == 2
+        for a, b in pairs:
+            assert {a.volatility_class, b.volatility_class} == {"static", "volatile"}
+            static = a if a.volatility_class == "static" else b
+            assert not [e for e in result.ground_truth["events"] if e["object"] == static.id and e["type"] != "APPEAR"]
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {"appearance_cos": 0.0},
+        {"appearance_cos": 1.2},
+        {"embedder": "dino"},
+        {"label_variants": 1.5},
+        {"misalign_shift_m": -1.0},
+        {"move_range_m": (1.0, 0.5)},
+        {"scene": "parking", "label_variants": 0.1},
+    ],
+)
+def test_impossible_stress_options_raise_a_clear_input_error(kwargs: dict[str, Any]) -> None:
+    with pytest.raises(InputError):
+        simulate(1, **kwargs)
+
+
+def test_cli_stress_options_reach_the_simulator(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    args = ["--misaligned", "2", "--misalign-yaw", "6", "--misalign-shift", "0.5", "--move-range", "0.3", "1.2",
+            "--embedder", "clip-like", "--label-variants", "0.1", "--appearance-cos", "0.8", "--unobserved-changes",
+            "--change-in-misaligned", "--twins-mixed"]
+    assert main(["simulate", "--seed", "2", "--out", str(tmp_path / "s"), *args]) == 0
+    assert "misaligned sessions: " in capsys.readouterr().out
+    written = _files(tmp_path / "s")
+    expected = simulate(
+        2, misaligned=2, misalign_yaw_deg=6.0, misalign_shift_m=0.5, move_range_m=(0.3, 1.2), embedder="clip-like",
+        label_variants=0.1, appearance_cos=0.8, unobserved_changes=True, change_in_misaligned=True, twins_mixed=True,
+    )
+    write_simulation(expected, tmp_path / "lib")
+    assert written == _files(tmp_path / "lib")
+    with pytest.raises(SystemExit):
+        main(["simulate", "--seed", "1", "--out", str(tmp_path / "x"), "--label-variants", "2"])
