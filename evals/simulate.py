@@ -13,7 +13,7 @@ The lab scene (environment "lab-sim", room 8 x 6 x 3 m, larger for many objects)
 - Embeddings have cosine ~0.95 to the truth, ~0.7 between different objects of one label and 0.995 between
   twins, which stay >= 2 m apart.
 - Some sessions leave a region of the room unobserved (`coverage` lists what was observed); nothing inside it is
-  observed, and no change is ever scripted where it could not be seen.
+  observed, and (unless `unobserved_changes`) no change is ever scripted where it could not be seen.
 - Misaligned sessions (never session 1 or 2) repeat the previous placements, observed through a rigid offset
   (0.5-0.8 m translation plus a small yaw about the origin).
 The stress options (ltmem.evals.variations.Variations) change these rules one by one: appearance noise, a
@@ -68,6 +68,7 @@ P_REAPPEAR_IN_PLACE = 0.4
 P_HIDDEN_CHANGE = 0.6
 """With `unobserved_changes`: chance that a movable object lying in a session's unobserved region changes
 there (a volatile one disappears or moves, a semi-static one moves) beyond its scheduled moves."""
+
 
 @dataclass
 class SimulationResult:
@@ -284,10 +285,11 @@ class _LabBuilder:
             shared = label_vec.setdefault(entry.label, raw if self.clip is None else self.clip.label_residual(raw))
             if twin and twin in twin_vec:
                 appearance = catalog.mix_appearance(rng, twin_vec[twin], catalog.TWIN_COS**2)  # cosine exactly TWIN_COS
-            elif self.clip is not None:
-                appearance = self.clip.object_vector(rng, shared)
             else:
-                appearance = catalog.mix_appearance(rng, shared, catalog.LABEL_COS)
+                if self.clip is not None:
+                    appearance = self.clip.object_vector(rng, shared)
+                else:
+                    appearance = catalog.mix_appearance(rng, shared, catalog.LABEL_COS)
                 if twin:
                     twin_vec[twin] = appearance
             if twin:

@@ -499,6 +499,19 @@ def test_appearance_and_label_options_keep_the_scene_and_change_only_what_they_s
             assert changed <= {"embedding", "label"}
 
 
+def test_the_clip_like_embedder_keeps_twins_identical() -> None:
+    result = simulate(1, embedder="clip-like", twins=2)
+    objects = result.scene.objects
+    same_label = [
+        float(np.dot(a.appearance, b.appearance))
+        for a in objects
+        for b in objects
+        if a.id < b.id and a.label == b.label
+    ]
+    twins = [c for c in same_label if c > 0.98]
+    assert len(twins) == 2 and min(twins) == pytest.approx(0.995, abs=1e-3)
+
+
 def test_the_clip_like_embedder_makes_appearance_nearly_uninformative() -> None:
     cos = _pair_cosines([simulate(seed, embedder="clip-like", objects=16, twins=0) for seed in (1, 2)])
     assert 0.68 <= float(np.mean(cos["other"])) <= 0.8, "different classes share most of their direction"
@@ -667,3 +680,16 @@ def test_cli_stress_options_reach_the_simulator(tmp_path: Path, capsys: pytest.C
     assert written == _files(tmp_path / "lib")
     with pytest.raises(SystemExit):
         main(["simulate", "--seed", "1", "--out", str(tmp_path / "x"), "--label-variants", "2"])
+
+
+def test_every_stress_option_of_simulate_is_documented_in_the_readme() -> None:
+    from ltmem.cli import build_parser
+
+    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text(encoding="utf-8")
+    sub = next(a for a in build_parser()._actions if a.dest == "command")
+    simulate_parser = sub.choices["simulate"]  # type: ignore[index]
+    group = next(g for g in simulate_parser._action_groups if g.title and g.title.startswith("stress options"))
+    flags = [a.option_strings[0] for a in group._group_actions]
+    assert len(flags) == 9
+    for flag in flags:
+        assert f"`{flag}" in readme, flag
