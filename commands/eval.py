@@ -56,6 +56,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
         help="--stress: seeds 1..N per level (default 5)",
     )
     parser.add_argument("--quick", action="store_true", help="--stress: one seed and one level per family")
+    parser.add_argument(
+        "--family",
+        action="append",
+        metavar="F",
+        help="--stress: run only this family (repeatable; the families are listed in the README)",
+    )
     parser.add_argument("--json", type=Path, metavar="OUT", help="write the summary JSON here")
     parser.add_argument("--plots", type=Path, metavar="DIR", help="write PNG plots into this folder")
     parser.add_argument(
@@ -85,8 +91,8 @@ def run(args: argparse.Namespace) -> int:
         if dirs or args.simulate or args.ltmem_demo:
             raise InputError("--stress simulates its own scenes: give no folders, --simulate or --ltmem-demo")
         return _stress(args)
-    if args.seeds is not None or args.quick:
-        raise InputError("--seeds and --quick go with --stress")
+    if args.seeds is not None or args.quick or args.family:
+        raise InputError("--seeds, --quick and --family go with --stress")
     if not dirs and not args.simulate and not args.ltmem_demo:
         raise InputError("give scenario folders, --simulate SEEDS, --ltmem-demo PATH or --stress")
     out_doc: dict[str, object] = {}
@@ -156,7 +162,9 @@ def _stress(args: argparse.Namespace) -> int:
             bar.set_postfix_str(f"{job[0].name} {job[1].name} seed {job[2]}")
             yield job
 
-    report = stress.run_stress(seeds, quick=args.quick, workdir=args.workdir, progress=progress)  # type: ignore[arg-type]
+    report = stress.run_stress(
+        seeds, quick=args.quick, families=args.family, workdir=args.workdir, progress=progress  # type: ignore[arg-type]
+    )
     print(stress.format_table(report))
     if args.plots:
         from ltmem.evals.plots import plot_stress

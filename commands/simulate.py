@@ -48,9 +48,11 @@ def _unit_interval(text: str) -> float:
     return value
 
 
-def configure(parser: argparse.ArgumentParser) -> None:
-    from ltmem.evals.variations import EMBEDDERS
+EMBEDDERS = ("default", "clip-like")
+"""ltmem.evals.variations.EMBEDDERS, spelled out here so that `ltmem --help` need not import numpy."""
 
+
+def configure(parser: argparse.ArgumentParser) -> None:
     parser.formatter_class = argparse.RawDescriptionHelpFormatter
     parser.epilog = EPILOG
     parser.add_argument("--seed", type=int, required=True, help="random seed; everything follows from it")

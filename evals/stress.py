@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from ltmem.errors import InputError
 from ltmem.evals import harness
 from ltmem.evals.harness import MethodRun, Scenario
 from ltmem.evals.simulate import simulate, write_simulation
@@ -183,8 +184,17 @@ class StressReport:
 Progress = Callable[[list[tuple[Family, Level, int]]], Iterable[tuple[Family, Level, int]]]
 
 
-def selected_levels(quick: bool = False) -> list[tuple[Family, Level]]:
-    return [(f, lv) for f in FAMILIES for lv in f.levels if lv.quick or not quick]
+def selected_levels(quick: bool = False, families: Iterable[str] | None = None) -> list[tuple[Family, Level]]:
+    """The (family, level) pairs to run: every level, or the quick ones; of every family, or of those named."""
+    names = {f.name for f in FAMILIES}
+    wanted = set(names if families is None else families)
+    if wanted - names:
+        raise InputError(
+            f"unknown stress famil{'ies' if len(wanted - names) > 1 else 'y'} {', '.join(sorted(wanted - names))}; "
+            f"families: {', '.join(f.name for f in FAMILIES)}",
+            field="--family",
+        )
+    return [(f, lv) for f in FAMILIES if f.name in wanted for lv in f.levels if lv.quick or not quick]
 
 
 def strip_appearance(document: dict[str, Any]) -> dict[str, Any]:
@@ -224,13 +234,15 @@ def run_stress(
     seeds: int = DEFAULT_SEEDS,
     *,
     quick: bool = False,
+    families: Iterable[str] | None = None,
     workdir: Path | None = None,
     progress: Progress | None = None,
 ) -> StressReport:
-    """Every selected family and level over seeds 1..`seeds` (`quick`: one seed, the quick levels)."""
+    """Every level of every family (or of `families`) over seeds 1..`seeds` (`quick`: one seed, the quick
+    levels); scenario folders and memories go to `workdir` (a temporary folder, removed, when None)."""
     started = time.perf_counter()
     seed_list = list(range(1, (1 if quick else seeds) + 1))
-    levels = selected_levels(quick)
+    levels = selected_levels(quick, families)
     results = {(f.name, lv.name): LevelResult(f.name, lv.name, dict(lv.options), seed_list) for f, lv in levels}
     jobs = [(f, lv, seed) for f, lv in levels for seed in seed_list]
     tmp = tempfile.mkdtemp(prefix="ltmem-stress-") if workdir is None else None
@@ -266,8 +278,8 @@ def _run(method: str, scenario: Scenario, plain: Scenario, memories: Path) -> Me
 
 # -- reporting ---------------------------------------------------------------------------------------------------
 
-HEADERS = ["Family", "Level", "Events", "full", "no-appearance", "naive", "Misaligned caught", "Healthy held",
-           "(no-appearance)"]
+HEADERS = ["Family", "Level", "Events", "full", "no-appearance", "naive", "Tracks/object", "Misaligned caught",
+           "Healthy held", "(no-appearance)"]
 
 
 def _ratio(a: int, b: int) -> str:
@@ -284,6 +296,7 @@ def table_rows(report: StressReport) -> list[list[str]]:
                 r.level,
                 str(r.events),
                 *(f"{r.f1(m):.3f}" for m in STRESS_METHODS),
+                f"{harness.pooled(r.runs['full'])['fragmentation']:.2f}",
                 _ratio(check.get("caught", 0), check.get("misaligned", 0)),
                 _ratio(check.get("healthy_held", 0), check.get("healthy", 0)),
                 f"{_ratio(plain.get('caught', 0), plain.get('misaligned', 0))}, "
@@ -307,7 +320,8 @@ def format_table(report: StressReport) -> str:
         f"({seeds[0]}-{seeds[-1]}), exact retrieval (no Chroma), {report.seconds:.0f} s"
     )
     note = (
-        "Misaligned caught / healthy held: sessions of `full` held by the integrity check (misaligned ones / the "
-        "others);\n(no-appearance): the same two for `full` with appearance removed."
+        "Tracks/object: tracks of `full` per true object (1.00: no fragmentation). Misaligned caught / healthy "
+        "held: sessions\nof `full` held by the integrity check (misaligned ones / the others); (no-appearance): "
+        "the same two for `full` with\nappearance removed."
     )
     return "\n".join([head, "", line(HEADERS), "  ".join("-" * w for w in widths), *map(line, rows), "", note])

@@ -693,3 +693,10 @@ def test_every_stress_option_of_simulate_is_documented_in_the_readme() -> None:
     assert len(flags) == 9
     for flag in flags:
         assert f"`{flag}" in readme, flag
+
+
+def test_the_cli_offers_exactly_the_simulators_embedders() -> None:
+    from ltmem.commands.simulate import EMBEDDERS as CLI_EMBEDDERS
+    from ltmem.evals.variations import EMBEDDERS
+
+    assert CLI_EMBEDDERS == EMBEDDERS

@@ -9,6 +9,7 @@ from typing import Any
 import pytest
 
 from ltmem.cli import main
+from ltmem.errors import InputError
 from ltmem.evals import stress
 from ltmem.evals.baselines import naive_export
 from ltmem.evals.metrics import event_score
@@ -158,7 +159,7 @@ def test_cli_quick_stress_prints_one_row_per_family_level(quick_run: tuple[int, 
     assert code == 0
     lines = text.splitlines()
     header = next(i for i, line in enumerate(lines) if line.startswith("Family"))
-    for word in ("Events", "full", "no-appearance", "naive", "Misaligned caught", "Healthy held"):
+    for word in ("Events", "full", "no-appearance", "naive", "Tracks/object", "Misaligned caught", "Healthy held"):
         assert word in lines[header]
     body = lines[header + 2 :]
     rows = body[: body.index("")]
@@ -189,10 +190,21 @@ def test_cli_quick_stress_writes_the_plot(quick_run: tuple[int, str, dict[str, A
     assert data.startswith(PNG_MAGIC) and len(data) > 5000
 
 
+def test_a_family_filter_runs_only_the_named_families(tmp_path: Path) -> None:
+    report = stress.run_stress(2, quick=True, families=["yaw"], workdir=tmp_path)
+    assert [(r.family, r.level, r.seeds) for r in report.results] == [("yaw", "6 deg", [1])]
+    assert sorted(p.name for p in tmp_path.iterdir() if p.name.startswith("yaw")) == [
+        "yaw-6-deg-seed1", "yaw-6-deg-seed1-plain",
+    ], "--workdir keeps the scenario folders"
+    with pytest.raises(InputError, match="unknown stress family yawn"):
+        stress.run_stress(1, families=["yawn"])
+
+
 def test_cli_stress_rejects_scenario_folders_and_seeds_without_stress(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     assert main(["eval", "--stress", str(tmp_path)]) == 1
     assert main(["eval", "--seeds", "3", str(tmp_path)]) == 1
     assert main(["eval", "--stress", "--seeds", "0"]) == 1
+    assert main(["eval", "--family", "yaw", str(tmp_path)]) == 1
     assert "--seeds" in capsys.readouterr().err
