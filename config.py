@@ -89,11 +89,14 @@ class AlignmentConfig:
     """Estimated frame shift (at the anchors' centroid) above which the whole session is held (paper: 0.3 m)."""
     tau_rotation_m: float = 0.1
     """An estimated yaw holds the session when it moves the farthest anchor by more than this."""
-    z: float = 4.0
+    z: float = 3.5
     """...and only when shift or yaw exceeds this many standard errors of the fit (noise measured in the session)."""
+    z_inlier: float = 3.0
+    """After the robust fit, anchors farther than this many robust deviations are left out of the final fit
+    (they moved, or their place is poorly known)."""
     noise_floor_m: float = 0.01
     """Per-anchor noise assumed at least this large, so that noise-free data cannot make a tiny error significant."""
-    anchor_max_volatility: float = 0.5
+    anchor_max_volatility: float = 1.0
     """Tracks at or below this volatility, with a committed place and not seen gone, serve as anchors."""
     inlier_radius_m: float = 0.3
     """A correspondence is explained by a frame hypothesis when it lands within this distance."""
@@ -102,6 +105,9 @@ class AlignmentConfig:
     error the check can find)."""
     max_yaw_deg: float = 30.0
     """Frame hypotheses with a larger yaw are not considered."""
+    min_inlier_share: float = 0.6
+    """...and at least this share of the observations that have an anchor correspondence (so the check holds
+    when up to a third of the anchors really moved, and is not fooled by a few objects moved alike)."""
     model_margin: int = 2
     """A frame error must explain this many more correspondences than the identity to be preferred to it."""
     ransac_hypotheses: int = 300
@@ -122,7 +128,16 @@ class ChangeConfig:
     tolerance_static_m: float = 1.0
     """Motion tolerance of a fully static track (V = 0): larger, since noise explains more."""
     tolerance_volatile_m: float = 0.5
-    """Motion tolerance of a fully volatile track (V = 1)."""
+    """Motion tolerance of a fully volatile track (V = 1). Both ends are the prior: with history, a track's
+    tolerance follows its own position noise (ltmem.memory.queries.motion_tolerance_m)."""
+    noise_sigmas_static: float = 4.0
+    """A static track (V = 0) moves beyond this many standard deviations of its own position noise..."""
+    noise_sigmas_volatile: float = 3.0
+    """...a volatile one (V = 1) beyond this many."""
+    noise_prior_sessions: float = 1.0
+    """Weight, in sessions, of the prior band against the track's measured noise."""
+    tolerance_floor_m: float = 0.1
+    """No tolerance is smaller than this, however precise the track has been."""
     multi_hypothesis_below: float = 0.3
     """A displaced track with V below this becomes MULTI_HYPOTHESIS instead of being overwritten..."""
     multi_hypothesis_max_ratio: float = 1.4

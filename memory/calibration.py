@@ -41,7 +41,6 @@ if TYPE_CHECKING:  # the state holds the samples; only the types are needed here
 
 MAX_POSITIVES = 2000
 MAX_NEGATIVES = 4000
-MAX_RESIDUALS = 1000
 NEGATIVE_PAIRS_PER_SESSION = 400
 """Within-session pairs sampled per session (label-compatible ones first): enough to learn, cheap at 10k
 observations per session."""
@@ -58,35 +57,19 @@ class CalibrationSamples:
     positives: list[float] = field(default_factory=list)
     negatives: list[float] = field(default_factory=list)
     compatible_negatives: list[float] = field(default_factory=list)
-    anchor_residuals_m: list[float] = field(default_factory=list)
-    """Distances of the integrity check's inliers after its fit, from verified sessions: how precisely this
-    memory's stable objects are placed, which the check's significance test needs."""
 
-    def extended(
-        self,
-        positives: list[float],
-        negatives: list[float],
-        compatible: list[float],
-        residuals: list[float] | None = None,
-    ) -> CalibrationSamples:
+    def extended(self, positives: list[float], negatives: list[float], compatible: list[float]) -> CalibrationSamples:
         return CalibrationSamples(
             (self.positives + positives)[-MAX_POSITIVES:],
             (self.negatives + negatives)[-MAX_NEGATIVES:],
             (self.compatible_negatives + compatible)[-MAX_NEGATIVES:],
-            (self.anchor_residuals_m + (residuals or []))[-MAX_RESIDUALS:],
         )
-
-    def anchor_noise_m(self) -> float | None:
-        """Per-axis noise of anchor positions (RMS residual over the three axes), None before any."""
-        r = self.anchor_residuals_m
-        return math.sqrt(sum(x * x for x in r) / (3 * len(r))) if r else None
 
     def to_json(self) -> dict[str, Any]:
         return {
             "positives": [round(x, 4) for x in self.positives],
             "negatives": [round(x, 4) for x in self.negatives],
             "compatible_negatives": [round(x, 4) for x in self.compatible_negatives],
-            "anchor_residuals_m": [round(x, 4) for x in self.anchor_residuals_m],
         }
 
     @classmethod
@@ -96,7 +79,6 @@ class CalibrationSamples:
             [float(x) for x in data.get("positives", [])],
             [float(x) for x in data.get("negatives", [])],
             [float(x) for x in data.get("compatible_negatives", [])],
-            [float(x) for x in data.get("anchor_residuals_m", [])],
         )
 
     def fit(self) -> Calibration:

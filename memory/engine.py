@@ -114,7 +114,7 @@ def process_session(
     observations: Sequence[Observation] = session.observations
     boxes: Sequence[Box6] | None = session.coverage.boxes if session.coverage is not None else None
     if config.use_reid and new.tracks:
-        integrity = check(new, observations, labels, config.alignment, idx, new.calibration.anchor_noise_m())
+        integrity = check(new, observations, labels, config.alignment, idx)
     else:
         why = "re-identification disabled" if not config.use_reid else "first session of the environment"
         integrity = IntegrityCheck(IntegrityStatus.UNVERIFIABLE, 0, reason=why)
@@ -127,13 +127,10 @@ def process_session(
     samples = new.calibration
     calibrations = [samples.fit()] * len(observations)
     if config.use_reid and any(e is not None for e in embs):
-        tolerance = lambda t: tolerance_m(config, t.volatility)  # noqa: E731
-        pos, neg, comp = collect_samples(new, observations, embs, labels, tolerance, idx)
+        pos, neg, comp = collect_samples(new, observations, embs, labels, lambda t: tolerance_m(config, t), idx)
         samples = samples.extended([pos[i] for i in sorted(pos)], neg, comp)
         learned = samples.fit()
         calibrations = [calibrations[i] if i in pos else learned for i in range(len(observations))]
-    if integrity.status == IntegrityStatus.VERIFIED:
-        samples = samples.extended([], [], [], list(integrity.residuals_m))
     assoc = associate(new, idx, observations, embs, config, judge, retriever, labels, calibrations)
     labels_seen = Counter(o.label for o in session.observations)
     record = SessionRecord(

@@ -13,7 +13,8 @@ Correspondences come from label compatibility and geometry only (every compatibl
 3. Its shift at the anchors' centroid and its yaw are tested against the residual noise of the fit: the
    session is held when the shift exceeds tau_align and `z` standard errors, or when the yaw moves the anchors
    by more than `tau_rotation_m` (the farthest anchor) and exceeds `z` standard errors. Noise is measured in the session
-   itself, so a memory with noisy positions needs more evidence than a precise one.
+   itself and in earlier verified sessions, so a memory with noisy positions needs more evidence than a precise
+   one, and a decision on few anchors more than one on many.
 
 Anchors that really moved are outliers of the fit; a third of them moving leaves the check intact. With fewer
 than `min_anchors` inliers the session is `unverifiable` and passes unchanged.
@@ -27,9 +28,12 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from scipy.stats import norm as normal
+from scipy.stats import t as student_t
 
 from ltmem.config import AlignmentConfig
 from ltmem.memory.labels import LabelMatcher, label_key
+from ltmem.memory.queries import CHI3_MEDIAN
 from ltmem.memory.state import EnvironmentState
 from ltmem.models import IntegrityStatus, Observation, Status
 
@@ -58,6 +62,8 @@ class IntegrityCheck:
     anchors: int
     """Correspondences the fit explains (inliers)."""
     correspondences: int = 0
+    unmoved: int = 0
+    """Correspondences the memory's own frame explains (no correction) within the inlier radius."""
     residual_m: float | None = None
     """RMS distance of the inliers after the fit."""
     shift_m: float | None = None
@@ -66,8 +72,6 @@ class IntegrityCheck:
     correction: RigidCorrection | None = None
     anchor_ids: tuple[str, ...] = ()
     reason: str = ""
-    residuals_m: tuple[float, ...] = ()
-    """Each inlier's distance after the fit (a verified session's residuals teach the memory its noise)."""
 
     @property
     def held(self) -> bool:
@@ -76,6 +80,8 @@ class IntegrityCheck:
     def details(self) -> dict[str, Any]:
         """The outcome as stored with the session and exported."""
         out: dict[str, Any] = {"status": self.status.value, "anchors": self.anchors}
+        if self.correspondences:
+            out["unmoved"] = self.unmoved
         if self.residual_m is not None:
             out["residual_m"] = round(self.residual_m, 4)
         if self.shift_m is not None:
@@ -89,13 +95,32 @@ class IntegrityCheck:
         return out
 
 
-def _fit(p: np.ndarray, q: np.ndarray) -> RigidCorrection:
-    """Least-squares yaw + translation with q ~ R p + t (Kabsch in the horizontal plane, mean in z)."""
-    pc, qc = p.mean(axis=0), q.mean(axis=0)
+def _fit(p: np.ndarray, q: np.ndarray, w: np.ndarray | None = None) -> RigidCorrection:
+    """Weighted least-squares yaw + translation with q ~ R p + t (Kabsch in the horizontal plane, mean in z)."""
+    w = np.ones(len(p)) if w is None else w
+    pc, qc = (w[:, None] * p).sum(axis=0) / w.sum(), (w[:, None] * q).sum(axis=0) / w.sum()
     a, b = p[:, :2] - pc[:2], q[:, :2] - qc[:2]
-    yaw = math.atan2(float(np.sum(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0])), float(np.sum(a * b)))
+    cross = float(np.sum(w * (a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0])))
+    yaw = math.atan2(cross, float(np.sum(w[:, None] * a * b)))
     c, s = math.cos(yaw), math.sin(yaw)
     t = (qc[0] - (c * pc[0] - s * pc[1]), qc[1] - (s * pc[0] + c * pc[1]), qc[2] - pc[2])
+    return RigidCorrection(yaw, (float(t[0]), float(t[1]), float(t[2])))
+
+
+def _repeated_median(p: np.ndarray, q: np.ndarray) -> RigidCorrection:
+    """Siegel's repeated median of the pairwise yaws (pairs at least a metre apart horizontally), then the
+    median shift: half of the correspondences may be wrong and the fit holds."""
+    dp = p[None, :, :2] - p[:, None, :2]
+    dq = q[None, :, :2] - q[:, None, :2]
+    cross = dp[..., 0] * dq[..., 1] - dp[..., 1] * dq[..., 0]
+    dot = np.sum(dp * dq, axis=2)
+    angles = np.arctan2(cross, dot)
+    valid = np.linalg.norm(dp, axis=2) >= 1.0
+    per_anchor = [float(np.median(angles[i][valid[i]])) for i in range(len(p)) if valid[i].any()]
+    yaw = float(np.median(per_anchor)) if per_anchor else 0.0
+    c, s = math.cos(yaw), math.sin(yaw)
+    rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    t = np.median(q - p @ rot.T, axis=0)
     return RigidCorrection(yaw, (float(t[0]), float(t[1]), float(t[2])))
 
 
@@ -150,6 +175,19 @@ def _hypotheses(
     return hyps
 
 
+def _anchor_noise(tracks: Sequence[Any], fallback: float, floor: float) -> tuple[np.ndarray, int]:
+    """Per-axis position noise of each anchor from its residual history (median), and how many residuals
+    that rests on; tracks with fewer than two residuals take the median noise of the others (or `fallback`)."""
+    own = [
+        max(float(np.median(t.residuals_m)) / CHI3_MEDIAN, floor) if len(t.residuals_m) >= 2 else None
+        for t in tracks
+    ]
+    known = [x for x in own if x is not None]
+    typical = float(np.median(known)) if known else max(fallback, floor)
+    samples = sum(len(t.residuals_m) for t, x in zip(tracks, own, strict=True) if x is not None)
+    return np.array([typical if x is None else x for x in own]), samples
+
+
 def _stable(state: EnvironmentState, config: AlignmentConfig) -> list[Any]:
     out = [
         t
@@ -173,11 +211,8 @@ def check(
     labels: LabelMatcher,
     config: AlignmentConfig,
     seed: int = 0,
-    noise_m: float | None = None,
 ) -> IntegrityCheck:
-    """Estimate the session's frame error against Live memory and decide verified / held / unverifiable.
-    `noise_m` is the per-axis anchor noise earlier verified sessions showed (the fit's own estimate is used
-    when larger: a few anchors can fit their noise away)."""
+    """Estimate the session's frame error against Live memory and decide verified / held / unverifiable."""
     anchors = _stable(state, config)
     if not anchors:
         why = "first session of the environment" if not state.tracks else "no stable track to compare with"
@@ -208,15 +243,19 @@ def check(
     unique = (o_count[oi] == 1) & (t_count[ti] == 1)
 
     radius = config.inlier_radius_m
+    n_seen = len(set(oi.tolist()))
     id_idx, _ = _inliers(None, p, q, oi, ti, radius)
-    # A frame error replaces the identity only when it explains `model_margin` more correspondences, and at
-    # least two beyond the sample it was made from: with a handful of anchors, one moved object plus one noisy
-    # large one would otherwise "explain" a yaw.
+    # A frame error replaces the identity only when it explains `model_margin` more correspondences, at least
+    # two beyond the sample it was made from, and `min_inlier_share` of the observations with a correspondence: a
+    # frame error moves everything, while a few objects that happened to move alike explain a minority.
     best: RigidCorrection | None = None
     best_idx, best_sse = id_idx, math.inf
     for h, sample in _hypotheses(p, q, unique, config, seed):
         idx, sse = _inliers(h, p, q, oi, ti, radius)
-        if len(idx) < max(config.min_anchors, sample + 2) or len(idx) < len(id_idx) + config.model_margin:
+        if (
+            len(idx) < max(config.min_anchors, sample + 2, config.min_inlier_share * n_seen)
+            or len(idx) < len(id_idx) + config.model_margin
+        ):
             continue
         if best is None or len(idx) > len(best_idx) or (len(idx) == len(best_idx) and sse < best_sse - 1e-12):
             best, best_idx, best_sse = h, idx, sse
@@ -227,35 +266,43 @@ def check(
             n_corr,
             reason=f"only {len(best_idx)} anchors agree on any frame, fewer than {config.min_anchors}",
         )
-    corr = best or RigidCorrection(0.0, (0.0, 0.0, 0.0))
+    # Refine on the hypothesis' inliers: a repeated-median fit (robust to the anchors that moved a little, within
+    # the inlier radius), inliers again within `z_inlier` robust standard deviations, then least squares on them.
     idx = best_idx
-    for _ in range(2):
-        corr = _fit(p[idx], q[idx])
-        idx, _sse = _inliers(corr, p, q, oi, ti, radius)
-        if len(idx) < config.min_anchors:
-            idx = best_idx
-            corr = _fit(p[idx], q[idx])
-            break
+    robust = _repeated_median(p[idx], q[idx])
+    res_norm = np.linalg.norm(robust.apply(p[idx]) - q[idx], axis=1)
+    spread_sd = max(float(np.median(res_norm)) / CHI3_MEDIAN, config.noise_floor_m)
+    keep = idx[res_norm <= config.z_inlier * spread_sd]
+    if len(keep) >= config.min_anchors:
+        idx = keep
+    # Each anchor weighs by its own position noise, as its history of unchanged sessions measured it (a sofa's
+    # centroid wanders more than a mug's); anchors without history take the typical noise of those with one.
+    noise, samples = _anchor_noise([anchors[int(ti[k])] for k in idx], spread_sd, config.noise_floor_m)
+    w = 1.0 / noise**2
+    corr = _fit(p[idx], q[idx], w)
     n = len(idx)
     pi, qi = p[idx], q[idx]
     res = corr.apply(pi) - qi
     dof = max(1, 3 * n - 4)
-    sigma = max(math.sqrt(float(np.sum(res**2)) / dof), noise_m or 0.0)
+    # Data that disagree with the noise the anchors are known for inflate it (never deflate it).
+    inflation = math.sqrt(max(1.0, float(np.sum(w[:, None] * res**2)) / dof))
+    critical = float(student_t.ppf(1.0 - normal.sf(config.z), dof + 3 * samples))
     rms = math.sqrt(float(np.mean(np.sum(res**2, axis=1))))
-    centroid = pi.mean(axis=0)
+    centroid = (w[:, None] * pi).sum(axis=0) / w.sum()
     shift_vec = corr.apply(centroid[None, :])[0] - centroid
     shift = float(np.linalg.norm(shift_vec))
     radii = np.linalg.norm(pi[:, :2] - centroid[:2], axis=1)
-    spread = math.sqrt(float(np.sum(radii**2)))
     yaw = corr.yaw_rad
-    # Standard errors of the fitted shift (per anchor noise over sqrt(n)) and yaw (noise over the spread).
-    se_shift = sigma / math.sqrt(n)
-    se_yaw = sigma / spread if spread > 0 else math.inf
-    floor = config.noise_floor_m
-    shifted = shift > config.tau_align_m and shift > config.z * max(se_shift, floor / math.sqrt(n))
+    # Standard errors of the weighted fit: of the shift at the weighted centroid, and of the yaw.
+    se_shift = inflation / math.sqrt(float(w.sum()))
+    moment = float(np.sum(w * radii**2))
+    se_yaw = inflation / math.sqrt(moment) if moment > 0 else math.inf
+    shifted = shift > config.tau_align_m and shift > critical * se_shift
+    # A yaw needs an anchor beyond the two that fix it: three points always fit some rotation well.
     rotated = (
-        abs(yaw) * float(np.max(radii)) > config.tau_rotation_m
-        and abs(yaw) > config.z * max(se_yaw, floor / spread if spread > 0 else math.inf)
+        n > config.min_anchors
+        and abs(yaw) * float(np.max(radii)) > config.tau_rotation_m
+        and abs(yaw) > critical * se_yaw
     )
     ids = tuple(sorted(anchors[int(ti[k])].track_id for k in idx))
     status = IntegrityStatus.HELD if (shifted or rotated) else IntegrityStatus.VERIFIED
@@ -268,11 +315,11 @@ def check(
         status,
         n,
         n_corr,
+        len(id_idx),
         residual_m=rms,
         shift_m=shift,
         yaw_deg=math.degrees(yaw),
         correction=corr,
         anchor_ids=ids,
         reason=reason,
-        residuals_m=tuple(round(float(x), 4) for x in np.linalg.norm(res, axis=1)),
     )

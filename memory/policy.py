@@ -31,11 +31,16 @@ from ltmem.memory.state import PendingSession, TrackState
 from ltmem.models import Action, Event, EventType, Hypothesis, Observation, Status
 
 
-def tolerance_m(config: Config, volatility: float) -> float:
-    """The motion tolerance a track of this volatility gets: volatility-conditioned, or the ablation's fixed one."""
+def tolerance_m(config: Config, track: TrackState) -> float:
+    """The motion tolerance of a track: volatility-conditioned and learned from its noise, or the ablation's
+    fixed one."""
     if not config.use_volatility:
         return config.fixed_motion_threshold_m
-    return motion_tolerance_m(volatility, config.change)
+    return motion_tolerance_m(track.volatility, config.change, track.residuals_m)
+
+
+MAX_RESIDUALS = 16
+"""Residuals a track keeps for its noise estimate: recent enough to follow a change of sensor."""
 
 
 @dataclass
@@ -50,7 +55,7 @@ class Policy:
     # -- helpers -------------------------------------------------------------------------------
 
     def tolerance(self, track: TrackState) -> float:
-        return tolerance_m(self.config, track.volatility)
+        return tolerance_m(self.config, track)
 
     def _record(
         self,
@@ -106,6 +111,7 @@ class Policy:
             tol = self.tolerance(track)
             if d <= tol:
                 previous = track.position
+                track.residuals_m = [*track.residuals_m, round(d, 4)][-MAX_RESIDUALS:]
                 track.support += 1
                 track.position = mean_vec3(track.position, here, 1.0 / track.support)
                 self._record(track, self.session, EventType.NONE, obs.id, here, previous)

@@ -76,11 +76,34 @@ def stability(volatility: float, config: VolatilityConfig | None = None) -> Stab
     return Stability.SEMI_STATIC
 
 
-def motion_tolerance_m(volatility: float, config: ChangeConfig | None = None) -> float:
-    """The volatility-conditioned motion tolerance: interpolated between the static and volatile ends."""
+CHI3_MEDIAN = 1.5382
+"""Median norm of a 3-D standard normal vector: turns a median displacement into a per-axis deviation."""
+
+
+def motion_tolerance_m(
+    volatility: float, config: ChangeConfig | None = None, residuals_m: Sequence[float] = ()
+) -> float:
+    """The volatility-conditioned motion tolerance, learned from the track's own noise.
+
+    A displacement counts as a move beyond k(V) standard deviations of the track's position noise (k from
+    `noise_sigmas_static` at V = 0 to `noise_sigmas_volatile` at V = 1: a volatile object needs less evidence).
+    The noise is estimated robustly (median) from the track's displacements in sessions judged unchanged
+    (`residuals_m`; a move missed once must not widen the band for good), shrunk toward a prior that gives the
+    paper's volatility-conditioned band
+    (`tolerance_static_m` .. `tolerance_volatile_m`) to a track with no history: a mug placed to 2 cm then moves
+    at 0.2 m, a sofa whose centroid wanders by 0.3 m does not."""
     config = config or ChangeConfig()
     v = min(max(volatility, 0.0), 1.0)
-    return config.tolerance_static_m + (config.tolerance_volatile_m - config.tolerance_static_m) * v
+    prior = config.tolerance_static_m + (config.tolerance_volatile_m - config.tolerance_static_m) * v
+    n = len(residuals_m)
+    if n == 0:
+        return prior
+    k = (config.noise_sigmas_static + (config.noise_sigmas_volatile - config.noise_sigmas_static) * v) * math.sqrt(3)
+    n0 = config.noise_prior_sessions
+    # Shrinkage on the log scale: the measured per-axis noise and the prior's, weighted by sessions.
+    measured = max(sorted(residuals_m)[(n - 1) // 2], 1e-6) / CHI3_MEDIAN
+    sigma = math.exp((n * math.log(measured) + n0 * math.log(prior / k)) / (n + n0))
+    return max(config.tolerance_floor_m, k * sigma)
 
 
 def best_position(position: Sequence[float] | None, hypotheses: Sequence[Any] | None) -> Sequence[float] | None:

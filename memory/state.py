@@ -42,6 +42,8 @@ class TrackState:
     """Observations averaged into `position` since the last committed change."""
     move_count: int = 0
     change_count: int = 0
+    residuals_m: list[float] = field(default_factory=list)
+    """Displacements in the latest sessions judged unchanged (at most MAX_RESIDUALS): its own position noise."""
     hypotheses: list[Hypothesis] = field(default_factory=list)
     """Competing locations while MULTI_HYPOTHESIS; index 0 is the committed one. Empty otherwise."""
     pending: list[PendingSession] = field(default_factory=list)
@@ -61,6 +63,7 @@ class TrackState:
             self,
             hypotheses=[h.model_copy() for h in self.hypotheses],
             pending=[replace(p) for p in self.pending],
+            residuals_m=list(self.residuals_m),
         )
 
     def reference_positions(self) -> list[Vec3]:

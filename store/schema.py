@@ -135,6 +135,8 @@ MIGRATIONS: list[tuple[str, str]] = [
         """
         -- The structural integrity check's outcome per session (status, anchors, residual, estimated error).
         ALTER TABLE sessions ADD COLUMN integrity_json TEXT;
+        -- A track's own position noise (squared displacements in sessions judged unchanged): its motion tolerance.
+        ALTER TABLE tracks ADD COLUMN residuals_json TEXT NOT NULL DEFAULT '[]';
         -- The appearance calibration's samples per environment, as of its last session.
         CREATE TABLE calibration (
             environment TEXT PRIMARY KEY,

@@ -59,6 +59,7 @@ class TrackRecord(BaseModel):
     move_count: int
     change_count: int
     hypotheses: list[Hypothesis]
+    residuals_m: list[float] = []
 
 
 def _j(value: Any) -> str:
@@ -74,7 +75,7 @@ def _vec(text: str | None) -> tuple[float, float, float] | None:
 
 _LIVE_COLUMNS = (
     "track_id, label, created_session, v0, volatility, status, position_json, last_seen_session,"
-    " move_count, change_count, hypotheses_json"
+    " move_count, change_count, hypotheses_json, residuals_json"
 )
 """The track columns that both the engine's state and the query side's records read, in this order."""
 
@@ -93,6 +94,7 @@ def _live_fields(r: Sequence[Any]) -> dict[str, Any]:
         "move_count": r[8],
         "change_count": r[9],
         "hypotheses": [Hypothesis.model_validate(h) for h in json.loads(r[10])],
+        "residuals_m": [float(x) for x in json.loads(r[11])],
     }
 
 
@@ -258,11 +260,11 @@ class SqliteStore:
             live = _live_fields(r)
             state.tracks[live["track_id"]] = TrackState(
                 **live,
-                appearance=_unblob(r[11]),
-                support=r[12],
+                appearance=_unblob(r[12]),
+                support=r[13],
                 pending=[
                     PendingSession(p["session"], p["observation_id"], tuple(p["position"]), p["supported"])  # type: ignore[arg-type]
-                    for p in json.loads(r[13])
+                    for p in json.loads(r[14])
                 ],
             )
         return state
@@ -392,7 +394,7 @@ class SqliteStore:
         )
         changed = [st.tracks[t] for t in sorted(outcome.changed_tracks) if t in st.tracks]
         conn.executemany(
-            "INSERT OR REPLACE INTO tracks VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+            "INSERT OR REPLACE INTO tracks VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
             [
                 (
                     env,
@@ -420,6 +422,7 @@ class SqliteStore:
                             for p in t.pending
                         ]
                     ),
+                    _j([round(x, 4) for x in t.residuals_m]),
                 )
                 for t in changed
             ],

@@ -239,7 +239,7 @@ def compare_sessions(
     track = memory.resolve(snap, object)
     events = memory.store.events(snap.environment, track_id=track.track_id)
     a, b = q.state_at(events, session_a), q.state_at(events, session_b)
-    tolerance = q.motion_tolerance_m(track.volatility, memory.config.change)
+    tolerance = q.motion_tolerance_m(track.volatility, memory.config.change, getattr(track, "residuals_m", ()))
     distance = None
     if a.present and b.present and a.position is not None and b.position is not None:
         distance = q.distance_m(a.position, b.position)

@@ -82,12 +82,16 @@ def test_too_few_anchors_is_unverifiable_and_passes() -> None:
     assert out.status is IntegrityStatus.UNVERIFIABLE and not out.held and "fewer than 3" in out.reason
 
 
-def test_precise_data_needs_less_evidence_than_noisy_data() -> None:
-    # 2 degrees: held when stable objects are placed to 2 cm, not when the memory knows them to 20 cm.
+def test_precise_anchors_need_less_evidence_than_noisy_ones() -> None:
+    # 2 degrees: held when stable objects are known to sit within 2 cm, not when their own history shows 20 cm.
     state, places = room()
     obs_ = observe(places, RigidCorrection(math.radians(2.0), (0.0, 0.0, 0.0)), 0.02, 6)
-    assert check(state, obs_, LabelMatcher(), AlignmentConfig(), seed=1, noise_m=0.02).held
-    assert not check(state, obs_, LabelMatcher(), AlignmentConfig(), seed=1, noise_m=0.2).held
+    for t in state.tracks.values():
+        t.residuals_m = [0.035] * 8  # displacements in unchanged sessions (per-axis ~2 cm)
+    assert check(state, obs_, LabelMatcher(), AlignmentConfig(), seed=1).held
+    for t in state.tracks.values():
+        t.residuals_m = [0.35] * 8  # per-axis ~20 cm
+    assert not check(state, obs_, LabelMatcher(), AlignmentConfig(), seed=1).held
 
 
 def test_realign_applies_the_correction_and_processes_the_session() -> None:

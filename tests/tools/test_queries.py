@@ -157,11 +157,17 @@ def test_volatility_rank_orders_and_classifies(memory: Memory, store: SqliteStor
     assert [t["track_id"] for t in chairs] == [ids["white chair"]]
 
 
-def test_compare_sessions_uses_the_volatility_conditioned_tolerance(memory: Memory, tracks: dict[str, Any]) -> None:
+def test_compare_sessions_reports_the_tolerance_the_memory_judged_moves_by(
+    memory: Memory, tracks: dict[str, Any]
+) -> None:
+    from ltmem.memory.policy import tolerance_m
+
     res = call(memory, "compare_sessions", object="robot dog", session_a=1, session_b=10)
     assert res["same_location"] is False and res["distance_m"] == pytest.approx(4.243)
-    tolerance = q.motion_tolerance_m(tracks["robot dog"].volatility, memory.config.change)
-    assert res["tolerance_m"] == pytest.approx(round(tolerance, 3))
+    dog = tracks["robot dog"]
+    written = memory.store.load_state(dog.environment).tracks[dog.track_id]  # the write side's own state
+    assert written.residuals_m  # the dog sat still in some sessions, so its tolerance is learned, not the prior
+    assert res["tolerance_m"] == pytest.approx(round(tolerance_m(memory.config, written), 3))
     same = call(memory, "compare_sessions", object="fridge", session_a=1, session_b=10)
     assert same["same_location"] is True and same["distance_m"] == 0.0
     gone = call(memory, "compare_sessions", object="vacuum cleaner", session_a=1, session_b=9)
@@ -253,17 +259,18 @@ def test_every_tool_has_a_description_input_and_output_schema() -> None:
 
 
 def test_a_multi_hypothesis_track_reports_its_best_hypothesis_and_the_competitors(tmp_path: Path) -> None:
-    # A static white board seen 1.2 m away in the last session: a little beyond its tolerance (about 1 m), so
-    # the engine keeps both places as hypotheses and waits for the next session before committing a MOVE.
-    script = {"white board": ("white board", 0.3, {1: (8, 4, 1), 2: (8, 4, 1), 3: (8, 5.2, 1)})}
+    # A static white board, placed exactly twice (its learned tolerance is the 0.1 m floor), seen 0.12 m away in
+    # the last session: a little beyond its tolerance, so the engine keeps both places as hypotheses and waits
+    # for the next session before committing a MOVE.
+    script = {"white board": ("white board", 0.3, {1: (8, 4, 1), 2: (8, 4, 1), 3: (8, 4.12, 1)})}
     mem = ingest_documents(write_documents(session_documents("lab", 3, script), tmp_path / "s"), tmp_path / "mem")
     with SqliteStore(mem, read_only=True) as store:
         (track,) = store.tracks("lab")
-        assert [h.position for h in track.hypotheses] == [(8.0, 4.0, 1.0), (8.0, 5.2, 1.0)]
+        assert [h.position for h in track.hypotheses] == [(8.0, 4.0, 1.0), (8.0, 4.12, 1.0)]
         assert track.hypotheses[1].confidence > track.hypotheses[0].confidence
         obj = call(Memory(store), "get_live", object="white board")["objects"][0]
-    assert obj["position"] == [8.0, 5.2, 1.0]
+    assert obj["position"] == [8.0, 4.12, 1.0]
     assert obj["hypotheses"] == [
         {"position": [8.0, 4.0, 1.0], "confidence": round(track.hypotheses[0].confidence, 3)},
-        {"position": [8.0, 5.2, 1.0], "confidence": round(track.hypotheses[1].confidence, 3)},
+        {"position": [8.0, 4.12, 1.0], "confidence": round(track.hypotheses[1].confidence, 3)},
     ]
