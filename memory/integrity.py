@@ -14,7 +14,7 @@ Correspondences come from label compatibility and geometry only (every compatibl
    session is held when the shift exceeds tau_align and `z` standard errors, or when the yaw moves the anchors
    by more than `tau_rotation_m` (the farthest anchor) and exceeds `z` standard errors. Noise is measured in the session
    itself and in earlier verified sessions, so a memory with noisy positions needs more evidence than a precise
-   one, and a decision on few anchors more than one on many.
+   one, and a decision on few anchors more than one on many. The verdict must survive dropping any one anchor.
 
 Anchors that really moved are outliers of the fit; a third of them moving leaves the check intact. With fewer
 than `min_anchors` inliers the session is `unverifiable` and passes unchanged.
@@ -175,6 +175,44 @@ def _hypotheses(
     return hyps
 
 
+@dataclass(frozen=True)
+class _Test:
+    correction: RigidCorrection
+    shift_m: float
+    yaw_rad: float
+    rms_m: float
+    shifted: bool
+    rotated: bool
+
+
+def _test(p: np.ndarray, q: np.ndarray, w: np.ndarray, samples: int, config: AlignmentConfig) -> _Test:
+    """Weighted fit of the frame error and whether its shift or yaw is both large and significant."""
+    corr = _fit(p, q, w)
+    n = len(p)
+    res = corr.apply(p) - q
+    dof = max(1, 3 * n - 4)
+    # Data that disagree with the noise the anchors are known for inflate it (never deflate it).
+    inflation = math.sqrt(max(1.0, float(np.sum(w[:, None] * res**2)) / dof))
+    critical = float(student_t.ppf(1.0 - normal.sf(config.z), dof + 3 * samples))
+    centroid = (w[:, None] * p).sum(axis=0) / w.sum()
+    shift = float(np.linalg.norm(corr.apply(centroid[None, :])[0] - centroid))
+    radii = np.linalg.norm(p[:, :2] - centroid[:2], axis=1)
+    yaw = corr.yaw_rad
+    # Standard errors of the weighted fit: of the shift at the weighted centroid, and of the yaw.
+    se_shift = inflation / math.sqrt(float(w.sum()))
+    moment = float(np.sum(w * radii**2))
+    se_yaw = inflation / math.sqrt(moment) if moment > 0 else math.inf
+    shifted = shift > config.tau_align_m and shift > critical * se_shift
+    # A yaw needs an anchor beyond the two that fix it: three points always fit some rotation well.
+    rotated = (
+        n > config.min_anchors
+        and abs(yaw) * float(np.max(radii)) > config.tau_rotation_m
+        and abs(yaw) > critical * se_yaw
+    )
+    rms = math.sqrt(float(np.mean(np.sum(res**2, axis=1))))
+    return _Test(corr, shift, yaw, rms, shifted, rotated)
+
+
 def _anchor_noise(tracks: Sequence[Any], fallback: float, floor: float) -> tuple[np.ndarray, int]:
     """Per-axis position noise of each anchor from its residual history (median), and how many residuals
     that rests on; tracks with fewer than two residuals take the median noise of the others (or `fallback`)."""
@@ -278,32 +316,15 @@ def check(
     # Each anchor weighs by its own position noise, as its history of unchanged sessions measured it (a sofa's
     # centroid wanders more than a mug's); anchors without history take the typical noise of those with one.
     noise, samples = _anchor_noise([anchors[int(ti[k])] for k in idx], spread_sd, config.noise_floor_m)
-    w = 1.0 / noise**2
-    corr = _fit(p[idx], q[idx], w)
-    n = len(idx)
-    pi, qi = p[idx], q[idx]
-    res = corr.apply(pi) - qi
-    dof = max(1, 3 * n - 4)
-    # Data that disagree with the noise the anchors are known for inflate it (never deflate it).
-    inflation = math.sqrt(max(1.0, float(np.sum(w[:, None] * res**2)) / dof))
-    critical = float(student_t.ppf(1.0 - normal.sf(config.z), dof + 3 * samples))
-    rms = math.sqrt(float(np.mean(np.sum(res**2, axis=1))))
-    centroid = (w[:, None] * pi).sum(axis=0) / w.sum()
-    shift_vec = corr.apply(centroid[None, :])[0] - centroid
-    shift = float(np.linalg.norm(shift_vec))
-    radii = np.linalg.norm(pi[:, :2] - centroid[:2], axis=1)
-    yaw = corr.yaw_rad
-    # Standard errors of the weighted fit: of the shift at the weighted centroid, and of the yaw.
-    se_shift = inflation / math.sqrt(float(w.sum()))
-    moment = float(np.sum(w * radii**2))
-    se_yaw = inflation / math.sqrt(moment) if moment > 0 else math.inf
-    shifted = shift > config.tau_align_m and shift > critical * se_shift
-    # A yaw needs an anchor beyond the two that fix it: three points always fit some rotation well.
-    rotated = (
-        n > config.min_anchors
-        and abs(yaw) * float(np.max(radii)) > config.tau_rotation_m
-        and abs(yaw) > critical * se_yaw
-    )
+    test = _test(p[idx], q[idx], 1.0 / noise**2, samples, config)
+    shifted, rotated = test.shifted, test.rotated
+    if shifted or rotated:
+        # The verdict must not rest on one anchor: dropping any single one keeps the same verdict.
+        for k in range(len(idx)):
+            rest = np.delete(np.arange(len(idx)), k)
+            again = _test(p[idx][rest], q[idx][rest], 1.0 / noise[rest] ** 2, samples, config)
+            shifted, rotated = shifted and again.shifted, rotated and again.rotated
+    n, corr, rms, shift, yaw = len(idx), test.correction, test.rms_m, test.shift_m, test.yaw_rad
     ids = tuple(sorted(anchors[int(ti[k])].track_id for k in idx))
     status = IntegrityStatus.HELD if (shifted or rotated) else IntegrityStatus.VERIFIED
     reason = ""
