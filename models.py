@@ -408,12 +408,38 @@ class FindResult(_ToolModel):
     candidates: list[ObjectCandidate]
 
 
+class IntegrityView(_ToolModel):
+    """The structural integrity check's outcome for a session (see `IntegrityStatus`)."""
+
+    status: IntegrityStatus
+    anchors: int
+    """Anchors that agreed with the fitted frame."""
+    residual_m: float | None = None
+    shift_m: float | None = None
+    """Estimated frame error: shift of the anchors' centroid (held or realigned sessions)."""
+    yaw_deg: float | None = None
+
+    @classmethod
+    def of(cls, details: dict[str, Any] | None) -> IntegrityView | None:
+        if not details:
+            return None
+        moved = details.get("status") in ("held", "realigned")
+        return cls(
+            status=IntegrityStatus(details["status"]),
+            anchors=int(details.get("anchors", 0)),
+            residual_m=details.get("residual_m"),
+            shift_m=details.get("shift_m") if moved else None,
+            yaw_deg=details.get("yaw_deg") if moved else None,
+        )
+
+
 class SessionCounts(_ToolModel):
     session: int
     id: str
     recorded_at: str | None = None
     metadata: dict[str, Any] | None = None
     held: bool = False
+    integrity: IntegrityView | None = None
     total: int
     """Observations counted (of `label` when given, else of every label)."""
     counts: dict[str, int]
@@ -433,6 +459,7 @@ class SessionView(_ToolModel):
     recorded_at: str | None = None
     metadata: dict[str, Any] | None = None
     held: bool = False
+    integrity: IntegrityView | None = None
     observations: int
 
 

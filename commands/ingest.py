@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 from ltmem.commands._common import add_memory, add_vector_index, open_index
@@ -29,6 +30,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--llm-prior", action="store_true", help="ask the LLM once per label for the volatility prior V0"
     )
+    parser.add_argument(
+        "--realign",
+        action="store_true",
+        help="apply the integrity check's estimated frame correction to a misaligned session and process it, "
+        "instead of holding it (the correction is recorded with the session)",
+    )
     parser.add_argument("--quiet", "-q", action="store_true", help="no per-session lines")
     add_vector_index(parser)
 
@@ -36,6 +43,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
+    from ltmem.config import DEFAULT_CONFIG
     from ltmem.ingest import Ingestor, SessionSummary, load_all
     from ltmem.store.sqlite import SqliteStore
 
@@ -48,8 +56,11 @@ def run(args: argparse.Namespace) -> int:
             judge = LlmJudge.from_env()
         if args.llm_prior:
             prior = LlmPrior.from_env()
+    config = DEFAULT_CONFIG
+    if args.realign:
+        config = replace(config, alignment=replace(config.alignment, realign=True))
     with SqliteStore(args.memory) as store:
-        ingestor = Ingestor(store, index=open_index(args), judge=judge, prior=prior)
+        ingestor = Ingestor(store, index=open_index(args), config=config, judge=judge, prior=prior)
 
         def report(s: SessionSummary) -> None:
             if not args.quiet:

@@ -19,6 +19,7 @@ from ltmem.models import (
     EventView,
     FindResult,
     HypothesisView,
+    IntegrityView,
     LiveResult,
     MemorySummary,
     ObjectCandidate,
@@ -307,6 +308,7 @@ def session_stats(
                 recorded_at=s.recorded_at,
                 metadata=s.metadata or None,
                 held=s.held,
+                integrity=IntegrityView.of(s.integrity),
                 total=totals.get(s.index, 0),
                 counts=dict(sorted(per.items(), key=lambda kv: (-kv[1], kv[0]))[:top_labels]),
             )
@@ -333,6 +335,7 @@ def list_sessions(memory: Memory, environment: Environment = None) -> SessionLis
                 recorded_at=s.recorded_at,
                 metadata=s.metadata or None,
                 held=s.held,
+                integrity=IntegrityView.of(s.integrity),
                 observations=s.observations,
             )
             for s in snap.sessions
