@@ -4,8 +4,10 @@ Embedders differ: under one, the same object across sessions sits at cosine 0.95
 under another (CLIP-like), different objects of a class sit at 0.8 and the same object under new light at 0.6.
 No absolute cosine threshold fits both, so the memory learns the meaning from two samples it can trust:
 
-- negatives: pairs of observations within one session are certainly different objects (label-compatible
-  pairs, the confusions re-identification must avoid, are kept apart and weigh more once there are enough);
+- negatives: an observation and a track that is certainly another object, because another observation of the
+  same session is that track's unambiguous match (below); label-compatible pairs, the confusions
+  re-identification must avoid, are kept apart and weigh more once there are enough. Like the positives, they
+  compare an observation with a track's running appearance, the cosine that scoring compares;
 - positives: unambiguous matches with a track seen in the previous session: the only observation of its labels
   for the only track of its labels, wherever it now stands (so that objects that moved, and were seen against
   another background or light, are in the sample too); or an observation with exactly one label-compatible
@@ -42,12 +44,13 @@ if TYPE_CHECKING:  # the state holds the samples; only the types are needed here
 MAX_POSITIVES = 2000
 MAX_NEGATIVES = 4000
 NEGATIVE_PAIRS_PER_SESSION = 400
-"""Within-session pairs sampled per session (label-compatible ones first): enough to learn, cheap at 10k
+"""Negative pairs sampled per session (half label-compatible, half not): enough to learn, cheap at 10k
 observations per session."""
 POSITIVE_PRIOR = 10.0
 """Pseudo-count of positives: informativeness is shrunk by n / (n + POSITIVE_PRIOR)."""
-COMPATIBLE_PRIOR = 30.0
-"""Label-compatible negatives weigh alpha = m / (m + COMPATIBLE_PRIOR) of the negative distribution."""
+COMPATIBLE_PRIOR = 5.0
+"""Label-compatible negatives weigh alpha = m / (m + COMPATIBLE_PRIOR) of the negative distribution: they are
+the confusions that matter (every candidate has a compatible label), and few of them soon outweigh the rest."""
 
 
 @dataclass
@@ -212,35 +215,6 @@ class Calibration:
         }
 
 
-def _negative_pairs(
-    keys: dict[int, str], compat: dict[str, set[str]], rng: np.random.Generator, budget: int
-) -> tuple[list[tuple[int, int]], list[tuple[int, int]]]:
-    """Within-session observation pairs (observation indices): label-compatible ones, up to half the budget,
-    and random pairs of incompatible labels for the rest."""
-    groups: dict[str, list[int]] = {}
-    for i, k in sorted(keys.items()):
-        groups.setdefault(k, []).append(i)
-    compatible: set[tuple[int, int]] = set()
-    for key, members in groups.items():
-        partners = sorted({j for k in compat.get(key, {key}) for j in groups.get(k, [])})
-        compatible.update((i, j) for i in members for j in partners if i < j)
-    comp = sorted(compatible)
-    half = budget // 2
-    if len(comp) > half:
-        comp = [comp[int(k)] for k in sorted(rng.choice(len(comp), size=half, replace=False))]
-    ids = np.asarray(sorted(keys))
-    others: list[tuple[int, int]] = []
-    seen: set[tuple[int, int]] = set()
-    if len(ids) >= 2:
-        for a, b in rng.integers(0, len(ids), size=(budget - len(comp), 2)):
-            i, j = sorted((int(ids[a]), int(ids[b])))
-            if i == j or (i, j) in seen or keys[j] in compat.get(keys[i], {keys[i]}):
-                continue
-            seen.add((i, j))
-            others.append((i, j))
-    return comp, others
-
-
 def collect_samples(
     state: EnvironmentState,
     observations: Sequence[Observation],
@@ -257,9 +231,6 @@ def collect_samples(
     emb = {i: np.asarray(embeddings[i], dtype=np.float64) for i in keys}
     tracks = [t for t in state.tracks.values() if t.position is not None]
     compat = labels.groups([observations[i].label for i in keys] + [t.label for t in tracks])
-    comp_pairs, other_pairs = _negative_pairs(keys, compat, np.random.default_rng(seed), NEGATIVE_PAIRS_PER_SESSION)
-    compatible_neg = [float(emb[i] @ emb[j]) for i, j in comp_pairs]
-    negatives = [float(emb[i] @ emb[j]) for i, j in other_pairs]
 
     # Positives: geometrically unambiguous matches with the previous session's tracks.
     track_groups: dict[str, list[TrackState]] = {}
@@ -269,6 +240,7 @@ def collect_samples(
     for i, k in keys.items():
         obs_groups.setdefault(k, []).append(i)
     positives: dict[int, float] = {}
+    partner: dict[int, TrackState] = {}
     for key, members in sorted(obs_groups.items()):
         compatible_keys = sorted(compat.get(key, {key}))
         pool = [t for k in compatible_keys for t in track_groups.get(k, [])]
@@ -282,6 +254,7 @@ def collect_samples(
             recent = t.last_seen_session == state.last_applied_session
             if t.appearance is not None and t.status != Status.ABSENT and recent:
                 positives[rivals[0]] = float(emb[rivals[0]] @ t.appearance)
+                partner[rivals[0]] = t
             continue
         for i in members:
             d = np.linalg.norm(places - np.asarray(observations[i].centroid), axis=1)
@@ -298,4 +271,46 @@ def collect_samples(
             ):
                 continue
             positives[i] = float(emb[i] @ t.appearance)
+            partner[i] = t
+    negatives, compatible_neg = _negatives(keys, emb, partner, compat, np.random.default_rng(seed))
     return positives, negatives, compatible_neg
+
+
+def _negatives(
+    keys: dict[int, str],
+    emb: dict[int, np.ndarray],
+    partner: dict[int, TrackState],
+    compat: dict[str, set[str]],
+    rng: np.random.Generator,
+) -> tuple[list[float], list[float]]:
+    """Observation against the appearance of a track that is certainly another object: the unambiguous partner
+    of another observation of the same session (the same kind of cosine that scoring compares). Label-compatible
+    pairs are listed apart; each kind is sampled down to half of NEGATIVE_PAIRS_PER_SESSION."""
+    half = NEGATIVE_PAIRS_PER_SESSION // 2
+    groups: dict[str, list[int]] = {}
+    for i, k in sorted(keys.items()):
+        groups.setdefault(k, []).append(i)
+    partners = sorted(partner)
+    comp = [
+        (i, j)
+        for j in partners
+        for k in sorted(compat.get(label_key(partner[j].label), set()))
+        for i in groups.get(k, [])
+        if i != j
+    ]
+    if len(comp) > half:
+        comp = [comp[int(k)] for k in sorted(rng.choice(len(comp), size=half, replace=False))]
+    other: list[tuple[int, int]] = []
+    ids = sorted(keys)
+    if partners:
+        seen: set[tuple[int, int]] = set()
+        for a, b in zip(rng.integers(0, len(ids), 4 * half), rng.integers(0, len(partners), 4 * half), strict=True):
+            i, j = ids[int(a)], partners[int(b)]
+            if i == j or (i, j) in seen or label_key(partner[j].label) in compat.get(keys[i], {keys[i]}):
+                continue
+            seen.add((i, j))
+            other.append((i, j))
+            if len(other) >= half:
+                break
+    out = [[float(emb[i] @ partner[j].appearance) for i, j in chosen] for chosen in (other, comp)]  # type: ignore[operator]
+    return out[0], out[1]

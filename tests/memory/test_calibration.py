@@ -45,12 +45,22 @@ def test_degenerate_samples_carry_no_information() -> None:
     assert CalibrationSamples([0.9], [], []).fit().informativeness == 0.0
 
 
-def test_one_session_gives_negatives_only_and_no_weight() -> None:
+def test_one_session_teaches_nothing_and_appearance_weighs_nothing() -> None:
     s1 = session(1, [obs(f"o{k}", f"thing{k}", (k, 0, 0), look(k)) for k in range(6)])
     out = process_session(EnvironmentState("room"), s1)
     cal = out.state.calibration
-    assert cal.positives == [] and len(cal.negatives) == 15  # every pair of six different objects
-    assert cal.fit().informativeness == 0.0
+    assert cal.positives == [] and cal.negatives == []  # no track yet to compare with
+    assert cal.fit().informativeness == 0.0 and cal.fit().posterior(0.99) == 0.5
+
+
+def test_negatives_are_other_objects_tracks_seen_from_this_sessions_observations() -> None:
+    # Six objects seen twice in place: each observation against the five other objects' tracks.
+    docs = [session(k, [obs(f"{k}/o{i}", f"thing{i}", (2 * i, 0, 0), look(i)) for i in range(6)]) for k in (1, 2)]
+    state = process_session(EnvironmentState("room"), docs[0]).state
+    cal = process_session(state, docs[1]).state.calibration
+    assert len(cal.positives) == 6 and len(cal.negatives) == 30 and cal.compatible_negatives == []
+    expected = sorted(round(float(np.dot(look(i), look(j))), 4) for i in range(6) for j in range(6) if i != j)
+    assert sorted(round(x, 4) for x in cal.negatives) == expected
 
 
 def test_the_sample_is_bounded_and_keeps_the_most_recent() -> None:
