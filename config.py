@@ -50,6 +50,9 @@ class ReidConfig:
     """With trusted appearance, a pair whose calibrated P(same | cosine) is below this is inadmissible..."""
     appearance_veto_min_compatible: int = 10
     """...once the calibration holds at least this many label-compatible negatives (look-alikes seen apart)."""
+    exhaustive_up_to: int = 50
+    """Without trusted appearance every compatible track is a candidate while there are at most this many; in a
+    larger pool the top k by appearance and the tracks nearby are (the assignment would grow quadratically)."""
     near_candidate_radius_m: float = 1.0
     """Compatible tracks whose place lies within this distance are candidates whatever retrieval returned."""
     spatial_scale_m: float = 1.5

@@ -183,7 +183,11 @@ class Calibration:
         """P(same object | cosine) at even prior odds; 0.5 (no information) before any calibration."""
         if not self.knots_cos:
             return 0.5
-        return float(np.interp(cosine, self.knots_cos, self.knots_posterior))
+        # The knots are GRID's evenly spaced cosines: interpolate by index, no search.
+        x = (min(1.0, max(-1.0, cosine)) + 1.0) * (len(GRID) - 1) / 2.0
+        k = min(int(x), len(GRID) - 2)
+        a, b = self.knots_posterior[k], self.knots_posterior[k + 1]
+        return float(a + (b - a) * (x - k))
 
     def posteriors(self, cosines: np.ndarray) -> np.ndarray:
         if not self.knots_cos:
@@ -256,11 +260,14 @@ def collect_samples(
                 positives[rivals[0]] = float(emb[rivals[0]] @ t.appearance)
                 partner[rivals[0]] = t
             continue
-        for i in members:
-            d = np.linalg.norm(places - np.asarray(observations[i].centroid), axis=1)
-            best = int(np.argmin(d))
+        here = np.array([observations[i].centroid for i in members], dtype=np.float64)
+        dist = np.linalg.norm(here[:, None, :] - places[None, :, :], axis=2)  # members x pool
+        nearest = np.argmin(dist, axis=1)
+        for row, i in enumerate(members):
+            best = int(nearest[row])
             t = pool[best]
             tol = tolerance(t)
+            d = dist[row]
             if (
                 d[best] > tol
                 or t.appearance is None
@@ -291,6 +298,8 @@ def _negatives(
     for i, k in sorted(keys.items()):
         groups.setdefault(k, []).append(i)
     partners = sorted(partner)
+    if len(partners) > half:  # a sample of partners keeps this linear in the session's size
+        partners = [partners[int(k)] for k in sorted(rng.choice(len(partners), size=half, replace=False))]
     comp = [
         (i, j)
         for j in partners

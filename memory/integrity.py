@@ -130,7 +130,7 @@ def _inliers(
     """Indices of correspondences explained within `radius`, one per observation and per track (closest
     first), and their summed squared residual."""
     pred = p if corr is None else corr.apply(p)
-    res = np.linalg.norm(pred - q, axis=1)
+    res = np.sqrt(np.einsum("ij,ij->i", pred - q, pred - q))
     cand = np.flatnonzero(res <= radius)
     cand = cand[np.argsort(res[cand], kind="stable")]
     used_o: set[int] = set()
@@ -152,8 +152,18 @@ def _hypotheses(
 ) -> list[tuple[RigidCorrection, int]]:
     """Frame hypotheses with the size of the sample each was made from (1: a shift, 2: yaw and shift)."""
     n = len(p)
-    hyps = [(RigidCorrection(0.0, tuple(float(v) for v in q[k] - p[k])), 1) for k in range(n)]  # type: ignore[arg-type]
     rng = np.random.default_rng(seed)
+    # Shifts: from every label-unique correspondence and a sample of the others (each is one hypothesis).
+    singles = np.flatnonzero(unique)
+    rest = np.flatnonzero(~unique)
+    if len(singles) > config.ransac_hypotheses:
+        singles = np.sort(rng.choice(singles, size=config.ransac_hypotheses, replace=False))
+    if len(rest) > config.ransac_hypotheses:
+        rest = np.sort(rng.choice(rest, size=config.ransac_hypotheses, replace=False))
+    hyps = [
+        (RigidCorrection(0.0, tuple(float(v) for v in q[k] - p[k])), 1)  # type: ignore[arg-type]
+        for k in np.concatenate([singles, rest])
+    ]
     # Pairs: every pair of label-unique correspondences when they are few, plus random pairs up to a budget.
     first = np.flatnonzero(unique)
     pairs: list[tuple[int, int]] = []
@@ -262,18 +272,25 @@ def check(
     by_key: dict[str, list[int]] = {}
     for j, k in enumerate(anchor_keys):
         by_key.setdefault(k, []).append(j)
-    oi_list, ti_list = [], []
+    obs_by_key: dict[str, list[int]] = {}
     for i, o in enumerate(observations):
-        for k in sorted(groups.get(label_key(o.label), set())):
-            for j in by_key.get(k, []):
-                if np.linalg.norm(obs_pos[i] - anchor_pos[j]) <= config.search_radius_m:
-                    oi_list.append(i)
-                    ti_list.append(j)
-    n_corr = len(oi_list)
+        obs_by_key.setdefault(label_key(o.label), []).append(i)
+    oi_parts, ti_parts = [], []
+    for key, members in sorted(obs_by_key.items()):
+        partners = [j for k in sorted(groups.get(key, {key})) for j in by_key.get(k, [])]
+        if not partners:
+            continue
+        rows, cols = np.asarray(members), np.asarray(partners)
+        d = np.linalg.norm(obs_pos[rows][:, None, :] - anchor_pos[cols][None, :, :], axis=2)
+        r, c = np.nonzero(d <= config.search_radius_m)
+        oi_parts.append(rows[r])
+        ti_parts.append(cols[c])
+    oi = np.concatenate(oi_parts) if oi_parts else np.zeros(0, dtype=np.int64)
+    ti = np.concatenate(ti_parts) if ti_parts else np.zeros(0, dtype=np.int64)
+    n_corr = len(oi)
     if n_corr < config.min_anchors:
         why = f"{n_corr} anchor correspondences, fewer than {config.min_anchors}"
         return IntegrityCheck(IntegrityStatus.UNVERIFIABLE, 0, n_corr, reason=why)
-    oi, ti = np.asarray(oi_list), np.asarray(ti_list)
     p, q = anchor_pos[ti], obs_pos[oi]
     # A correspondence is label-unique when neither side has another compatible partner.
     o_count = np.bincount(oi, minlength=len(observations))

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import re
 from collections.abc import Callable, Iterable, Sequence
+from functools import lru_cache
 
 import numpy as np
 
@@ -72,11 +73,13 @@ def singular(text: str) -> str:
     return " ".join([*words[:-1], w])
 
 
+@lru_cache(maxsize=65536)
 def label_words(text: str) -> str:
     """The label as normalised singular words ("Trash Bins" -> "trash bin"): the phrase a text model reads."""
     return singular(normalise(text))
 
 
+@lru_cache(maxsize=65536)
 def label_key(text: str) -> str:
     """The key labels are equal by: normalised, singular, without spaces ("White Boards" -> "whiteboard")."""
     return label_words(text).replace(" ", "")

@@ -115,10 +115,10 @@ def _candidates(
     pools: dict[str, _LabelGroup] = {}
     track_key = {tid: label_key(t.label) for tid, t in state.tracks.items()}
 
-    trusted = retriever is not None and calibration.informativeness >= config.reid.appearance_trusted_above
+    trusted = calibration.informativeness >= config.reid.appearance_trusted_above
     with_emb = [i for i, e in enumerate(embeddings) if e is not None]
     retrieved: dict[int, list[tuple[str, float]]] = {}
-    if trusted and with_emb and retriever is not None:
+    if with_emb and retriever is not None:
         mat = np.vstack([e for i in with_emb if (e := embeddings[i]) is not None])
         for i, hits in zip(with_emb, retriever.query(mat, config.reid.top_k), strict=True):
             retrieved[i] = hits
@@ -134,8 +134,10 @@ def _candidates(
             out.append([])
             continue
         hits = [(tid, s) for tid, s in retrieved.get(i, []) if track_key.get(tid) in keys]
-        confident = bool(hits) and calibration.posterior(max(s for _, s in hits)) >= 0.5
-        if confident:
+        confident = trusted and bool(hits) and calibration.posterior(max(s for _, s in hits)) >= 0.5
+        # Every compatible track is a candidate unless appearance is trusted here, or the pool is too large for
+        # that (then the top k by appearance and the tracks nearby still are).
+        if confident or (len(group.tracks) > config.reid.exhaustive_up_to and i in retrieved):
             chosen = dict.fromkeys(tid for tid, _ in hits)
             chosen.update(dict.fromkeys(group.near(obs.centroid, config.reid.near_candidate_radius_m)))
             out.append(list(chosen))
@@ -155,9 +157,9 @@ def _lone_pairs(state: EnvironmentState, observations: Sequence[Observation], la
     out: dict[int, str] = {}
     for i, key in enumerate(obs_keys):
         keys = compat.get(key, {key})
-        pool = [tid for k in keys for tid in tracks.get(k, [])]
-        if len(pool) == 1 and sum(per_key[k] for k in keys) == 1:
-            out[i] = pool[0]
+        if sum(per_key[k] for k in keys) != 1 or sum(len(tracks.get(k, ())) for k in keys) != 1:
+            continue
+        out[i] = next(tid for k in keys for tid in tracks.get(k, []))
     return out
 
 
@@ -184,30 +186,29 @@ def _components(n_obs: int, edges: dict[tuple[int, str], float]) -> list[tuple[l
 
     for i, tid in edges:
         parent[find(("o", i))] = find(("t", tid))
-    groups: dict[Any, tuple[list[int], list[str]]] = {}
+    groups: dict[Any, tuple[dict[int, None], dict[str, None]]] = {}
     for i, tid in edges:
-        root = find(("o", i))
-        g = groups.setdefault(root, ([], []))
-        if i not in g[0]:
-            g[0].append(i)
-        if tid not in g[1]:
-            g[1].append(tid)
-    return list(groups.values())
+        g = groups.setdefault(find(("o", i)), ({}, {}))
+        g[0].setdefault(i, None)
+        g[1].setdefault(tid, None)
+    return [(list(o), list(t)) for o, t in groups.values()]
 
 
 def _assign(edges: dict[tuple[int, str], float], n_obs: int) -> dict[int, str]:
     """Maximum-score one-to-one assignment within each connected group."""
     result: dict[int, str] = {}
+    by_obs: dict[int, list[tuple[str, float]]] = defaultdict(list)
+    for (i, tid), score in edges.items():
+        by_obs[i].append((tid, score))
     for obs_ids, track_ids in _components(n_obs, edges):
         if len(obs_ids) == 1 and len(track_ids) == 1:
             result[obs_ids[0]] = track_ids[0]
             continue
+        col = {tid: c for c, tid in enumerate(track_ids)}
         cost = np.full((len(obs_ids), len(track_ids)), 1e6)
         for r, i in enumerate(obs_ids):
-            for c, tid in enumerate(track_ids):
-                s = edges.get((i, tid))
-                if s is not None:
-                    cost[r, c] = -s
+            for tid, score in by_obs[i]:
+                cost[r, col[tid]] = -score
         rows, cols = linear_sum_assignment(cost)
         for r, c in zip(rows, cols, strict=True):
             if cost[r, c] < 1e5:
