@@ -111,6 +111,8 @@ class MethodRun:
     seconds: float
     answers: dict[str, Any] = field(default_factory=dict)
     """Per QA item id: the structured answer (None: no answer or an error)."""
+    qa_by_type: dict[str, QaScore] = field(default_factory=dict)
+    """Per query type asked: correct / asked (empty where the method answers no questions)."""
     export: dict[str, Any] = field(default_factory=dict, repr=False)
     volatility: dict[str, list[tuple[int, float]]] = field(default_factory=dict, repr=False)
     """Per track: (session, V after it); session 0 is the prior where the store records it."""
@@ -136,6 +138,7 @@ class MethodRun:
             **{k: (None if self.qa is None else self.qa[k].accuracy) for k in metrics.QA_CATEGORIES},
             "purity": self.identity["purity"],
             "fragmentation": self.identity["fragmentation"],
+            "qa_by_type": {t: s.accuracy for t, s in sorted(self.qa_by_type.items())} if self.qa is not None else None,
             "tokens": self.tokens,
             "seconds": round(self.seconds, 3),
         }
@@ -227,10 +230,13 @@ def run_method(
         label_counts = store.label_counts(scenario.environment)
         answers: dict[str, Any] = {}
         qa = None
+        by_type: dict[str, QaScore] = {}
         if questions and method in QA_METHODS:
-            answers, qa_tokens = _answer_questions(store, list(truth.get("qa", [])), scenario.environment)
+            items = list(truth.get("qa", []))
+            answers, qa_tokens = _answer_questions(store, items, scenario.environment)
             tokens += qa_tokens
-            qa = metrics.qa_scores(list(truth.get("qa", [])), answers)
+            qa = metrics.qa_scores(items, answers)
+            by_type = metrics.qa_scores_by_type(items, answers)
     return MethodRun(
         scenario.name,
         method,
@@ -240,6 +246,7 @@ def run_method(
         tokens,
         time.perf_counter() - started,
         answers=answers,
+        qa_by_type=by_type,
         export=export,
         volatility=volatility,
         label_counts=label_counts,
@@ -267,10 +274,33 @@ def pooled(runs: Sequence[MethodRun]) -> dict[str, Any]:
     weight = sum(n for _, n in observations)
     out["purity"] = sum(p_ * n for p_, n in observations) / weight if weight else None
     out["fragmentation"] = sum(r.identity["fragmentation"] for r in runs) / len(runs) if runs else None
+    out["qa_by_type"] = pooled_by_type(runs)
     out["tokens"] = sum(r.tokens for r in runs)
     out["seconds"] = round(sum(r.seconds for r in runs), 3)
     out["events"] = {"true_positives": tp, "predicted": predicted, "actual": actual}
     return out
+
+
+def pooled_by_type(runs: Sequence[MethodRun]) -> dict[str, dict[str, Any]] | None:
+    """QA per query type over several scenarios (questions summed before the ratio); None when no run of the
+    method answers questions."""
+    answering = [r for r in runs if r.qa is not None]
+    if not answering:
+        return None
+    counts: dict[str, list[int]] = {}
+    for r in answering:
+        for qtype, score in r.qa_by_type.items():
+            c = counts.setdefault(qtype, [0, 0])
+            c[0] += score.correct
+            c[1] += score.total
+    return {
+        t: {"accuracy": c / n if n else None, "correct": c, "questions": n}
+        for t, (c, n) in sorted(counts.items(), key=lambda kv: _TYPE_ORDER.get(kv[0], len(_TYPE_ORDER)))
+    }
+
+
+_TYPE_ORDER = {t: i for i, t in enumerate(metrics.QA_EVENT_TYPES + metrics.QA_FREQ_TYPES + metrics.QA_LIVE_TYPES
+                                          + metrics.QA_STATS_TYPES)}
 
 
 @dataclass
@@ -405,6 +435,24 @@ LABELS = {
 }
 
 
+def _per_type_table(figures: dict[str, dict[str, Any]], title: str) -> list[str]:
+    """QA accuracy per query type (correct/asked) for the methods that answer questions."""
+    answering = [m for m, f in figures.items() if f.get("qa_by_type")]
+    if not answering:
+        return []
+    types = list(dict.fromkeys(t for m in answering for t in figures[m]["qa_by_type"]))
+    types.sort(key=lambda t: _TYPE_ORDER.get(t, len(_TYPE_ORDER)))
+
+    def cell(m: str, t: str) -> str:
+        score = figures[m]["qa_by_type"].get(t)
+        return "--" if score is None else f"{_fmt(score['accuracy'])} ({score['correct']}/{score['questions']})"
+
+    rows = [[t, metrics.qa_category(t) or "", *(cell(m, t) for m in answering)] for t in types]
+    return ["", f"{title}: QA per query type (correct/asked)", ""] + list(
+        _rows(["Query type", "Metric", *(LABELS[m] for m in answering)], rows)
+    )
+
+
 def format_tables(evaluation: Evaluation) -> str:
     """The paper's main and ablation tables, ours beside the paper's numbers ("paper" columns)."""
     figures = evaluation.figures()
@@ -451,6 +499,7 @@ def format_tables(evaluation: Evaluation) -> str:
     ]
     if extra:
         out += ["", "Details", ""] + list(_rows(extra_headers, extra))
+    out += _per_type_table(figures, "Instance tracking")
     stats = evaluation.figures("statistics")
     if stats:
         k = len(evaluation.scenarios) - n
@@ -473,4 +522,5 @@ def format_tables(evaluation: Evaluation) -> str:
                 ],
             )
         )
+        out += _per_type_table(stats, "Spatial statistics")
     return "\n".join(out)

@@ -176,3 +176,15 @@ def qa_scores(items: list[dict[str, Any]], answers: dict[str, Any]) -> dict[str,
         counts[cat][1] += 1
         counts[cat][0] += answer_correct(answers.get(item["id"]), item)
     return {name: QaScore(c, t) for name, (c, t) in counts.items()}
+
+
+def qa_scores_by_type(items: list[dict[str, Any]], answers: dict[str, Any]) -> dict[str, QaScore]:
+    """Accuracy per query type (only the types asked), over the same items and answers as `qa_scores`."""
+    counts: dict[str, list[int]] = {}
+    for item in items:
+        if qa_category(item["type"]) is None:
+            continue
+        c = counts.setdefault(item["type"], [0, 0])
+        c[1] += 1
+        c[0] += answer_correct(answers.get(item["id"]), item)
+    return {qtype: QaScore(c, t) for qtype, (c, t) in counts.items()}

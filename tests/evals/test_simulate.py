@@ -17,7 +17,7 @@ from ltmem.cli import main
 from ltmem.errors import InputError
 from ltmem.evals.catalog import MIN_MOVE_M, position_sigma_m
 from ltmem.evals.groundtruth import observed, placements_by_object
-from ltmem.evals.qa import QA_TYPES
+from ltmem.evals.qa import QA_TYPES, TEMPLATES
 from ltmem.evals.simulate import SimulationResult, apply_misalignment, simulate, write_simulation
 from ltmem.schemas import load_schema
 from ltmem.sessionio import validate_document
@@ -355,7 +355,7 @@ def test_parking_occupancy_varies_with_day_and_time_and_has_one_busiest_and_one_
     answers = {q["type"]: q["answer"]["session"] for q in gt["qa"]}
     assert counts[answers["busiest_session"] - 1] == max(counts)
     assert counts[answers["quietest_session"] - 1] == min(counts)
-    assert any("find a parking spot" in q["question"] for q in gt["qa"])
+    assert {q["question"] for q in gt["qa"]} == set(TEMPLATES["busiest_session"] + TEMPLATES["quietest_session"])
     weekday_morning = [
         n
         for n, s in zip(counts, parking.scene.sessions, strict=True)
