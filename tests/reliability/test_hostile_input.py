@@ -24,7 +24,6 @@ from ltmem.sessionio import load_session
 
 CORPUS = Path(__file__).resolve().parent / "corpus" / "out-of-order-sessions"
 BASE: dict[str, Any] = json.loads((CORPUS / "s3.json").read_text(encoding="utf-8"))
-OUTCOMES: Counter[str] = Counter()
 
 NASTY_STRINGS = [
     "",
@@ -104,9 +103,8 @@ def mutated_documents(draw: st.DrawFn) -> str:
     return text
 
 
-@settings(max_examples=300, deadline=None, derandomize=True, database=None)
-@given(mutated_documents())
-def test_any_mutated_document_validates_or_raises_input_error(text: str) -> None:
+def validation_outcome(text: str) -> str:
+    """Write a mutated session file and load it: `ok`, or which kind of refusal (the error must name the file)."""
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "s3.json"
         path.write_text(text, encoding="utf-8", errors="surrogatepass")
@@ -114,10 +112,19 @@ def test_any_mutated_document_validates_or_raises_input_error(text: str) -> None
             loaded = load_session(path)
         except InputError as exc:
             assert exc.file == str(path)
-            OUTCOMES["validate: InputError"] += 1
-            return
-        OUTCOMES["validate: ok"] += 1
+            if "invalid JSON" in str(exc):
+                return "refused: not JSON"
+            if str(exc.field or "").startswith("observations"):
+                return "refused: an observation"
+            return "refused: the document or session"
         assert loaded.session.environment == loaded.document["environment"]
+        return "ok"
+
+
+@settings(max_examples=300, deadline=None, derandomize=True, database=None)
+@given(mutated_documents())
+def test_any_mutated_document_validates_or_raises_input_error(text: str) -> None:
+    validation_outcome(text)
 
 
 @pytest.fixture(scope="module")
@@ -146,14 +153,24 @@ def test_ltmem_ingest_of_a_mutated_document_succeeds_or_fails_cleanly_leaving_th
         assert rc in (0, 1)
         after = export_text(mem)
         if rc == 1:
-            OUTCOMES["ingest: refused"] += 1
             assert after == before
         else:
-            OUTCOMES["ingest: ok"] += 1
             assert after is not None and json.loads(after)["schema"] == "ltmem.export/v1"
 
 
-def test_outcome_counts(capsys: pytest.CaptureFixture[str]) -> None:
-    """Not a check: prints how many mutated inputs each property test tried (run with -s)."""
-    with capsys.disabled():
-        print(f"\nhostile-input outcomes: {dict(sorted(OUTCOMES.items()))}")
+def test_the_mutations_yield_both_valid_and_refused_documents() -> None:
+    """The properties above say something only if the mutated inputs reach both outcomes often: count them
+    over the validation test's own examples (the same derandomized draws)."""
+    outcomes: Counter[str] = Counter()
+
+    @settings(max_examples=300, deadline=None, derandomize=True, database=None)
+    @given(mutated_documents())
+    def classify(text: str) -> None:
+        outcomes[validation_outcome(text)] += 1
+
+    classify()
+    # measured: 26 accepted, 58 not JSON, 114 refused for the document or session, 102 for an observation
+    assert sum(outcomes.values()) == 300
+    assert outcomes["ok"] >= 15, outcomes
+    for kind in ("refused: not JSON", "refused: the document or session", "refused: an observation"):
+        assert outcomes[kind] >= 30, outcomes

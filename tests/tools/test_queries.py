@@ -15,7 +15,6 @@ from support.scripted import LAB, session_documents, shared_scripted_memory, tra
 from support.scripted import ingest as ingest_documents
 
 from ltmem.errors import AmbiguousError, InputError, NotFoundError
-from ltmem.memory import queries as q
 from ltmem.store.sqlite import SqliteStore
 from ltmem.tools import registry
 from ltmem.tools.memory import Memory
@@ -78,7 +77,7 @@ def test_get_live_resolves_a_label_and_reports_live_state(
         "position": [3.0, 3.0, 0.0],
         "last_seen_session": 10,
         "volatility": round(dog.volatility, 3),
-        "stability": q.stability(dog.volatility, memory.config.volatility).value,
+        "stability": "volatile",  # moved twice in ten sessions
         "move_count": 2,
         "change_count": 3,  # APPEAR and two MOVEs
     }
@@ -134,23 +133,29 @@ def test_get_trajectory_has_every_session(memory: Memory) -> None:
     assert len(rows) == 10
 
 
-def test_volatility_rank_orders_and_classifies(memory: Memory, store: SqliteStore, ids: dict[str, str]) -> None:
-    held = store.tracks("lab")
-    by_volatility = sorted(held, key=lambda t: (-t.volatility, -t.move_count, -t.change_count, t.track_id))
-    most = call(memory, "volatility_rank", top_n=2)["tracks"]
-    assert [t["track_id"] for t in most] == [t.track_id for t in by_volatility[:2]]
-    assert most[0]["volatility"] >= most[1]["volatility"]
+MOVERS = {"brown basket", "scissors", "blue tote bag", "green chair", "robot dog"}
+"""The scripted objects that moved, or left and came back, in the middle of the run."""
+NEVER_CHANGED = ["fridge", "printer", "white chair"]
+"""The scripted objects that never changed after they appeared, in order of their track ids."""
+
+
+def test_volatility_rank_orders_and_classifies(memory: Memory, ids: dict[str, str]) -> None:
     full = call(memory, "volatility_rank", top_n=10)["tracks"]
-    assert [t["track_id"] for t in full] == [t.track_id for t in by_volatility]
-    by_stability = sorted(held, key=lambda t: (t.volatility, t.move_count, t.change_count, t.track_id))
-    least = call(memory, "volatility_rank", top_n=2, order="least")["tracks"]
-    assert [t["track_id"] for t in least] == [t.track_id for t in by_stability[:2]]
-    for t in full:
-        assert t["stability"] == q.stability(t["volatility"], memory.config.volatility).value
-    # the objects that never changed after they appeared rank least volatile, ahead of every mover
-    never_changed = {t.track_id for t in held if t.change_count == 1}
-    assert {t["track_id"] for t in least} <= never_changed
-    assert {t["track_id"] for t in most}.isdisjoint(never_changed)
+    labels = [t["label"] for t in full]
+    assert sorted(labels) == sorted(LAB)
+    assert [t["volatility"] for t in full] == sorted((t["volatility"] for t in full), reverse=True)
+    # the movers rank first, the basket (four moves, the script's most volatile object) on top, and the objects
+    # that never changed last, ties in track-id order
+    assert set(labels[:5]) == MOVERS and labels[0] == "brown basket"
+    assert labels[-3:] == NEVER_CHANGED
+    assert {t["label"]: t["stability"] for t in full} == {
+        **dict.fromkeys(MOVERS, "volatile"), "white board": "static", "vacuum cleaner": "static",
+        **dict.fromkeys(NEVER_CHANGED, "static"),
+    }
+    most = call(memory, "volatility_rank", top_n=2)["tracks"]
+    assert [t["track_id"] for t in most] == [t["track_id"] for t in full[:2]]
+    least = call(memory, "volatility_rank", top_n=3, order="least")["tracks"]
+    assert [t["label"] for t in least] == NEVER_CHANGED
     moves = call(memory, "volatility_rank", by="moves", top_n=1)["tracks"][0]
     assert (moves["label"], moves["move_count"]) == ("brown basket", 4)
     chairs = call(memory, "volatility_rank", label="White Chair")["tracks"]
@@ -160,14 +165,13 @@ def test_volatility_rank_orders_and_classifies(memory: Memory, store: SqliteStor
 def test_compare_sessions_reports_the_tolerance_the_memory_judged_moves_by(
     memory: Memory, tracks: dict[str, Any]
 ) -> None:
-    from ltmem.memory.policy import tolerance_m
-
     res = call(memory, "compare_sessions", object="robot dog", session_a=1, session_b=10)
     assert res["same_location"] is False and res["distance_m"] == pytest.approx(4.243)
     dog = tracks["robot dog"]
     written = memory.store.load_state(dog.environment).tracks[dog.track_id]  # the write side's own state
-    assert written.residuals_m  # the dog sat still in some sessions, so its tolerance is learned, not the prior
-    assert res["tolerance_m"] == pytest.approx(round(tolerance_m(memory.config, written), 3))
+    # the scripted dog sat exactly still in seven unchanged sessions: its learned tolerance is the floor
+    assert written.residuals_m == [0.0] * 7
+    assert res["tolerance_m"] == memory.config.change.tolerance_floor_m == 0.1
     same = call(memory, "compare_sessions", object="fridge", session_a=1, session_b=10)
     assert same["same_location"] is True and same["distance_m"] == 0.0
     gone = call(memory, "compare_sessions", object="vacuum cleaner", session_a=1, session_b=9)
