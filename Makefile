@@ -21,7 +21,7 @@ $(STAMP): pyproject.toml
 	@touch $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/ltmem demo
+	$(BIN)/ltmem demo --force
 
 test: $(STAMP) typecheck
 	$(BIN)/python -m pytest

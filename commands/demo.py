@@ -14,6 +14,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from ltmem.commands._outputs import add_force, claim_folder
+
 HELP = "run the main job: simulate and render a scene, perceive, ingest, answer questions, write plots"
 
 DEMO_TYPES = (
@@ -24,8 +26,9 @@ DEMO_TYPES = (
 
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, default=Path("demo-out"), metavar="DIR",
-                        help="working folder: scene, recordings, session files, memory, plots (default demo-out; "
-                        "replaced)")  # fmt: skip
+                        help="working folder: scene, recordings, session files, memory, plots (default demo-out);"
+                        " new, empty, or an earlier demo's folder with --force")  # fmt: skip
+    add_force(parser, "the working folder")
     parser.add_argument("--seed", type=int, default=1, help="simulator seed (default 1)")
     parser.add_argument("--no-render", action="store_true",
                         help="skip rendering and perception: ingest the simulator's observations directly")
@@ -37,15 +40,18 @@ def _fmt(p: Any) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    out: Path = args.out
+    claim_folder(out, command="demo", option="--out", force=args.force)  # a failed run's output is kept to look at
+    return _run(args, out)
+
+
+def _run(args: argparse.Namespace, out: Path) -> int:
     from ltmem.evals.harness import load_scenario
     from ltmem.evals.simulate import simulate, write_simulation
     from ltmem.ingest import Ingestor, load_all
     from ltmem.store.sqlite import SqliteStore
     from ltmem.store.vectors import ChromaIndex
 
-    out: Path = args.out
-    if out.exists():
-        shutil.rmtree(out)
     steps = 4 if args.no_render else 6
     step = 0
 

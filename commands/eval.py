@@ -7,6 +7,8 @@ import json
 import sys
 from pathlib import Path
 
+from ltmem.commands._outputs import add_force, claim_folder
+
 HELP = "evaluate methods (full, baselines, ablations) on scenario folders, or replay the authors' demo data"
 
 
@@ -70,7 +72,13 @@ def configure(parser: argparse.ArgumentParser) -> None:
         metavar="PATH",
         help="replay the authors' Lab-S / Lab-L memories in this folder and report agreement with their output",
     )
-    parser.add_argument("--workdir", type=Path, metavar="DIR", help="keep the memories built here (default: temporary)")
+    parser.add_argument(
+        "--workdir",
+        type=Path,
+        metavar="DIR",
+        help="keep the memories built here, in a new or empty folder (default: temporary)",
+    )
+    add_force(parser, "--workdir and --plots")
     parser.add_argument(
         "--llm-base-url",
         metavar="URL",
@@ -95,6 +103,9 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--seeds, --quick and --family go with --stress")
     if not dirs and not args.simulate and not args.ltmem_demo:
         raise InputError("give scenario folders, --simulate SEEDS, --ltmem-demo PATH or --stress")
+    for option, folder in (("--workdir", args.workdir), ("--plots", args.plots)):
+        if folder is not None:
+            claim_folder(folder, command="eval", option=option, force=args.force)
     out_doc: dict[str, object] = {}
     with tempfile.TemporaryDirectory(prefix="ltmem-eval-scenarios-") as tmp:
         if args.simulate:

@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 from ltmem.commands._common import add_environment, add_memory
+from ltmem.commands._outputs import check_export_target
 from ltmem.errors import InputError
 
 HELP = "print the memory (sessions, tracks, events) as one ltmem.export/v1 JSON document"
@@ -17,7 +18,13 @@ HELP = "print the memory (sessions, tracks, events) as one ltmem.export/v1 JSON 
 def configure(parser: argparse.ArgumentParser) -> None:
     add_memory(parser)
     add_environment(parser)
-    parser.add_argument("--out", "-o", type=Path, metavar="FILE", help="write to FILE instead of stdout")
+    parser.add_argument(
+        "--out",
+        "-o",
+        type=Path,
+        metavar="FILE",
+        help="write to FILE instead of stdout (a new file, or an earlier export, which is replaced)",
+    )
 
 
 def write_atomically(path: Path, text: str) -> None:
@@ -36,8 +43,11 @@ def write_atomically(path: Path, text: str) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from ltmem.models import EXPORT_SCHEMA
     from ltmem.store.sqlite import SqliteStore
 
+    if args.out:
+        check_export_target(args.out, option="--out", schema=EXPORT_SCHEMA)
     with SqliteStore(args.memory, read_only=True) as store:
         text = store.export(args.environment).model_dump_json(by_alias=True, indent=1)
     if args.out:

@@ -6,6 +6,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from ltmem.commands._outputs import add_force, output_folder
+
 HELP = "lift, align and write recordings (RGB-D or pointmaps + poses + masks) as ltmem.session/v1 files"
 
 
@@ -17,7 +19,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
         metavar="RECORDING",
         help="recording folders (with session.json), or folders holding several of them",
     )
-    parser.add_argument("--out", required=True, type=Path, metavar="DIR", help="folder for the session files")
+    parser.add_argument(
+        "--out", required=True, type=Path, metavar="DIR", help="folder for the session files (new or empty)"
+    )
+    add_force(parser, "--out")
     parser.add_argument(
         "--onnx-model",
         type=Path,
@@ -37,14 +42,15 @@ def run(args: argparse.Namespace) -> int:
     from ltmem.perception.pipeline import perceive
 
     embedder: Embedder = OnnxEmbedder(args.onnx_model) if args.onnx_model else ClassicalEmbedder()
-    result = perceive(
-        args.recordings,
-        args.out,
-        embedder=embedder,
-        gauge=args.gauge,
-        progress=not args.quiet and sys.stderr.isatty(),
-        images=args.images,
-    )
+    with output_folder(args.out, command="perceive", option="--out", force=args.force):  # removed again on failure
+        result = perceive(
+            args.recordings,
+            args.out,
+            embedder=embedder,
+            gauge=args.gauge,
+            progress=not args.quiet and sys.stderr.isatty(),
+            images=args.images,
+        )
     if not args.quiet:
         for path, doc in zip(result.files, result.documents, strict=True):
             align = doc["session"]["metadata"]["perception"]["alignment"]

@@ -6,6 +6,8 @@ import argparse
 import importlib
 from pathlib import Path
 
+from ltmem.commands._outputs import add_force, claim_folder
+
 HELP = "generate a simulated multi-session scene: sessions/*.json plus ground_truth.json"
 
 EPILOG = """\
@@ -56,7 +58,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.formatter_class = argparse.RawDescriptionHelpFormatter
     parser.epilog = EPILOG
     parser.add_argument("--seed", type=int, required=True, help="random seed; everything follows from it")
-    parser.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder (created if missing)")
+    parser.add_argument(
+        "--out", type=Path, required=True, metavar="DIR", help="output folder (created if missing; new or empty)"
+    )
+    add_force(parser, "--out")
     parser.add_argument(
         "--scene",
         choices=("lab", "parking"),
@@ -200,6 +205,7 @@ def run(args: argparse.Namespace) -> int:
         twins_mixed=args.twins_mixed,
     )
     out: Path = args.out
+    claim_folder(out, command="simulate", option="--out", force=args.force)
     written = write_simulation(result, out)
     info = summary(result)
     events = ", ".join(f"{k} {v}" for k, v in info["events"].items()) or "none"

@@ -395,8 +395,8 @@ def test_cli_writes_the_files_and_prints_a_summary(tmp_path: Path, capsys: pytes
     assert files == [f"lab-sim-s{i:02d}.json" for i in range(1, 9)]
     gt = json.loads((tmp_path / "run" / "ground_truth.json").read_text())
     assert gt["schema"] == "ltmem.groundtruth/v1" and gt["sessions"] == 8
-    # a shorter run into the same folder leaves no stale session files behind
-    assert main(["simulate", "--seed", "3", "--out", str(tmp_path / "run"), "--sessions", "5"]) == 0
+    # a shorter run replacing the same folder leaves no stale session files behind
+    assert main(["simulate", "--seed", "3", "--out", str(tmp_path / "run"), "--sessions", "5", "--force"]) == 0
     assert len(list((tmp_path / "run" / "sessions").iterdir())) == 5
 
 
