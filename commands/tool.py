@@ -23,15 +23,15 @@ def run(args: argparse.Namespace) -> int:
 
     from ltmem.errors import InputError, NotFoundError
     from ltmem.server.app import build_server, call_local
+    from ltmem.sessionio import parse_json_strict
     from ltmem.tools.registry import get
 
-    get(args.name)  # unknown tool: a clear error before opening anything
-    try:
-        arguments = json.loads(args.args)
-    except ValueError as exc:
-        raise InputError(f"not JSON: {exc}", field="--args") from None
+    spec = get(args.name)  # unknown tool: a clear error before opening anything
+    # Strict JSON: NaN or Infinity would reach the server as null and be dropped silently.
+    arguments = parse_json_strict(args.args, "--args")
     if not isinstance(arguments, dict):
         raise InputError("must be a JSON object", field="--args")
+    spec.validate(arguments)  # one line naming the field, where the SDK's message spans several
     if not args.memory.exists():
         raise NotFoundError(f"no memory at {args.memory}: run `ltmem ingest --memory {args.memory} ...` first")
     result = anyio.run(call_local, build_server(args.memory), args.name, arguments)

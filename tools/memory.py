@@ -6,6 +6,7 @@ resolution (exact id, unique label, then semantic match).
 
 from __future__ import annotations
 
+import difflib
 import logging
 import re
 import threading
@@ -207,6 +208,15 @@ class Memory:
             return pool[0]
         raise self._ambiguous(snap, reference, pool)
 
+    def check_label(self, snap: Snapshot, label: str) -> None:
+        """A label filter must name a label the environment holds: a typo is the same not-found error as an
+        unknown object, never an empty result."""
+        key = q.label_key(label)
+        counted = (lab for per in self.label_counts(snap).values() for lab in per)
+        if key in snap.by_key or any(q.label_key(lab) == key for lab in counted):
+            return
+        raise self._unknown(snap, label)
+
     def _semantic_labels(self, snap: Snapshot, text: str) -> list[tuple[str, float]]:
         sims = self.label_similarity(snap, text)
         order = np.argsort(-sims)
@@ -226,8 +236,10 @@ class Memory:
     def _unknown(self, snap: Snapshot, reference: str) -> NotFoundError:
         labels = snap.labels[:MAX_LISTED]
         more = f" and {len(snap.labels) - MAX_LISTED} more" if len(snap.labels) > MAX_LISTED else ""
+        close = difflib.get_close_matches(reference.strip().lower(), [lab.lower() for lab in snap.labels], n=3)
+        hint = f"; close matches: {', '.join(close)}" if close else ""
         return NotFoundError(
-            f"no object matches '{reference}' in environment '{snap.environment}'; "
+            f"no object matches '{reference}' in environment '{snap.environment}'{hint}; "
             f"known labels: {', '.join(labels)}{more}"
         )
 

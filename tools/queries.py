@@ -211,6 +211,8 @@ def volatility_rank(
     """Meta memory: objects ranked by volatility (0 never moves, 1 moves every visit), move count or change
     count, with a stability class (static / semi-static / volatile)."""
     snap = memory.snapshot(environment)
+    if label is not None:
+        memory.check_label(snap, label)
     ranked = memory.ranked(snap, by, order == "most")
     if status is not None or label is not None:
         key = q.label_key(label) if label is not None else None
@@ -292,6 +294,8 @@ def session_stats(
     """Meta memory: per-session observation counts per label with each session's metadata (occupancy over
     time, e.g. parked cars), plus the busiest and quietest session; `total` counts every label."""
     snap = memory.snapshot(environment)
+    if label:
+        memory.check_label(snap, label)
     counts = memory.label_counts(snap)
     totals = q.session_totals(counts, label)
     key = q.label_key(label) if label else None

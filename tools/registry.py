@@ -5,17 +5,43 @@ from __future__ import annotations
 
 import inspect
 import json
+import types
 import typing
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import Any
+from typing import Annotated, Any, Union, get_args, get_origin
 
-from pydantic import BaseModel, ConfigDict, ValidationError, create_model
+from pydantic import BaseModel, ConfigDict, Field, Strict, ValidationError, create_model
 
 from ltmem.errors import InputError, NotFoundError
 from ltmem.tools import answers, queries
 from ltmem.tools.memory import Memory
+
+MAX_INT = 2**31 - 1
+"""Largest integer any tool argument takes (session indices included), unless the tool documents less: beyond
+SQLite's 64 bits a query overflows, and no memory holds 2^31 sessions."""
+
+
+def strict_ints(hint: Any) -> Any:
+    """`hint` with every integer in it strict (a boolean, a float such as NaN or 2.0, or a numeric string is
+    refused, never coerced) and bounded by +-MAX_INT; a tool's own tighter bound comes later and wins."""
+    origin = get_origin(hint)
+    if hint is int:
+        return Annotated[int, Strict(), Field(ge=-MAX_INT, le=MAX_INT)]
+    if origin is Annotated:
+        base, *meta = get_args(hint)
+        new = strict_ints(base)
+        return hint if new is base else Annotated[(new, *meta)]
+    if origin in (Union, types.UnionType):
+        args = get_args(hint)
+        new_args = tuple(strict_ints(a) for a in args)
+        return hint if new_args == args else Union[new_args]  # noqa: UP007 (built from a tuple)
+    if origin is list:
+        (item,) = get_args(hint)
+        new_item = strict_ints(item)
+        return hint if new_item is item else list[new_item]  # type: ignore[valid-type]
+    return hint
 
 
 @dataclass(frozen=True)
@@ -42,9 +68,10 @@ class ToolSpec:
 
     @property
     def parameters(self) -> list[inspect.Parameter]:
-        """The tool's inputs: the function's parameters after the memory, with resolved annotations."""
+        """The tool's inputs: the function's parameters after the memory, with resolved annotations (integers
+        strict and bounded)."""
         params = list(inspect.signature(self.fn).parameters.values())[1:]
-        return [p.replace(annotation=self.hints[p.name]) for p in params]
+        return [p.replace(annotation=strict_ints(self.hints[p.name])) for p in params]
 
     @cached_property
     def args_model(self) -> type[BaseModel]:
