@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import logging
+import sqlite3
 import sys
 from collections.abc import Sequence
 from typing import Any
@@ -23,6 +24,7 @@ COMMANDS: tuple[str, ...] = (
     "ingest",
     "export",
     "reindex",
+    "check",
     "serve",
     "tools",
     "tool",
@@ -76,6 +78,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(args._run(args) or 0)
     except LtMemError as exc:
         print(f"ltmem {args.command}: error: {exc}", file=sys.stderr)
+        return 1
+    except sqlite3.DatabaseError as exc:  # a damaged page found mid-read, after the store opened fine
+        from pathlib import Path
+
+        from ltmem.store.sqlite import DB_NAME, damaged, is_damage
+
+        if not is_damage(exc):
+            raise
+        memory = getattr(args, "memory", None)
+        print(f"ltmem {args.command}: error: {damaged(Path(memory or '.') / DB_NAME, exc)}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print(f"ltmem {args.command}: interrupted", file=sys.stderr)

@@ -39,3 +39,16 @@ class AmbiguousError(LtMemError):
 
 class StoreError(LtMemError):
     """The store cannot be opened or written (read-only, disk full, newer schema)."""
+
+
+class DamagedStoreError(StoreError):
+    """The memory's SQLite file is corrupt, truncated or not a database: restore it, or ingest again."""
+
+    def __init__(self, path: object, reason: str, *, suggest_check: bool = True) -> None:
+        self.path = path
+        self.reason = reason
+        check = f"; `ltmem check --memory {getattr(path, 'parent', '.')}` lists what is wrong" if suggest_check else ""
+        super().__init__(
+            f"{path} is damaged ({reason}): restore it from a backup, or ingest the session files again into a new"
+            f" memory folder{check}"
+        )

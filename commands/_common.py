@@ -39,3 +39,15 @@ def open_index(args: argparse.Namespace) -> Any:
     from ltmem.store.vectors import ChromaIndex
 
     return ChromaIndex(args.memory, url=getattr(args, "chroma_url", None))
+
+
+def check_memory_opens(memory: Path) -> None:
+    """Open the store read-only and close it: a missing or damaged memory is one line before any server starts
+    (inside a server's lifespan it would be a traceback)."""
+    from ltmem.errors import NotFoundError
+    from ltmem.store.sqlite import SqliteStore
+
+    if not memory.exists():
+        raise NotFoundError(f"no memory at {memory}: run `ltmem ingest --memory {memory} ...` first")
+    with SqliteStore(memory, read_only=True) as store:
+        store.environments()

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ltmem.commands._common import add_memory
+from ltmem.commands._common import add_memory, check_memory_opens
 
 HELP = "serve the memory to MCP clients (stdio, or streamable HTTP with --transport http)"
 
@@ -30,12 +30,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ltmem.errors import NotFoundError
     from ltmem.server.app import build_server
     from ltmem.server.http import check_bind, resolve_token, run_http
 
-    if not args.memory.exists():
-        raise NotFoundError(f"no memory at {args.memory}: run `ltmem ingest --memory {args.memory} ...` first")
+    check_memory_opens(args.memory)
     if args.transport == "http":
         token = resolve_token(args.token_file)
         check_bind(args.host, token)

@@ -6,7 +6,7 @@ import argparse
 import json
 import sys
 
-from ltmem.commands._common import add_memory
+from ltmem.commands._common import add_memory, check_memory_opens
 
 HELP = "call one query tool (see `ltmem tools`) and print its JSON result"
 
@@ -21,7 +21,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     import anyio
 
-    from ltmem.errors import InputError, NotFoundError
+    from ltmem.errors import InputError
     from ltmem.server.app import build_server, call_local
     from ltmem.sessionio import parse_json_strict
     from ltmem.tools.registry import get
@@ -32,8 +32,7 @@ def run(args: argparse.Namespace) -> int:
     if not isinstance(arguments, dict):
         raise InputError("must be a JSON object", field="--args")
     spec.validate(arguments)  # one line naming the field, where the SDK's message spans several
-    if not args.memory.exists():
-        raise NotFoundError(f"no memory at {args.memory}: run `ltmem ingest --memory {args.memory} ...` first")
+    check_memory_opens(args.memory)
     result = anyio.run(call_local, build_server(args.memory), args.name, arguments)
     if result.is_error:
         print(result.message, file=sys.stderr)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import inspect
 import logging
+import sqlite3
 import threading
 from collections.abc import AsyncIterator, Callable
 from contextlib import asynccontextmanager
@@ -177,11 +178,17 @@ def _mcp_tool(spec: ToolSpec) -> Callable[..., Any]:
     returns = Annotated[CallToolResult, spec.result_model]
 
     async def handler(ctx: Context, **kwargs: Any) -> CallToolResult:
-        memory = _app_state(ctx).memory
+        state = _app_state(ctx)
         try:
-            result = spec.fn(memory, **kwargs)
+            result = spec.fn(state.memory, **kwargs)
         except LtMemError as exc:
             raise ToolError(str(exc)) from exc
+        except sqlite3.DatabaseError as exc:
+            from ltmem.store.sqlite import DB_NAME, damaged, is_damage
+
+            if not is_damage(exc):
+                raise
+            raise ToolError(str(damaged(getattr(state.store, "db_path", Path(DB_NAME)), exc))) from exc
         data = registry.compact(result)
         text = registry.compact_json(data)
         return CallToolResult(content=[TextContent(type="text", text=text)], structured_content=data)

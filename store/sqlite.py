@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 from pydantic import BaseModel
 
-from ltmem.errors import NotFoundError, StoreError
+from ltmem.errors import DamagedStoreError, NotFoundError, StoreError
 from ltmem.memory.calibration import Calibration, CalibrationSamples
 from ltmem.memory.engine import SessionOutcome
 from ltmem.memory.state import EnvironmentState, PendingSession, TrackState
@@ -96,6 +96,17 @@ def _live_fields(r: Sequence[Any]) -> dict[str, Any]:
     }
 
 
+def is_damage(exc: BaseException) -> bool:
+    """SQLite's corrupt-file errors (SQLITE_CORRUPT, SQLITE_NOTADB) are plain DatabaseErrors; its subclasses
+    (locked, read-only, constraint) mean something else."""
+    return type(exc) is sqlite3.DatabaseError
+
+
+def damaged(path: Path, exc: BaseException) -> DamagedStoreError:
+    """The one line a user sees for a damaged memory file, naming it as they gave it."""
+    return DamagedStoreError(path, str(exc))
+
+
 def _blob(arr: np.ndarray | None) -> bytes | None:
     return None if arr is None else np.asarray(arr, dtype=np.float32).tobytes()
 
@@ -130,7 +141,7 @@ class SqliteStore:
     def __init__(self, memory_dir: str | Path, *, read_only: bool = False, timeout_s: float = 60.0) -> None:
         self.memory_dir = Path(memory_dir)
         self.read_only = read_only
-        path = self.memory_dir / DB_NAME
+        path = self.db_path = self.memory_dir / DB_NAME
         if read_only and not path.exists():
             raise NotFoundError(f"no LT-Mem memory at {self.memory_dir} (expected {path}); run `ltmem ingest` first")
         try:
@@ -157,6 +168,10 @@ class SqliteStore:
                 self.conn.execute("SELECT COUNT(*) FROM sqlite_master").fetchone()
             except sqlite3.OperationalError as exc2:
                 raise StoreError(f"cannot open the memory at {path} (read-only): {exc2}") from None
+        except sqlite3.DatabaseError as exc:  # not a database, or a damaged one (e.g. truncated)
+            if getattr(self, "conn", None) is not None:
+                self.conn.close()
+            raise damaged(path, exc) from None
         except OSError as exc:  # creating the folder: permission denied, read-only file system, disk full
             raise StoreError(f"cannot open the memory at {path}: {exc.strerror}") from None
 
@@ -201,6 +216,8 @@ class SqliteStore:
                     self.conn.execute("ROLLBACK")
                 except sqlite3.Error:
                     pass
+            if is_damage(exc):
+                raise damaged(self.db_path, exc) from None
             if isinstance(exc, sqlite3.OperationalError | sqlite3.DatabaseError):
                 raise StoreError(f"cannot write the memory (nothing was changed): {exc}") from None
             raise

@@ -1,0 +1,37 @@
+"""`ltmem check`: is the memory sound? SQLite's integrity check plus the store's own invariants."""
+
+from __future__ import annotations
+
+import argparse
+
+from ltmem.commands._common import add_memory
+
+HELP = "check a memory: SQLite's integrity check and the store's invariants (read-only; exit 1 on a problem)"
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    add_memory(parser)
+
+
+def run(args: argparse.Namespace) -> int:
+    from ltmem.errors import DamagedStoreError
+    from ltmem.store.check import check_store
+    from ltmem.store.sqlite import SqliteStore
+
+    try:
+        with SqliteStore(args.memory, read_only=True) as store:
+            report = check_store(store)
+            path = store.db_path
+    except DamagedStoreError as exc:
+        raise DamagedStoreError(exc.path, exc.reason, suggest_check=False) from None
+    for note in report.notes:
+        print(f"note: {note}")
+    if report.problems:
+        for problem in report.problems:
+            print(f"problem: {problem}")
+        raise DamagedStoreError(path, f"{len(report.problems)} problem(s) found", suggest_check=False)
+    print(
+        f"{path}: ok ({report.checks} checks passed; {report.environments} environment(s), "
+        f"{report.sessions} session(s))"
+    )
+    return 0
