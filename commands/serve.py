@@ -10,11 +10,20 @@ from ltmem.commands._common import add_memory, check_memory_opens
 HELP = "serve the memory to MCP clients (stdio, or streamable HTTP with --transport http)"
 
 
+def _port(text: str) -> int:
+    from ltmem.server.http import check_port
+
+    try:
+        return check_port(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
 def configure(parser: argparse.ArgumentParser) -> None:
     add_memory(parser)
     parser.add_argument("--transport", choices=("stdio", "http"), default="stdio", help="default: stdio")
     parser.add_argument("--host", default="127.0.0.1", help="HTTP bind address (default 127.0.0.1)")
-    parser.add_argument("--port", type=int, default=8765, help="HTTP port (default 8765)")
+    parser.add_argument("--port", type=_port, default=8765, help="HTTP port, 1..65535 (default 8765)")
     parser.add_argument("--path", default="/mcp", help="HTTP endpoint path (default /mcp)")
     parser.add_argument(
         "--no-preload",
@@ -25,21 +34,24 @@ def configure(parser: argparse.ArgumentParser) -> None:
         "--token-file",
         type=Path,
         metavar="FILE",
-        help="bearer token for HTTP (first line); default $LTMEM_TOKEN; required off loopback",
+        help="file whose first line is the HTTP bearer token; without it, $LTMEM_TOKEN holds the token itself "
+        "(not a path); a token is required off loopback",
     )
 
 
 def run(args: argparse.Namespace) -> int:
     from ltmem.server.app import build_server
-    from ltmem.server.http import check_bind, resolve_token, run_http
+    from ltmem.server.http import check_bind, check_path, resolve_token, run_http
 
-    check_memory_opens(args.memory)
-    if args.transport == "http":
+    if args.transport == "http":  # arguments first, then the memory
         token = resolve_token(args.token_file)
         check_bind(args.host, token)
+        check_path(args.path)
+        check_memory_opens(args.memory)
         run_http(
             build_server(args.memory, preload_embedder=not args.no_preload), args.host, args.port, token, path=args.path
         )
         return 0
+    check_memory_opens(args.memory)
     build_server(args.memory, preload_embedder=not args.no_preload).run("stdio")
     return 0
