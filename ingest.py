@@ -216,8 +216,8 @@ class Ingestor:
                 other = seen.get(ls.session.index)
                 if other is not None and other.digest != ls.digest:
                     raise InputError(
-                        f"session index {ls.session.index} of {env!r} is also used by {other.path}",
-                        file=str(ls.path),
+                        f"session index {ls.session.index} of {env!r} is also used by {other.shown}",
+                        file=ls.shown,
                         field="session.index",
                     )
                 seen[ls.session.index] = ls
@@ -238,11 +238,12 @@ class Ingestor:
                             else "comes before sessions already in memory"
                         )
                         raise ConflictError(
-                            f"{ls.path}: session index {ls.session.index} of {env!r} {what}; "
+                            f"{ls.shown}: session index {ls.session.index} of {env!r} {what}; "
                             "pass --replace to replace it and re-derive the sessions after it"
                         )
                     rederive = True
                 fresh.append(ls)
+            _check_observation_ids(self.store, env, fresh)
             dim = state.embedding_dim
             prepared = []
             for ls in fresh:
@@ -365,6 +366,33 @@ def _summary(env: str, ls: LoadedSession, outcome: SessionOutcome, status: str) 
         tokens=r.tokens_prompt + r.tokens_completion,
         integrity=dict(r.integrity or {}),
     )
+
+
+def _check_observation_ids(store: SqliteStore, env: str, fresh: Sequence[LoadedSession]) -> None:
+    """Observation ids are unique within an environment: a repeat, in another new file or in a session in memory
+    (other than one being replaced), is refused naming both files."""
+    seen: dict[str, LoadedSession] = {}
+    for ls in fresh:
+        for i, obs in enumerate(ls.session.observations):
+            other = seen.setdefault(obs.id, ls)
+            if other is not ls:
+                raise InputError(
+                    f"observation id {obs.id!r} is also in {other.shown} (session {other.session.index})",
+                    file=ls.shown,
+                    field=f"observations[{i}].id",
+                )
+    replaced = {ls.session.index for ls in fresh}
+    stored = {k: v for k, v in store.observation_sources(env, list(seen)).items() if v[0] not in replaced}
+    for ls in fresh:
+        for i, obs in enumerate(ls.session.observations):
+            if obs.id in stored:
+                index, source = stored[obs.id]
+                raise InputError(
+                    f"observation id {obs.id!r} is already in memory, from {source or 'a stored session'}"
+                    f" (session {index})",
+                    file=ls.shown,
+                    field=f"observations[{i}].id",
+                )
 
 
 def load_all(paths: Iterable[str | Path]) -> list[LoadedSession]:

@@ -6,8 +6,10 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import re
 import unicodedata
 from dataclasses import dataclass
+from datetime import datetime
 from pathlib import Path
 from typing import Any
 
@@ -16,7 +18,7 @@ import numpy as np
 import pydantic
 
 from ltmem.errors import InputError
-from ltmem.models import Observation, SessionFile
+from ltmem.models import Coverage, Observation, SessionFile, SessionInfo
 from ltmem.schemas import load_schema
 
 MAX_FILE_BYTES = 512 * 1024 * 1024
@@ -24,6 +26,9 @@ MAX_COORDINATE_M = 1.0e6
 """Largest magnitude of a coordinate, extent or volume: beyond it distances overflow (and no room is that big)."""
 MAX_EMBEDDING_VALUE = 1.0e15
 """Largest magnitude of an embedding component: vectors are normalised in float32, where larger squares overflow."""
+MAX_METADATA_BYTES = 16 * 1024
+"""Largest `session.metadata` as compact UTF-8 JSON: tools return it with every session, so it must stay small."""
+_RFC3339 = re.compile(r"^\d{4}-\d{2}-\d{2}[Tt]\d{2}:\d{2}:\d{2}(\.\d+)?([Zz]|[+-]\d{2}:\d{2})$")
 
 
 @dataclass(frozen=True)
@@ -34,6 +39,12 @@ class LoadedSession:
     path: Path | None
     digest: str
     document: dict[str, Any]
+    name: str = ""
+    """The file as the user named it (messages use it; `path` is resolved)."""
+
+    @property
+    def shown(self) -> str:
+        return self.name or (str(self.path) if self.path else "<document>")
 
 
 def _reject_constant(name: str) -> float:
@@ -108,9 +119,40 @@ def _check_size(document: Any, file: str, schema: dict[str, Any]) -> None:
 
 
 def _model_input(document: dict[str, Any]) -> dict[str, Any]:
-    """The document without the observations' extra fields, which the schema allows and the model does not keep."""
+    """The document without unknown fields, which the schema allows (they stay in the stored document) and the
+    models do not keep."""
     known = set(Observation.model_fields)
-    return {**document, "observations": [{k: v for k, v in o.items() if k in known} for o in document["observations"]]}
+    out = {**document, "observations": [{k: v for k, v in o.items() if k in known} for o in document["observations"]]}
+    out["session"] = {k: v for k, v in document["session"].items() if k in SessionInfo.model_fields}
+    if isinstance(document.get("coverage"), dict):
+        out["coverage"] = {k: v for k, v in document["coverage"].items() if k in Coverage.model_fields}
+    return out
+
+
+def _check_session_info(session: dict[str, Any], file: str) -> None:
+    """What the schema cannot say about `session`: an RFC 3339 time and a bounded metadata size."""
+    session_id = session.get("id")
+    if session_id is not None and _has_control(session_id):
+        raise InputError("control characters are not allowed", file=file, field="session.id")
+    when = session.get("recorded_at")
+    if when is not None:
+        try:
+            valid = bool(_RFC3339.match(when)) and datetime.fromisoformat(when.upper()) is not None
+        except ValueError:
+            valid = False
+        if not valid:
+            raise InputError(
+                f"{when[:64]!r} is not an RFC 3339 time stamp (e.g. 2026-03-04T10:00:00Z)",
+                file=file,
+                field="session.recorded_at",
+            )
+    size = len(json.dumps(session.get("metadata", {}), separators=(",", ":"), ensure_ascii=False).encode("utf-8"))
+    if size > MAX_METADATA_BYTES:
+        raise InputError(
+            f"metadata is {size} bytes as JSON, more than the {MAX_METADATA_BYTES} allowed",
+            file=file,
+            field="session.metadata",
+        )
 
 
 def validate_document(document: Any, file: str, base_dir: Path | None = None) -> SessionFile:
@@ -124,10 +166,7 @@ def validate_document(document: Any, file: str, base_dir: Path | None = None) ->
         message = err.message if len(err.message) <= 200 else err.message[:200] + "..."
         raise InputError(message, file=file, field=_json_path(err.absolute_path))
     _check_unicode(document, file)
-
-    session_id = document["session"].get("id")
-    if session_id is not None and _has_control(session_id):
-        raise InputError("control characters are not allowed", file=file, field="session.id")
+    _check_session_info(document["session"], file)
     seen: set[str] = set()
     dim: int | None = None
     for i, obs in enumerate(document["observations"]):
@@ -199,7 +238,8 @@ def load_session(path: str | Path) -> LoadedSession:
         raise InputError("not UTF-8 text", file=name) from None
     document = parse_json_strict(text, name)
     session = validate_document(document, name, path.parent)
-    return LoadedSession(session=session, path=path.resolve(), digest=canonical_digest(document), document=document)
+    digest = canonical_digest(document)
+    return LoadedSession(session=session, path=path.resolve(), digest=digest, document=document, name=name)
 
 
 def session_from_document(document: dict[str, Any], name: str = "<document>") -> LoadedSession:

@@ -293,6 +293,17 @@ class SqliteStore:
         ).fetchone()
         return None if row is None else str(row[0])
 
+    def observation_sources(self, env: str, ids: Sequence[str]) -> dict[str, tuple[int, str | None]]:
+        """Which of `ids` the environment already holds: id -> (session index, source file). One pass over the
+        environment's observations (the ids go in as one JSON array)."""
+        rows = self.conn.execute(
+            "SELECT o.observation_id, o.session, s.source FROM observations o JOIN sessions s"
+            " ON s.environment = o.environment AND s.idx = o.session"
+            " WHERE o.environment = ? AND o.observation_id IN (SELECT value FROM json_each(?))",
+            (env, _j(list(ids))),
+        )
+        return {r[0]: (int(r[1]), r[2]) for r in rows}
+
     def stored_documents(self, env: str) -> list[tuple[dict[str, Any], str | None, dict[str, np.ndarray]]]:
         """Each ingested session's document, source and computed embeddings, in index order."""
         out = []

@@ -119,6 +119,11 @@ def base_doc() -> dict[str, Any]:
             lambda d: d["session"].__setitem__("metadata", {f"k{i}": i for i in range(65)}),
             "session.metadata",
         ),
+        (
+            "a 20 MB metadata string",
+            lambda d: d["session"].__setitem__("metadata", {"note": "x" * 20_000_000}),
+            "session.metadata",
+        ),
     ],
 )
 def test_huge_arrays_are_refused_by_the_schema(tmp_path: Path, what: str, mutate: Any, field: str) -> None:

@@ -103,7 +103,11 @@ def build() -> None:
     bad("index-fraction", text(d), "InputError", "session.index", "not of type 'integer'", "fractional index")
     d = doc(1)
     d["session"]["extra"] = True
-    bad("session-extra-field", text(d), "InputError", "session", "Additional properties", "unknown session field")
+    d["coverage"] = {"boxes": [[-9.0, -9.0, -9.0, 9.0, 9.0, 9.0]], "sensor": "lidar"}
+    ok("session-extra-field", text(d), "unknown session and coverage fields are accepted and kept, as everywhere")
+    d = doc(1)
+    d["session"]["recorded_at"] = "not a date"
+    bad("recorded-at-not-rfc3339", text(d), "InputError", "session.recorded_at", "RFC 3339", "a time that is no time")
     bad(
         "centroid-2d",
         text(with_obs(1, 0, centroid=[1.0, 2.0])),
