@@ -189,7 +189,7 @@ def _mcp_tool(spec: ToolSpec) -> Callable[..., Any]:
             if not is_damage(exc):
                 raise
             raise ToolError(str(damaged(getattr(state.store, "db_path", Path(DB_NAME)), exc))) from exc
-        data = registry.compact(result)
+        data = registry.bound(spec.name, kwargs, registry.compact(result))
         text = registry.compact_json(data)
         return CallToolResult(content=[TextContent(type="text", text=text)], structured_content=data)
 

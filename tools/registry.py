@@ -60,11 +60,21 @@ class ToolSpec:
     def hints(self) -> dict[str, Any]:
         return typing.get_type_hints(self.fn, include_extras=True)
 
-    @property
+    @cached_property
     def result_model(self) -> type[BaseModel]:
+        """The function's result model plus the fields `bound` may add (the output schema forbids others)."""
         model = self.hints["return"]
         assert isinstance(model, type) and issubclass(model, BaseModel)
-        return model
+        return create_model(  # type: ignore[call-overload,no-any-return]
+            model.__name__,
+            __base__=model,
+            __doc__=model.__doc__,
+            truncated=(
+                bool | None,
+                Field(None, description=f"true when the result was cut to {MAX_RESULT_BYTES} bytes of JSON"),
+            ),
+            omitted=(int | None, Field(None, description="items left out of the longest list when truncated")),
+        )
 
     @property
     def parameters(self) -> list[inspect.Parameter]:
@@ -122,6 +132,57 @@ def get(name: str) -> ToolSpec:
         return _BY_NAME[name]
     except KeyError:
         raise NotFoundError(f"unknown tool {name!r}; tools: {', '.join(_BY_NAME)}") from None
+
+
+Json = dict[str, Any]
+MAX_RESULT_BYTES = 256 * 1024
+"""Largest tool result as compact JSON: MCP sends it twice (text and structured), and an agent pays per token."""
+
+# How a paged tool resumes after the items that a cut result kept (its `next_cursor`).
+_RESUME: dict[str, Callable[[Mapping[str, Any], list[Any]], str | None]] = {
+    "get_live": lambda args, kept: None if args.get("object") else f"o:{_start(args.get('cursor')) + len(kept)}",
+    "list_events": lambda args, kept: f"e:{kept[-1]['id']}",
+}
+
+
+def _start(cursor: str | None) -> int:
+    return int(cursor[2:]) if cursor and cursor[2:].isdigit() else 0
+
+
+def _size(data: Any) -> int:
+    return len(json.dumps(data, separators=(",", ":"), ensure_ascii=False).encode("utf-8"))
+
+
+def bound(name: str, args: Mapping[str, Any], data: Json, max_bytes: int = MAX_RESULT_BYTES) -> Json:
+    """`data` within `max_bytes` of compact JSON. Otherwise the longest list keeps the items that fit, `truncated`
+    and `omitted` say so, and a paged tool's `next_cursor` resumes right after the last item kept."""
+    if _size(data) <= max_bytes:
+        return data
+    out = dict(data)
+    for key in sorted((k for k, v in data.items() if isinstance(v, list)), key=lambda k: -_size(data[k])):
+        items = data[key]
+        lo, hi = 0, len(items)  # the most items that fit: lo fits (or is 0), hi + 1 does not
+        while lo < hi:
+            mid = (lo + hi + 1) // 2
+            if _size(_cut(name, args, out, key, items, mid)) <= max_bytes:
+                lo = mid
+            else:
+                hi = mid - 1
+        out = _cut(name, args, out, key, items, lo)
+        if _size(out) <= max_bytes:
+            return out
+    raise InputError(f"{name}: the result does not fit in {max_bytes} bytes; narrow the call")
+
+
+def _cut(name: str, args: Mapping[str, Any], data: Json, key: str, items: list[Any], k: int) -> Json:
+    out = {**data, key: items[:k], "truncated": True, "omitted": len(items) - k + int(data.get("omitted") or 0)}
+    resume = _RESUME.get(name)
+    if resume is not None:
+        cursor = resume(args, items[:k]) if k else None
+        out.pop("next_cursor", None)  # the tool's own cursor would skip what was cut
+        if cursor is not None:
+            out["next_cursor"] = cursor
+    return out
 
 
 def compact(result: BaseModel) -> dict[str, Any]:
