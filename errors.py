@@ -41,6 +41,10 @@ class StoreError(LtMemError):
     """The store cannot be opened or written (read-only, disk full, newer schema)."""
 
 
+class VectorIndexError(StoreError):
+    """The vector index (Chroma) cannot be opened, read or written; SQLite still holds every vector."""
+
+
 class DamagedStoreError(StoreError):
     """The memory's SQLite file is corrupt, truncated or not a database: restore it, or ingest again."""
 

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from ltmem.errors import StoreError
+from ltmem.errors import StoreError, VectorIndexError
 
 log = logging.getLogger(__name__)
 
@@ -37,7 +37,7 @@ def _guard(where: str, what: str) -> Iterator[None]:
     except StoreError:
         raise
     except Exception as exc:  # chromadb and httpx raise many kinds; all mean "the index failed"
-        raise StoreError(f"vector index at {where}: {what} failed: {type(exc).__name__}: {exc}") from None
+        raise VectorIndexError(f"vector index at {where}: {what} failed: {type(exc).__name__}: {exc}") from None
 
 
 class ChromaIndex:
@@ -64,7 +64,8 @@ class ChromaIndex:
                 assert memory_dir is not None
                 self.client = chromadb.PersistentClient(path=str(Path(memory_dir) / "chroma"), settings=settings)
         except Exception as exc:  # chromadb raises many kinds; all mean "no index here"
-            raise StoreError(f"cannot open the vector index: {exc}") from None
+            hint = "" if url else "; `ltmem reindex` moves a broken index folder aside and rebuilds it from SQLite"
+            raise VectorIndexError(f"cannot open the vector index: {exc}{hint}") from None
         self.where = url or str(Path(memory_dir or ".") / "chroma")
         self._collections: dict[str, Any] = {}
 
