@@ -86,7 +86,15 @@ def configure(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def _claim_outputs(args: argparse.Namespace) -> None:
+    """Refuse (or, with --force, replace) output folders before any work: a user's folder is never written."""
+    for option, folder in (("--workdir", args.workdir), ("--plots", args.plots)):
+        if folder is not None:
+            claim_folder(folder, command="eval", option=option, force=args.force)
+
+
 def run(args: argparse.Namespace) -> int:
+    _claim_outputs(args)
     import tempfile
 
     from tqdm import tqdm
@@ -103,9 +111,6 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--seeds, --quick and --family go with --stress")
     if not dirs and not args.simulate and not args.ltmem_demo:
         raise InputError("give scenario folders, --simulate SEEDS, --ltmem-demo PATH or --stress")
-    for option, folder in (("--workdir", args.workdir), ("--plots", args.plots)):
-        if folder is not None:
-            claim_folder(folder, command="eval", option=option, force=args.force)
     out_doc: dict[str, object] = {}
     with tempfile.TemporaryDirectory(prefix="ltmem-eval-scenarios-") as tmp:
         if args.simulate:
