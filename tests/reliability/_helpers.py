@@ -37,10 +37,11 @@ def clear_chroma_cache() -> None:
 def reference_exports(session_files: list[Path], mem: Path, chroma_url: str | None = None) -> list[str]:
     """Ingest the sessions one at a time, uninterrupted; element k is the export after the first k sessions."""
     from ltmem.ingest import Ingestor, load_all
+    from ltmem.models import Export
     from ltmem.store.sqlite import SqliteStore
     from ltmem.store.vectors import ChromaIndex
 
-    empty = '{\n "schema": "ltmem.export/v1",\n "sessions": [],\n "tracks": [],\n "events": []\n}'
+    empty = Export(sessions=[], tracks=[], events=[]).model_dump_json(by_alias=True, indent=1)
     out = [empty]
     with SqliteStore(mem) as store:
         ingestor = Ingestor(store, index=ChromaIndex(mem, url=chroma_url))

@@ -14,6 +14,7 @@ from reliability._helpers import export_text
 from ltmem import errors
 from ltmem.cli import main
 from ltmem.ingest import Ingestor, load_all
+from ltmem.models import Export
 from ltmem.sessionio import MAX_FILE_BYTES, load_session
 from ltmem.store.sqlite import SqliteStore
 from ltmem.store.vectors import ChromaIndex
@@ -22,7 +23,7 @@ CORPUS = Path(__file__).resolve().parent / "corpus"
 CASES: dict[str, Any] = json.loads((CORPUS / "cases.json").read_text(encoding="utf-8"))
 
 
-EMPTY = '{\n "schema": "ltmem.export/v1",\n "sessions": [],\n "tracks": [],\n "events": []\n}'
+EMPTY = Export(sessions=[], tracks=[], events=[]).model_dump_json(by_alias=True, indent=1)  # an empty memory's export
 
 
 def same_memory(a: str | None, b: str | None) -> bool:
