@@ -145,6 +145,10 @@ _RESUME: dict[str, Callable[[Mapping[str, Any], list[Any]], str | None]] = {
 }
 
 
+_CURSOR_BYTES = 64
+"""Room kept for the `next_cursor` that a cut page gains."""
+
+
 def _start(cursor: str | None) -> int:
     return int(cursor[2:]) if cursor and cursor[2:].isdigit() else 0
 
@@ -161,14 +165,14 @@ def bound(name: str, args: Mapping[str, Any], data: Json, max_bytes: int = MAX_R
     out = dict(data)
     for key in sorted((k for k, v in data.items() if isinstance(v, list)), key=lambda k: -_size(data[k])):
         items = data[key]
-        lo, hi = 0, len(items)  # the most items that fit: lo fits (or is 0), hi + 1 does not
-        while lo < hi:
-            mid = (lo + hi + 1) // 2
-            if _size(_cut(name, args, out, key, items, mid)) <= max_bytes:
-                lo = mid
-            else:
-                hi = mid - 1
-        out = _cut(name, args, out, key, items, lo)
+        room = max_bytes - _size(_cut(name, args, out, key, items, 0)) - _CURSOR_BYTES
+        k = used = 0
+        for item in items:  # each item measured once: a huge result is not serialised again per guess
+            used += _size(item) + 1
+            if used > room:
+                break
+            k += 1
+        out = _cut(name, args, out, key, items, k)
         if _size(out) <= max_bytes:
             return out
     raise InputError(f"{name}: the result does not fit in {max_bytes} bytes; narrow the call")
