@@ -100,24 +100,24 @@ def compute_image_embeddings(loaded: LoadedSession, embedder: ImageEmbedder | No
         if not path.resolve().is_relative_to(base.resolve()):  # the checked path is relative, but a link may lead out
             raise InputError(
                 f"image {obs.image!r} leads outside the session's folder through a symbolic link",
-                file=str(loaded.path),
+                file=loaded.shown,
                 field=f"observations[{i}].image",
             )
         if not path.is_file():
-            raise InputError(f"image {obs.image!r} not found", file=str(loaded.path), field=f"observations[{i}].image")
+            raise InputError(f"image {obs.image!r} not found", file=loaded.shown, field=f"observations[{i}].image")
         try:
             out[obs.id] = np.asarray(embed(path), dtype=np.float32)
         except InputError:
             raise
         except Exception as exc:
             raise InputError(
-                f"cannot read image {obs.image!r}: {exc}", file=str(loaded.path), field=f"observations[{i}].image"
+                f"cannot read image {obs.image!r}: {exc}", file=loaded.shown, field=f"observations[{i}].image"
             ) from None
     return out
 
 
 def _check_dimensions(loaded: LoadedSession, computed: dict[str, np.ndarray], dim: int | None) -> int | None:
-    name = str(loaded.path) if loaded.path else "<document>"
+    name = loaded.shown
     for i, obs in enumerate(loaded.session.observations):
         if obs.embedding is not None:
             n = len(obs.embedding)

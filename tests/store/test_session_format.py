@@ -123,3 +123,14 @@ def test_replacing_a_session_may_keep_its_own_ids(room: Path) -> None:
     d["observations"][0]["centroid"] = [0.1, 0.0, 0.8]
     write(room, "s1-fixed.json", d)
     assert main(["ingest", "--memory", "mem", "--replace", "s1-fixed.json"]) == 0
+
+
+def test_errors_name_a_file_as_the_user_gave_it(room: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    d = doc(2)
+    d["observations"][0]["image"] = "frames/none.png"
+    write(room, "s2.json", d)
+    capsys.readouterr()
+    assert main(["ingest", "--memory", "mem", "s2.json"]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith("ltmem ingest: error: s2.json: field 'observations[0].image': image 'frames/none.png'"), err
+    assert str(room) not in err
