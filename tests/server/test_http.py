@@ -18,6 +18,7 @@ import httpx2
 import pytest
 from mcp import Client
 from mcp.client.streamable_http import streamable_http_client
+from support.processes import stop
 
 from ltmem.server.http import AccessGuard, check_bind, is_loopback, resolve_token
 
@@ -71,12 +72,7 @@ def http_server(lab_memory: tuple[Path, dict[str, Any]]) -> Iterator[str]:
         _wait_for_port(port, proc)
         yield f"http://127.0.0.1:{port}/mcp"
     finally:
-        proc.terminate()
-        try:
-            proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(timeout=10)
+        stop(proc)
 
 
 def test_requests_without_the_right_token_get_401(http_server: str) -> None:

@@ -15,6 +15,7 @@ from typing import Any
 import anyio
 import httpx
 import pytest
+from support.processes import stop
 
 from ltmem.server.app import build_server
 from ltmem.server.http import MAX_SESSIONS, SESSION_IDLE_S, AccessGuard, http_app
@@ -35,15 +36,6 @@ def _serve(mem: Path, *args: str, env: dict[str, str] | None = None) -> subproce
         env={**os.environ, **(env or {})}, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
         text=True,
     )  # fmt: skip
-
-
-def _stop(proc: subprocess.Popen[str]) -> None:
-    proc.terminate()
-    try:
-        proc.wait(timeout=10)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        proc.wait(timeout=10)
 
 
 @pytest.mark.parametrize(
@@ -100,7 +92,7 @@ def served(lab_memory: tuple[Path, dict[str, Any]]) -> Iterator[str]:
         socket.create_connection(("127.0.0.1", port), timeout=10).close()
         yield f"http://127.0.0.1:{port}/mcp"
     finally:
-        _stop(proc)
+        stop(proc)
 
 
 def test_the_bearer_scheme_is_case_insensitive(served: str) -> None:
