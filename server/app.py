@@ -180,7 +180,7 @@ def _mcp_tool(spec: ToolSpec) -> Callable[..., Any]:
     async def handler(ctx: Context, **kwargs: Any) -> CallToolResult:
         state = _app_state(ctx)
         try:
-            result = spec.fn(state.memory, **kwargs)
+            data = spec.run(state.memory, kwargs)
         except LtMemError as exc:
             raise ToolError(str(exc)) from exc
         except sqlite3.DatabaseError as exc:
@@ -189,7 +189,6 @@ def _mcp_tool(spec: ToolSpec) -> Callable[..., Any]:
             if not is_damage(exc):
                 raise
             raise ToolError(str(damaged(getattr(state.store, "db_path", Path(DB_NAME)), exc))) from exc
-        data = registry.bound(spec.name, kwargs, registry.compact(result))
         text = registry.compact_json(data)
         return CallToolResult(content=[TextContent(type="text", text=text)], structured_content=data)
 

@@ -155,7 +155,7 @@ def _ask_agent(memory: Memory, question: str, env: str, client: LlmClient, max_t
             try:
                 spec = registry.get(call.name)
                 args.setdefault("environment", env)
-                content = registry.compact_json(registry.bound(spec.name, args, registry.compact(spec(memory, args))))
+                content = registry.compact_json(spec.run(memory, spec.validate(args)))
             except LtMemError as exc:
                 content = f"error: {exc}"
             messages.append(_tool_msg(call.id, content[:MAX_TOOL_RESULT_CHARS]))

@@ -82,3 +82,31 @@ def test_following_the_cursor_of_cut_pages_returns_every_item_once(
         assert page["truncated"] is True
         args = {"limit": 500, "cursor": page["next_cursor"]}
     assert seen == [item[ident] for item in full]
+
+
+@pytest.mark.parametrize("tool", ["list_sessions", "session_stats"])
+def test_the_cursor_of_a_cut_list_returns_every_session_once_over_mcp(big_metadata: Path, tool: str) -> None:
+    async def pages() -> list[dict[str, Any]]:
+        from mcp import Client
+
+        out: list[dict[str, Any]] = []
+        args: dict[str, Any] = {}
+        async with Client(build_server(big_metadata)) as client:
+            for _ in range(SESSIONS):
+                result = await client.call_tool(tool, args)
+                assert not result.is_error and result.structured_content is not None
+                out.append(result.structured_content)
+                if "next_cursor" not in result.structured_content:
+                    break
+                args = {"cursor": result.structured_content["next_cursor"]}
+        return out
+
+    got = anyio.run(pages)
+    assert len(got) > 1 and all(p["truncated"] for p in got[:-1]) and "truncated" not in got[-1]
+    index = "index" if tool == "list_sessions" else "session"
+    assert [s[index] for p in got for s in p["sessions"]] == list(range(1, SESSIONS + 1))
+
+
+def test_a_bad_page_cursor_is_an_input_error(big_metadata: Path) -> None:
+    result = anyio.run(call_local, build_server(big_metadata), "list_sessions", {"cursor": "e:3"})
+    assert result.is_error and "invalid cursor 'e:3'" in result.message
