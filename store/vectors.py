@@ -62,7 +62,10 @@ class ChromaIndex:
                 )
             else:
                 assert memory_dir is not None
-                self.client = chromadb.PersistentClient(path=str(Path(memory_dir) / "chroma"), settings=settings)
+                # Absolute: chromadb caches clients per path string, and a relative one means another folder
+                # once the process changes its working folder.
+                folder = (Path(memory_dir) / "chroma").resolve()
+                self.client = chromadb.PersistentClient(path=str(folder), settings=settings)
         except Exception as exc:  # chromadb raises many kinds; all mean "no index here"
             hint = "" if url else "; `ltmem reindex` moves a broken index folder aside and rebuilds it from SQLite"
             raise VectorIndexError(f"cannot open the vector index: {exc}{hint}") from None
