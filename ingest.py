@@ -100,24 +100,24 @@ def compute_image_embeddings(loaded: LoadedSession, embedder: ImageEmbedder | No
         if not path.resolve().is_relative_to(base.resolve()):  # the checked path is relative, but a link may lead out
             raise InputError(
                 f"image {obs.image!r} leads outside the session's folder through a symbolic link",
-                file=str(loaded.path),
+                file=loaded.shown,
                 field=f"observations[{i}].image",
             )
         if not path.is_file():
-            raise InputError(f"image {obs.image!r} not found", file=str(loaded.path), field=f"observations[{i}].image")
+            raise InputError(f"image {obs.image!r} not found", file=loaded.shown, field=f"observations[{i}].image")
         try:
             out[obs.id] = np.asarray(embed(path), dtype=np.float32)
         except InputError:
             raise
         except Exception as exc:
             raise InputError(
-                f"cannot read image {obs.image!r}: {exc}", file=str(loaded.path), field=f"observations[{i}].image"
+                f"cannot read image {obs.image!r}: {exc}", file=loaded.shown, field=f"observations[{i}].image"
             ) from None
     return out
 
 
 def _check_dimensions(loaded: LoadedSession, computed: dict[str, np.ndarray], dim: int | None) -> int | None:
-    name = str(loaded.path) if loaded.path else "<document>"
+    name = loaded.shown
     for i, obs in enumerate(loaded.session.observations):
         if obs.embedding is not None:
             n = len(obs.embedding)
@@ -216,8 +216,8 @@ class Ingestor:
                 other = seen.get(ls.session.index)
                 if other is not None and other.digest != ls.digest:
                     raise InputError(
-                        f"session index {ls.session.index} of {env!r} is also used by {other.path}",
-                        file=str(ls.path),
+                        f"session index {ls.session.index} of {env!r} is also used by {other.shown}",
+                        file=ls.shown,
                         field="session.index",
                     )
                 seen[ls.session.index] = ls
@@ -238,11 +238,12 @@ class Ingestor:
                             else "comes before sessions already in memory"
                         )
                         raise ConflictError(
-                            f"{ls.path}: session index {ls.session.index} of {env!r} {what}; "
+                            f"{ls.shown}: session index {ls.session.index} of {env!r} {what}; "
                             "pass --replace to replace it and re-derive the sessions after it"
                         )
                     rederive = True
                 fresh.append(ls)
+            _check_observation_ids(self.store, env, fresh)
             dim = state.embedding_dim
             prepared = []
             for ls in fresh:
@@ -365,6 +366,33 @@ def _summary(env: str, ls: LoadedSession, outcome: SessionOutcome, status: str) 
         tokens=r.tokens_prompt + r.tokens_completion,
         integrity=dict(r.integrity or {}),
     )
+
+
+def _check_observation_ids(store: SqliteStore, env: str, fresh: Sequence[LoadedSession]) -> None:
+    """Observation ids are unique within an environment: a repeat, in another new file or in a session in memory
+    (other than one being replaced), is refused naming both files."""
+    seen: dict[str, LoadedSession] = {}
+    for ls in fresh:
+        for i, obs in enumerate(ls.session.observations):
+            other = seen.setdefault(obs.id, ls)
+            if other is not ls:
+                raise InputError(
+                    f"observation id {obs.id!r} is also in {other.shown} (session {other.session.index})",
+                    file=ls.shown,
+                    field=f"observations[{i}].id",
+                )
+    replaced = {ls.session.index for ls in fresh}
+    stored = {k: v for k, v in store.observation_sources(env, list(seen)).items() if v[0] not in replaced}
+    for ls in fresh:
+        for i, obs in enumerate(ls.session.observations):
+            if obs.id in stored:
+                index, source = stored[obs.id]
+                raise InputError(
+                    f"observation id {obs.id!r} is already in memory, from {source or 'a stored session'}"
+                    f" (session {index})",
+                    file=ls.shown,
+                    field=f"observations[{i}].id",
+                )
 
 
 def load_all(paths: Iterable[str | Path]) -> list[LoadedSession]:

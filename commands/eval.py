@@ -7,6 +7,8 @@ import json
 import sys
 from pathlib import Path
 
+from ltmem.commands._outputs import add_force, claim_folder
+
 HELP = "evaluate methods (full, baselines, ablations) on scenario folders, or replay the authors' demo data"
 
 
@@ -70,7 +72,13 @@ def configure(parser: argparse.ArgumentParser) -> None:
         metavar="PATH",
         help="replay the authors' Lab-S / Lab-L memories in this folder and report agreement with their output",
     )
-    parser.add_argument("--workdir", type=Path, metavar="DIR", help="keep the memories built here (default: temporary)")
+    parser.add_argument(
+        "--workdir",
+        type=Path,
+        metavar="DIR",
+        help="keep the memories built here, in a new or empty folder (default: temporary)",
+    )
+    add_force(parser, "--workdir and --plots")
     parser.add_argument(
         "--llm-base-url",
         metavar="URL",
@@ -78,7 +86,15 @@ def configure(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def _claim_outputs(args: argparse.Namespace) -> None:
+    """Refuse (or, with --force, replace) output folders before any work: a user's folder is never written."""
+    for option, folder in (("--workdir", args.workdir), ("--plots", args.plots)):
+        if folder is not None:
+            claim_folder(folder, command="eval", option=option, force=args.force)
+
+
 def run(args: argparse.Namespace) -> int:
+    _claim_outputs(args)
     import tempfile
 
     from tqdm import tqdm

@@ -6,7 +6,7 @@ import argparse
 import json
 import sys
 
-from ltmem.commands._common import add_memory
+from ltmem.commands._common import add_memory, check_memory_opens
 
 HELP = "call one query tool (see `ltmem tools`) and print its JSON result"
 
@@ -21,19 +21,18 @@ def configure(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     import anyio
 
-    from ltmem.errors import InputError, NotFoundError
+    from ltmem.errors import InputError
     from ltmem.server.app import build_server, call_local
+    from ltmem.sessionio import parse_json_strict
     from ltmem.tools.registry import get
 
-    get(args.name)  # unknown tool: a clear error before opening anything
-    try:
-        arguments = json.loads(args.args)
-    except ValueError as exc:
-        raise InputError(f"not JSON: {exc}", field="--args") from None
+    spec = get(args.name)  # unknown tool: a clear error before opening anything
+    # Strict JSON: NaN or Infinity would reach the server as null and be dropped silently.
+    arguments = parse_json_strict(args.args, "--args")
     if not isinstance(arguments, dict):
         raise InputError("must be a JSON object", field="--args")
-    if not args.memory.exists():
-        raise NotFoundError(f"no memory at {args.memory}: run `ltmem ingest --memory {args.memory} ...` first")
+    spec.validate(arguments)  # one line naming the field, where the SDK's message spans several
+    check_memory_opens(args.memory)
     result = anyio.run(call_local, build_server(args.memory), args.name, arguments)
     if result.is_error:
         print(result.message, file=sys.stderr)

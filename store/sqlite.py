@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 from pydantic import BaseModel
 
-from ltmem.errors import NotFoundError, StoreError
+from ltmem.errors import DamagedStoreError, NotFoundError, StoreError
 from ltmem.memory.calibration import Calibration, CalibrationSamples
 from ltmem.memory.engine import SessionOutcome
 from ltmem.memory.state import EnvironmentState, PendingSession, TrackState
@@ -98,6 +98,17 @@ def _live_fields(r: Sequence[Any]) -> dict[str, Any]:
     }
 
 
+def is_damage(exc: BaseException) -> bool:
+    """SQLite's corrupt-file errors (SQLITE_CORRUPT, SQLITE_NOTADB) are plain DatabaseErrors; its subclasses
+    (locked, read-only, constraint) mean something else."""
+    return type(exc) is sqlite3.DatabaseError
+
+
+def damaged(path: Path, exc: BaseException) -> DamagedStoreError:
+    """The one line a user sees for a damaged memory file, naming it as they gave it."""
+    return DamagedStoreError(path, str(exc))
+
+
 def _blob(arr: np.ndarray | None) -> bytes | None:
     return None if arr is None else np.asarray(arr, dtype=np.float32).tobytes()
 
@@ -132,7 +143,7 @@ class SqliteStore:
     def __init__(self, memory_dir: str | Path, *, read_only: bool = False, timeout_s: float = 60.0) -> None:
         self.memory_dir = Path(memory_dir)
         self.read_only = read_only
-        path = self.memory_dir / DB_NAME
+        path = self.db_path = self.memory_dir / DB_NAME
         if read_only and not path.exists():
             raise NotFoundError(f"no LT-Mem memory at {self.memory_dir} (expected {path}); run `ltmem ingest` first")
         try:
@@ -159,6 +170,10 @@ class SqliteStore:
                 self.conn.execute("SELECT COUNT(*) FROM sqlite_master").fetchone()
             except sqlite3.OperationalError as exc2:
                 raise StoreError(f"cannot open the memory at {path} (read-only): {exc2}") from None
+        except sqlite3.DatabaseError as exc:  # not a database, or a damaged one (e.g. truncated)
+            if getattr(self, "conn", None) is not None:
+                self.conn.close()
+            raise damaged(path, exc) from None
         except OSError as exc:  # creating the folder: permission denied, read-only file system, disk full
             raise StoreError(f"cannot open the memory at {path}: {exc.strerror}") from None
 
@@ -203,6 +218,8 @@ class SqliteStore:
                     self.conn.execute("ROLLBACK")
                 except sqlite3.Error:
                     pass
+            if is_damage(exc):
+                raise damaged(self.db_path, exc) from None
             if isinstance(exc, sqlite3.OperationalError | sqlite3.DatabaseError):
                 raise StoreError(f"cannot write the memory (nothing was changed): {exc}") from None
             raise
@@ -277,6 +294,17 @@ class SqliteStore:
             "SELECT digest FROM sessions WHERE environment = ? AND idx = ?", (env, index)
         ).fetchone()
         return None if row is None else str(row[0])
+
+    def observation_sources(self, env: str, ids: Sequence[str]) -> dict[str, tuple[int, str | None]]:
+        """Which of `ids` the environment already holds: id -> (session index, source file). One pass over the
+        environment's observations (the ids go in as one JSON array)."""
+        rows = self.conn.execute(
+            "SELECT o.observation_id, o.session, s.source FROM observations o JOIN sessions s"
+            " ON s.environment = o.environment AND s.idx = o.session"
+            " WHERE o.environment = ? AND o.observation_id IN (SELECT value FROM json_each(?))",
+            (env, _j(list(ids))),
+        )
+        return {r[0]: (int(r[1]), r[2]) for r in rows}
 
     def stored_documents(self, env: str) -> list[tuple[dict[str, Any], str | None, dict[str, np.ndarray]]]:
         """Each ingested session's document, source and computed embeddings, in index order."""

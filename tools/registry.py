@@ -5,17 +5,45 @@ from __future__ import annotations
 
 import inspect
 import json
+import types
 import typing
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import Any
+from typing import Annotated, Any, Union, get_args, get_origin
 
-from pydantic import BaseModel, ConfigDict, ValidationError, create_model
+from pydantic import BaseModel, ConfigDict, Field, Strict, ValidationError, create_model
 
 from ltmem.errors import InputError, NotFoundError
 from ltmem.tools import answers, queries
 from ltmem.tools.memory import Memory
+
+_NEXT = "pass it back as cursor for the rest of a truncated result"
+PageCursor = Annotated[str | None, Field(description="next_cursor of the previous page", max_length=100)]
+MAX_INT = 2**31 - 1
+"""Largest integer any tool argument takes (session indices included), unless the tool documents less: beyond
+SQLite's 64 bits a query overflows, and no memory holds 2^31 sessions."""
+
+
+def strict_ints(hint: Any) -> Any:
+    """`hint` with every integer in it strict (a boolean, a float such as NaN or 2.0, or a numeric string is
+    refused, never coerced) and bounded by +-MAX_INT; a tool's own tighter bound comes later and wins."""
+    origin = get_origin(hint)
+    if hint is int:
+        return Annotated[int, Strict(), Field(ge=-MAX_INT, le=MAX_INT)]
+    if origin is Annotated:
+        base, *meta = get_args(hint)
+        new = strict_ints(base)
+        return hint if new is base else Annotated[(new, *meta)]
+    if origin in (Union, types.UnionType):
+        args = get_args(hint)
+        new_args = tuple(strict_ints(a) for a in args)
+        return hint if new_args == args else Union[new_args]  # noqa: UP007 (built from a tuple)
+    if origin is list:
+        (item,) = get_args(hint)
+        new_item = strict_ints(item)
+        return hint if new_item is item else list[new_item]  # type: ignore[valid-type]
+    return hint
 
 
 @dataclass(frozen=True)
@@ -23,6 +51,9 @@ class ToolSpec:
     name: str
     fn: Callable[..., BaseModel]
     title: str
+    pages: str | None = None
+    """The result list the registry pages with a `cursor` of its own, for a tool without one whose list can
+    outgrow MAX_RESULT_BYTES (the tool computes the whole list; the page is sliced from it)."""
     _cache: dict[str, Any] = field(default_factory=dict, compare=False, repr=False)
 
     @property
@@ -34,17 +65,36 @@ class ToolSpec:
     def hints(self) -> dict[str, Any]:
         return typing.get_type_hints(self.fn, include_extras=True)
 
-    @property
+    @cached_property
     def result_model(self) -> type[BaseModel]:
+        """The function's result model plus the fields `bound` may add (the output schema forbids others)."""
         model = self.hints["return"]
         assert isinstance(model, type) and issubclass(model, BaseModel)
-        return model
+        return create_model(  # type: ignore[call-overload,no-any-return]
+            model.__name__,
+            __base__=model,
+            __doc__=model.__doc__,
+            truncated=(
+                bool | None,
+                Field(None, description=f"true when the result was cut to {MAX_RESULT_BYTES} bytes of JSON"),
+            ),
+            omitted=(int | None, Field(None, description="items left out of the longest list when truncated")),
+            **({"next_cursor": (str | None, Field(None, description=_NEXT))} if self.pages else {}),
+        )
 
     @property
     def parameters(self) -> list[inspect.Parameter]:
-        """The tool's inputs: the function's parameters after the memory, with resolved annotations."""
-        params = list(inspect.signature(self.fn).parameters.values())[1:]
-        return [p.replace(annotation=self.hints[p.name]) for p in params]
+        """The tool's inputs: the function's parameters after the memory, with resolved annotations (integers
+        strict and bounded)."""
+        params = [p.replace(annotation=strict_ints(self.hints[p.name])) for p in self._own_parameters]
+        if self.pages:
+            kind = inspect.Parameter.POSITIONAL_OR_KEYWORD
+            params.append(inspect.Parameter("cursor", kind, default=None, annotation=PageCursor))
+        return params
+
+    @property
+    def _own_parameters(self) -> list[inspect.Parameter]:
+        return list(inspect.signature(self.fn).parameters.values())[1:]
 
     @cached_property
     def args_model(self) -> type[BaseModel]:
@@ -71,18 +121,30 @@ class ToolSpec:
         return {name: getattr(model, name) for name in type(model).model_fields}
 
     def __call__(self, memory: Memory, args: Mapping[str, Any]) -> BaseModel:
-        return self.fn(memory, **self.validate(args))
+        """The tool's whole result model (a registry `cursor` is checked but not applied: see `run`)."""
+        return self._fn(memory, self.validate(args))
+
+    def _fn(self, memory: Memory, kwargs: Mapping[str, Any]) -> BaseModel:
+        return self.fn(memory, **{p.name: kwargs[p.name] for p in self._own_parameters if p.name in kwargs})
+
+    def run(self, memory: Memory, kwargs: Mapping[str, Any]) -> Json:
+        """The tool on validated arguments as compact JSON, as MCP clients and agents get it: the `pages` list
+        from the cursor on, and capped by `bound`."""
+        data = compact(self._fn(memory, kwargs))
+        if self.pages:
+            data[self.pages] = data.get(self.pages, [])[_page_start(kwargs.get("cursor")) :]
+        return bound(self.name, kwargs, data)
 
 
 TOOLS: tuple[ToolSpec, ...] = (
     ToolSpec("get_live", queries.get_live, "Current state of objects"),
     ToolSpec("list_events", queries.list_events, "Event log (Delta memory)"),
-    ToolSpec("get_trajectory", queries.get_trajectory, "One object across all sessions"),
+    ToolSpec("get_trajectory", queries.get_trajectory, "One object across all sessions", pages="points"),
     ToolSpec("volatility_rank", queries.volatility_rank, "Objects by volatility (Meta memory)"),
     ToolSpec("compare_sessions", queries.compare_sessions, "One object in two sessions"),
     ToolSpec("find_objects", queries.find_objects, "Resolve a description to objects"),
-    ToolSpec("session_stats", queries.session_stats, "Counts per session and label"),
-    ToolSpec("list_sessions", queries.list_sessions, "Sessions of an environment"),
+    ToolSpec("session_stats", queries.session_stats, "Counts per session and label", pages="sessions"),
+    ToolSpec("list_sessions", queries.list_sessions, "Sessions of an environment", pages="sessions"),
     ToolSpec("memory_summary", queries.memory_summary, "Overview of the memory"),
     ToolSpec("answer_query", answers.answer_query, "Typed answer to one query type"),
 )
@@ -95,6 +157,74 @@ def get(name: str) -> ToolSpec:
         return _BY_NAME[name]
     except KeyError:
         raise NotFoundError(f"unknown tool {name!r}; tools: {', '.join(_BY_NAME)}") from None
+
+
+Json = dict[str, Any]
+MAX_RESULT_BYTES = 256 * 1024
+"""Largest tool result as compact JSON: MCP sends it twice (text and structured), and an agent pays per token."""
+
+def _page(args: Mapping[str, Any], kept: list[Any]) -> str:
+    return f"p:{_page_start(args.get('cursor')) + len(kept)}"
+
+
+# How a paged tool resumes after the items that a cut result kept (its `next_cursor`).
+_RESUME: dict[str, Callable[[Mapping[str, Any], list[Any]], str | None]] = {
+    "get_live": lambda args, kept: None if args.get("object") else f"o:{_start(args.get('cursor')) + len(kept)}",
+    "list_events": lambda args, kept: f"e:{kept[-1]['id']}",
+    **{t.name: _page for t in TOOLS if t.pages},
+}
+
+
+_CURSOR_BYTES = 64
+"""Room kept for the `next_cursor` that a cut page gains."""
+
+
+def _start(cursor: str | None) -> int:
+    return int(cursor[2:]) if cursor and cursor[2:].isdigit() else 0
+
+
+def _page_start(cursor: str | None) -> int:
+    if cursor is None:
+        return 0
+    if not cursor.startswith("p:") or not cursor[2:].isdigit():
+        raise InputError(f"invalid cursor {cursor!r}: pass the next_cursor of the previous page", field="cursor")
+    return int(cursor[2:])
+
+
+def _size(data: Any) -> int:
+    return len(json.dumps(data, separators=(",", ":"), ensure_ascii=False).encode("utf-8"))
+
+
+def bound(name: str, args: Mapping[str, Any], data: Json, max_bytes: int = MAX_RESULT_BYTES) -> Json:
+    """`data` within `max_bytes` of compact JSON. Otherwise the longest list keeps the items that fit, `truncated`
+    and `omitted` say so, and a paged tool's `next_cursor` resumes right after the last item kept."""
+    if _size(data) <= max_bytes:
+        return data
+    out = dict(data)
+    for key in sorted((k for k, v in data.items() if isinstance(v, list)), key=lambda k: -_size(data[k])):
+        items = data[key]
+        room = max_bytes - _size(_cut(name, args, out, key, items, 0)) - _CURSOR_BYTES
+        k = used = 0
+        for item in items:  # each item measured once: a huge result is not serialised again per guess
+            used += _size(item) + 1
+            if used > room:
+                break
+            k += 1
+        out = _cut(name, args, out, key, items, k)
+        if _size(out) <= max_bytes:
+            return out
+    raise InputError(f"{name}: the result does not fit in {max_bytes} bytes; narrow the call")
+
+
+def _cut(name: str, args: Mapping[str, Any], data: Json, key: str, items: list[Any], k: int) -> Json:
+    out = {**data, key: items[:k], "truncated": True, "omitted": len(items) - k + int(data.get("omitted") or 0)}
+    resume = _RESUME.get(name)
+    if resume is not None:
+        cursor = resume(args, items[:k]) if k else None
+        out.pop("next_cursor", None)  # the tool's own cursor would skip what was cut
+        if cursor is not None:
+            out["next_cursor"] = cursor
+    return out
 
 
 def compact(result: BaseModel) -> dict[str, Any]:
