@@ -337,8 +337,8 @@ def check(
     shifted, rotated = test.shifted, test.rotated
     if shifted or rotated:
         # The verdict must not rest on one anchor: dropping any single one keeps the same verdict.
-        for k in range(len(idx)):
-            rest = np.delete(np.arange(len(idx)), k)
+        for drop in range(len(idx)):
+            rest = np.delete(np.arange(len(idx)), drop)
             again = _test(p[idx][rest], q[idx][rest], 1.0 / noise[rest] ** 2, samples, config)
             shifted, rotated = shifted and again.shifted, rotated and again.rotated
     n, corr, rms, shift, yaw = len(idx), test.correction, test.rms_m, test.shift_m, test.yaw_rad
