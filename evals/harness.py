@@ -33,12 +33,16 @@ EXTRA_METHODS = ("naive",)
 
 PAPER: dict[str, tuple[float | None, float | None, float | None]] = {
     "full": (0.910, 0.820, 0.600),
-    "full+llm": (0.910, 0.820, 0.600),
     "geometric": (0.630, None, None),
     "no-reid": (0.140, 0.120, 0.070),
     "no-volatility": (0.615, 0.640, 0.130),
 }
-"""The paper's Event F1, QA-Event, QA-Freq (Tables main and ablation; Lab-S and Lab-L combined, Gemini 2.5 Pro)."""
+"""The paper's Event F1, QA-Event, QA-Freq (Tables main and ablation; Lab-S and Lab-L combined, Gemini 2.5 Pro).
+`full+llm` is not compared with them: its default endpoint is the deterministic judge behind HTTP (SCRIPTED)."""
+
+SCRIPTED = "scripted endpoint (plumbing check)"
+"""What the `full+llm` row is without `--llm-base-url`: the scripted endpoint copies the deterministic judge's
+thresholds, so it equals `full` by construction and measures only the plumbing and the token count."""
 
 QA_METHODS = frozenset({"full", "no-reid", "no-volatility", "full+llm"})
 """Methods whose memory answers questions; the geometric baseline keeps no event log (N/A)."""
@@ -308,6 +312,23 @@ class Evaluation:
     scenarios: list[Scenario]
     methods: list[str]
     runs: list[MethodRun]
+    llm_base_url: str | None = None
+    """The endpoint `full+llm` judged with; None: the scripted endpoint (SCRIPTED)."""
+
+    def llm_row(self) -> dict[str, Any]:
+        """What the `full+llm` row measures and how its tokens were counted."""
+        from ltmem.evals.tokens import TOKENIZER
+
+        if self.llm_base_url is None:
+            return {"label": SCRIPTED, "endpoint": "scripted", "tokens_counted_by": TOKENIZER,
+                    "compared_with_paper": False}
+        return {"label": f"LLM judge at {self.llm_base_url}", "endpoint": self.llm_base_url,
+                "tokens_counted_by": "the endpoint's own usage figures", "compared_with_paper": False}
+
+    def label(self, method: str) -> str:
+        if method == "full+llm":
+            return f"LT-Mem + LLM judge: {self.llm_row()['label']}"
+        return LABELS[method]
 
     def runs_of(self, method: str) -> list[MethodRun]:
         return [r for r in self.runs if r.method == method]
@@ -349,12 +370,18 @@ class Evaluation:
                 }
                 for s in self.scenarios
             ],
-            "methods": self.figures("instance"),
-            "statistics": self.figures("statistics"),
+            "methods": self._with_llm_row(self.figures("instance")),
+            "statistics": self._with_llm_row(self.figures("statistics")),
             "paper": {
                 m: dict(zip(("event_f1", "qa_event", "qa_freq"), v, strict=True)) for m, v in PAPER.items()
             },
         }
+
+
+    def _with_llm_row(self, figures: dict[str, dict[str, Any]]) -> dict[str, dict[str, Any]]:
+        if "full+llm" in figures:
+            figures["full+llm"] = {**self.llm_row(), **figures["full+llm"]}
+        return figures
 
 
 def _unique_names(scenarios: list[Scenario]) -> list[Scenario]:
@@ -411,7 +438,7 @@ def evaluate(
     finally:
         if tmp is not None and not keep:
             shutil.rmtree(tmp, ignore_errors=True)
-    return Evaluation(scenarios, list(methods), runs)
+    return Evaluation(scenarios, list(methods), runs, llm_base_url)
 
 
 def _fmt(value: float | None, digits: int = 3) -> str:
@@ -428,7 +455,7 @@ def _rows(headers: list[str], rows: list[list[str]]) -> Iterator[str]:
 
 LABELS = {
     "full": "LT-Mem (full)",
-    "full+llm": "LT-Mem (full, LLM judge)",
+    "full+llm": f"LT-Mem + LLM judge: {SCRIPTED}",
     "geometric": "Geometric only",
     "no-reid": "w/o Re-ID",
     "no-volatility": "w/o Volatility",
@@ -449,7 +476,7 @@ def _per_type_table(figures: dict[str, dict[str, Any]], title: str) -> list[str]
 
     rows = [[t, metrics.qa_category(t) or "", *(cell(m, t) for m in answering)] for t in types]
     return ["", f"{title}: QA per query type (correct/asked)", ""] + list(
-        _rows(["Query type", "Metric", *(LABELS[m] for m in answering)], rows)
+        _rows(["Query type", "Metric", *answering], rows)
     )
 
 
@@ -459,16 +486,17 @@ def format_tables(evaluation: Evaluation) -> str:
     headers = ["Method", "Event F1", "(paper)", "QA-Event", "(paper)", "QA-Freq", "(paper)", "Tokens", "Seconds"]
 
     def row(m: str) -> list[str]:
-        f, paper = figures[m], PAPER[m]
+        f = figures[m]
+        paper = [_fmt(p) for p in PAPER[m]] if m in PAPER else ["--"] * 3  # full+llm: not compared
         tokens = f"{f['tokens']:,}" if f["tokens"] else "--"
         return [
-            LABELS[m],
+            evaluation.label(m),
             _fmt(f["event_f1"]),
-            _fmt(paper[0]),
+            paper[0],
             _fmt(f["qa_event"]),
-            _fmt(paper[1]),
+            paper[1],
             _fmt(f["qa_freq"]),
-            _fmt(paper[2]),
+            paper[2],
             tokens,
             f"{f['seconds']:.1f}",
         ]
@@ -481,12 +509,16 @@ def format_tables(evaluation: Evaluation) -> str:
     if n:
         out += [f"Main results ({n} instance-tracking scenario{plural}; paper: Lab-S and Lab-L combined)", ""]
         out += list(_rows(headers, [row(m) for m in main])) if main else ["(no main-table method run)"]
+        if "full+llm" in main:
+            llm = evaluation.llm_row()
+            out += ["", f"LLM judge row: {llm['label']}; not compared with the paper's Gemini figures; tokens "
+                    f"counted by {llm['tokens_counted_by']}."]
         out += ["", "Ablation", ""]
         out += list(_rows(headers[:7], [row(m)[:7] for m in ablation])) if ablation else ["(no ablation method run)"]
     extra_headers = ["Method", "Precision", "Recall", "QA-Live", "QA-Stats", "Purity", "Tracks/object"]
     extra = [
         [
-            LABELS[m],
+            evaluation.label(m),
             _fmt(figures[m]["precision"]),
             _fmt(figures[m]["recall"]),
             _fmt(figures[m]["qa_live"]),
@@ -511,7 +543,7 @@ def format_tables(evaluation: Evaluation) -> str:
                 ["Method", "QA-Stats", "Occupancy error", "Event F1", "Purity", "Tracks/object"],
                 [
                     [
-                        LABELS[m],
+                        evaluation.label(m),
                         _fmt(f["qa_stats"]),
                         _fmt(f["occupancy_error"], 2),
                         _fmt(f["event_f1"]),

@@ -4,8 +4,8 @@ It stands in for a model so that the LLM judge's whole path (prompt, HTTP, JSON-
 validation, token accounting) runs offline. Its "model" is a fixed script over the evidence the judge sends:
 MATCH the proposed track when its combined score is at least `match_score` and its appearance score E3 at
 least `min_feature`; NEW_TRACK when the score is below `new_track_score`; HOLD otherwise. Token usage is
-estimated as one token per 4 characters of the request's messages and of the reply. Any other request (a
-volatility prior) gets `{"volatility": 0.3}`.
+counted with the shipped MiniLM WordPiece tokenizer (`ltmem.evals.tokens.TOKENIZER`) over the request's
+messages and the reply. Any other request (a volatility prior) gets `{"volatility": 0.3}`.
 
 This measures the plumbing and the token cost of judging only the ambiguous cases, not a real model's
 judgement.
@@ -14,15 +14,12 @@ judgement.
 from __future__ import annotations
 
 import json
-import math
 import threading
 from dataclasses import dataclass, field
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from typing import Any
 
-
-def estimate_tokens(text: str) -> int:
-    return max(1, math.ceil(len(text) / 4))
+from ltmem.evals.tokens import count_tokens
 
 
 @dataclass
@@ -78,10 +75,10 @@ class ScriptedJudgeEndpoint:
                     self._send(400, {"error": {"message": "body is not a chat-completions request"}})
                     return
                 content = endpoint.reply_for(messages)
-                prompt = sum(estimate_tokens(str(m.get("content") or "")) for m in messages)
+                prompt = sum(count_tokens(str(m.get("content") or "")) for m in messages)
                 with endpoint._lock:
                     endpoint.requests += 1
-                completion = estimate_tokens(content)
+                completion = count_tokens(content)
                 self._send(
                     200,
                     {

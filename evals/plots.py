@@ -284,7 +284,7 @@ def plot_object(run: MethodRun, scenario: Scenario, object_id: str, path: Path) 
 
 def plot_metrics(evaluation: Evaluation, path: Path) -> Path:
     plt = _pyplot()
-    from ltmem.evals.harness import LABELS, PAPER
+    from ltmem.evals.harness import PAPER
 
     figures = evaluation.figures()
     keys = [("event_f1", "Event F1"), ("qa_event", "QA-Event"), ("qa_freq", "QA-Freq")]
@@ -295,12 +295,13 @@ def plot_metrics(evaluation: Evaluation, path: Path) -> Path:
     for i, m in enumerate(methods):
         xs = [j + (i - (len(methods) - 1) / 2) * width for j in range(len(keys))]
         vals = [figures[m][k] for k, _ in keys]
-        bars = ax.bar(xs, [0 if v is None else v for v in vals], width * 0.92, color=colours(i), label=LABELS[m])
+        heights = [0 if v is None else v for v in vals]
+        bars = ax.bar(xs, heights, width * 0.92, color=colours(i), label=evaluation.label(m))
         for x, v, b in zip(xs, vals, bars, strict=True):
             ax.text(x, (v or 0) + 0.01, "N/A" if v is None else f"{v:.2f}", ha="center", va="bottom", fontsize=7)
             if v is None:
                 b.set_alpha(0.0)
-        paper = PAPER[m]
+        paper = PAPER.get(m, (None, None, None))  # full+llm is not compared with the paper
         for x, p in zip(xs, paper, strict=True):
             if p is not None:
                 ax.plot([x - width * 0.45, x + width * 0.45], [p, p], color="k", lw=2)

@@ -13,8 +13,10 @@ from ltmem.cli import main
 from ltmem.errors import InputError
 from ltmem.evals import metrics
 from ltmem.evals.baselines import geometric_export
-from ltmem.evals.harness import METHODS, Evaluation, evaluate, format_tables, load_scenario, pooled
+from ltmem.evals.harness import METHODS, SCRIPTED, Evaluation, evaluate, format_tables, load_scenario, pooled
+from ltmem.evals.llm_endpoint import ScriptedJudgeEndpoint
 from ltmem.evals.simulate import simulate, write_simulation
+from ltmem.evals.tokens import TOKENIZER, count_tokens
 
 SEED = 1
 
@@ -57,6 +59,40 @@ def test_the_llm_judge_method_spends_tokens_and_the_deterministic_one_none(evalu
     assert figures["full+llm"]["tokens"] > 0
     assert figures["full"]["tokens"] == 0
     assert figures["full+llm"]["event_f1"] >= 0.9
+
+
+def test_the_llm_row_is_labelled_a_plumbing_check_and_kept_out_of_the_paper_comparison(
+    evaluation: Evaluation,
+) -> None:
+    doc = json.loads(json.dumps(evaluation.to_json()))
+    llm = doc["methods"]["full+llm"]
+    assert (llm["label"], llm["endpoint"], llm["compared_with_paper"]) == (SCRIPTED, "scripted", False)
+    assert llm["tokens_counted_by"] == TOKENIZER and "WordPiece" in TOKENIZER
+    assert "full+llm" not in doc["paper"]
+    table = format_tables(evaluation)
+    row = next(line for line in table.splitlines() if line.startswith("LT-Mem + LLM judge"))
+    assert "scripted endpoint (plumbing check)" in row
+    cells = row.split("(plumbing check)")[1].split()
+    assert [cells[1], cells[3], cells[5]] == ["--", "--", "--"]  # no paper figure beside it
+    assert f"tokens counted by {TOKENIZER}" in table
+
+
+def test_the_scripted_endpoint_counts_tokens_with_the_wordpiece_tokenizer() -> None:
+    import urllib.request
+
+    messages = [{"role": "system", "content": "a a a a a a a a"}, {"role": "user", "content": "not a case"}]
+    with ScriptedJudgeEndpoint() as endpoint:
+        request = urllib.request.Request(
+            endpoint.base_url + "/chat/completions",
+            data=json.dumps({"model": "scripted", "messages": messages}).encode(),
+            headers={"Content-Type": "application/json"},
+        )
+        with urllib.request.urlopen(request, timeout=10) as response:
+            doc = json.loads(response.read())
+    usage = doc["usage"]
+    assert usage["prompt_tokens"] == 8 + 3 == count_tokens("a a a a a a a a") + count_tokens("not a case")
+    assert usage["completion_tokens"] == count_tokens(doc["choices"][0]["message"]["content"])
+    assert usage["prompt_tokens"] != 4 + 3  # what characters / 4 gave
 
 
 def test_json_summary_has_the_documented_shape_with_na_as_null(evaluation: Evaluation) -> None:
