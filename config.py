@@ -181,9 +181,13 @@ class Config:
     change: ChangeConfig = field(default_factory=ChangeConfig)
     volatility: VolatilityConfig = field(default_factory=VolatilityConfig)
     use_volatility: bool = True
-    """Ablation switch: False uses a fixed motion threshold and no multi-hypothesis."""
+    """Ablation switch: False uses a fixed motion threshold (and a fixed volatility in the re-identification
+    motion evidence) instead of the volatility-conditioned tolerance."""
     fixed_motion_threshold_m: float = 0.5
     """The motion threshold used when use_volatility is False."""
+    use_multi_hypothesis: bool = True
+    """Ablation switch: False decides a stable object's displacement beyond its tolerance at once (a MOVE)
+    instead of keeping competing hypotheses until later sessions support one."""
     use_reid: bool = True
     """Ablation switch: False makes every observation a new track."""
 

@@ -26,7 +26,7 @@ from ltmem.evals.metrics import EventScore, QaScore
 
 log = logging.getLogger(__name__)
 
-METHODS = ("full", "geometric", "no-reid", "no-volatility", "full+llm")
+METHODS = ("full", "geometric", "no-reid", "no-volatility", "no-multi-hypothesis", "full+llm")
 """Every method, in the order tables list them."""
 EXTRA_METHODS = ("naive",)
 """Methods `run_method` also runs that `ltmem eval` does not list: the robustness suite's naive tracker."""
@@ -44,7 +44,7 @@ SCRIPTED = "scripted endpoint (plumbing check)"
 """What the `full+llm` row is without `--llm-base-url`: the scripted endpoint copies the deterministic judge's
 thresholds, so it equals `full` by construction and measures only the plumbing and the token count."""
 
-QA_METHODS = frozenset({"full", "no-reid", "no-volatility", "full+llm"})
+QA_METHODS = frozenset({"full", "no-reid", "no-volatility", "no-multi-hypothesis", "full+llm"})
 """Methods whose memory answers questions; the geometric baseline keeps no event log (N/A)."""
 
 Progress = Callable[[Iterable[Any]], Iterable[Any]]
@@ -58,6 +58,8 @@ def method_config(method: str, base: Config = DEFAULT_CONFIG) -> Config:
         return replace(base, use_reid=False)
     if method == "no-volatility":
         return replace(base, use_volatility=False)
+    if method == "no-multi-hypothesis":
+        return replace(base, use_multi_hypothesis=False)
     raise InputError(f"method {method!r} has no reasoning-layer configuration", field="--method")
 
 
@@ -459,6 +461,7 @@ LABELS = {
     "geometric": "Geometric only",
     "no-reid": "w/o Re-ID",
     "no-volatility": "w/o Volatility",
+    "no-multi-hypothesis": "w/o Multi-hypothesis",
 }
 
 
@@ -502,7 +505,7 @@ def format_tables(evaluation: Evaluation) -> str:
         ]
 
     main = [m for m in ("geometric", "full", "full+llm") if m in figures]
-    ablation = [m for m in ("no-reid", "no-volatility", "full") if m in figures]
+    ablation = [m for m in ("no-reid", "no-volatility", "no-multi-hypothesis", "full") if m in figures]
     n = len(evaluation.instance_scenarios())
     plural = "s" if n != 1 else ""
     out: list[str] = []

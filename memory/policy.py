@@ -117,7 +117,7 @@ class Policy:
                 self._record(track, self.session, EventType.NONE, obs.id, here, previous)
                 self.actions[track.track_id] = Action.OVERWRITE
             elif (
-                self.config.use_volatility
+                self.config.use_multi_hypothesis
                 and track.volatility < self.config.change.multi_hypothesis_below
                 and d <= tol * self.config.change.multi_hypothesis_max_ratio
             ):

@@ -79,7 +79,7 @@ def test_a_fixed_threshold_cannot_tell_the_two_apart() -> None:
     fridge, mug = look(3), look(4)
     s = [session(1, [obs("f1", "fridge", (0, 0, 1), fridge), obs("m1", "mug", (3, 0, 1), mug)])]
     s.append(session(2, [obs("f2", "fridge", (0.7, 0, 1), fridge), obs("m2", "mug", (3.7, 0, 1), mug)]))
-    state, outs = run(*s, config=Config(use_volatility=False))
+    state, outs = run(*s, config=Config(use_volatility=False, use_multi_hypothesis=False))
     assert events_of(outs, only_track(state, "fridge").track_id)[-1] == (2, EventType.MOVE)
 
 
