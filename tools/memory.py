@@ -20,6 +20,7 @@ import numpy as np
 from ltmem.config import DEFAULT_CONFIG, Config
 from ltmem.errors import AmbiguousError, InputError, NotFoundError
 from ltmem.memory import queries as q
+from ltmem.memory.labels import LabelMatcher
 from ltmem.models import EventType, SessionRecord
 from ltmem.tools.embedding import TextEmbedder, get_embedder
 
@@ -102,6 +103,7 @@ class Memory:
         self._embedder_factory = embedder
         self._snapshots: dict[str, Snapshot] = {}
         self._lock = threading.Lock()
+        self._labels: LabelMatcher | None = None
 
     # -- environments and snapshots -------------------------------------------------------------
 
@@ -161,6 +163,15 @@ class Memory:
     def embedder(self) -> TextEmbedder:
         return self._embedder_factory()
 
+    def labels(self) -> LabelMatcher:
+        """Label compatibility as the write side decides it, with the shipped text model (cached per memory)."""
+        if self._labels is None:
+            emb = self.embedder()
+            self._labels = LabelMatcher(
+                lambda a, b: emb.encode(list(a)) @ emb.encode(list(b)).T, threshold=self.config.reid.label_threshold
+            )
+        return self._labels
+
     def label_similarity(self, snap: Snapshot, text: str) -> np.ndarray:
         """Cosine similarity of `text` to each of `snap.labels`."""
         emb = self.embedder()
@@ -198,6 +209,13 @@ class Memory:
             if len(exact) == 1:
                 return exact[0]
             raise self._ambiguous(snap, reference, exact)
+        # The labels re-identification would take for this one (ltmem.memory.labels: "couch" for a sofa).
+        matcher = self.labels()
+        compatible = [t for lab in snap.labels if matcher.compatible(ref, lab) for t in snap.by_key[q.label_key(lab)]]
+        if compatible:
+            if len(compatible) == 1:
+                return compatible[0]
+            raise self._ambiguous(snap, reference, compatible)
         hits = self._semantic_labels(snap, ref)
         if not hits:
             raise self._unknown(snap, reference)

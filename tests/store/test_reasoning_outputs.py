@@ -99,3 +99,12 @@ def test_realign_corrects_the_session_instead_of_holding_it(tmp_path: Path, caps
     assert doc["sessions"][2]["integrity"]["status"] == "realigned"
     types = {e["type"] for e in doc["events"] if e["session"] == 3}
     assert types == {"NONE"}  # corrected, every object is where it was
+
+
+def test_the_query_side_names_objects_by_the_same_label_compatibility(ingested: tuple[Path, str], capsys) -> None:  # type: ignore[no-untyped-def]
+    mem, _ = ingested
+    assert main(["tool", "get_live", "--memory", str(mem), "--args", '{"object": "refrigerator"}']) == 0
+    (obj,) = json.loads(capsys.readouterr().out)["objects"]
+    assert obj["label"] == "fridge"  # a synonym, as re-identification would take it
+    assert main(["tool", "get_live", "--memory", str(mem), "--args", '{"object": "couch"}']) == 0
+    assert [o["label"] for o in json.loads(capsys.readouterr().out)["objects"]] == ["sofa"]
