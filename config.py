@@ -6,7 +6,9 @@ the rest are this implementation's choices and are documented in the README.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from collections.abc import Mapping
+from dataclasses import MISSING, asdict, dataclass, field, fields, is_dataclass
+from typing import Any
 
 
 @dataclass(frozen=True)
@@ -194,3 +196,21 @@ class Config:
 
 DEFAULT_CONFIG = Config()
 
+
+def config_to_dict(config: Config) -> dict[str, Any]:
+    """The configuration as plain JSON-able values (persisted with each memory it builds)."""
+    return asdict(config)
+
+
+def config_from_dict(data: Mapping[str, Any], cls: type[Any] = Config) -> Any:
+    """The configuration a memory was built with. Fields this version does not know are ignored and fields it
+    misses take their defaults, so a memory written by another ltmem version still opens."""
+    values: dict[str, Any] = {}
+    for f in fields(cls):
+        if f.name not in data:
+            continue
+        value, nested = data[f.name], f.default_factory
+        if nested is not MISSING and is_dataclass(nested) and isinstance(value, Mapping):
+            value = config_from_dict(value, nested)  # type: ignore[arg-type]
+        values[f.name] = value
+    return cls(**values)

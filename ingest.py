@@ -309,7 +309,9 @@ class Ingestor:
         outcome = self._run(state, ls, computed, exact=False)
         with self.store.transaction() as conn:
             self._still_at(env, state.last_session)
-            self.store.apply(conn, outcome, ls.document, ls.digest, str(ls.path) if ls.path else None, computed)
+            self.store.apply(
+                conn, outcome, ls.document, ls.digest, str(ls.path) if ls.path else None, computed, config=self.config
+            )
         if self.index is not None:
             self._index_changes(env, outcome)
         return _summary(env, ls, outcome, "ingested")
@@ -337,7 +339,15 @@ class Ingestor:
             for idx in sorted(docs):
                 ls, computed = docs[idx]
                 outcome = self._run(state, ls, computed, exact=True)
-                self.store.apply(conn, outcome, ls.document, ls.digest, str(ls.path) if ls.path else None, computed)
+                self.store.apply(
+                    conn,
+                    outcome,
+                    ls.document,
+                    ls.digest,
+                    str(ls.path) if ls.path else None,
+                    computed,
+                    config=self.config,
+                )
                 state = outcome.state
                 summaries.append(_summary(env, ls, outcome, "ingested" if idx in replaced else "re-derived"))
         if self.index is not None:

@@ -280,6 +280,9 @@ class Export(BaseModel):
     events: list[ExportEvent]
     calibration: list[dict[str, Any]] = Field(default_factory=list)
     """Per environment: what the memory learned about its appearance evidence (ltmem.memory.calibration)."""
+    configs: list[dict[str, Any]] = Field(default_factory=list)
+    """Per environment: the reasoning-layer configuration its last ingest ran with (ltmem.config.Config), which
+    the query side answers with; null for a memory written before ltmem recorded it."""
 
     model_config = ConfigDict(populate_by_name=True)
 

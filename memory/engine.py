@@ -127,7 +127,9 @@ def process_session(
     samples = new.calibration
     calibrations = [samples.fit()] * len(observations)
     if config.use_reid and any(e is not None for e in embs):
-        pos, neg, comp = collect_samples(new, observations, embs, labels, lambda t: tolerance_m(config, t), idx)
+        pos, neg, comp = collect_samples(
+            new, observations, embs, labels, lambda t: tolerance_m(config, t.volatility, t.residuals_m), idx
+        )
         samples = samples.extended([pos[i] for i in sorted(pos)], neg, comp)
         learned = samples.fit()
         calibrations = [calibrations[i] if i in pos else learned for i in range(len(observations))]

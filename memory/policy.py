@@ -31,12 +31,12 @@ from ltmem.memory.state import PendingSession, TrackState
 from ltmem.models import Action, Event, EventType, Hypothesis, Observation, Status
 
 
-def tolerance_m(config: Config, track: TrackState) -> float:
+def tolerance_m(config: Config, volatility: float, residuals_m: Sequence[float]) -> float:
     """The motion tolerance of a track: volatility-conditioned and learned from its noise, or the ablation's
-    fixed one."""
+    fixed one. The write side decides with it and the read side (compare_sessions) answers with it."""
     if not config.use_volatility:
         return config.fixed_motion_threshold_m
-    return motion_tolerance_m(track.volatility, config.change, track.residuals_m)
+    return motion_tolerance_m(volatility, config.change, residuals_m)
 
 
 MAX_RESIDUALS = 16
@@ -55,7 +55,7 @@ class Policy:
     # -- helpers -------------------------------------------------------------------------------
 
     def tolerance(self, track: TrackState) -> float:
-        return tolerance_m(self.config, track)
+        return tolerance_m(self.config, track.volatility, track.residuals_m)
 
     def _record(
         self,

@@ -26,7 +26,7 @@ from mcp.server.mcpserver.resources import FunctionResource
 from mcp_types import CallToolResult, TextContent, ToolAnnotations
 
 from ltmem import __version__, prompts
-from ltmem.config import DEFAULT_CONFIG, Config
+from ltmem.config import Config
 from ltmem.errors import LtMemError
 from ltmem.tools import registry
 from ltmem.tools.embedding import TextEmbedder, get_embedder
@@ -63,7 +63,7 @@ def build_server(
     memory_dir: str | Path,
     *,
     store_factory: Callable[[Path], StoreReader] | None = None,
-    config: Config = DEFAULT_CONFIG,
+    config: Config | None = None,
     embedder: Callable[[], TextEmbedder] = get_embedder,
     tools: tuple[ToolSpec, ...] = registry.TOOLS,
     preload_embedder: bool = False,

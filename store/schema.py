@@ -152,6 +152,14 @@ MIGRATIONS: list[tuple[str, str]] = [
         );
         """,
     ),
+    (
+        "build-config",
+        """
+        -- The reasoning-layer configuration the environment's last ingest ran with (JSON of ltmem.config.Config):
+        -- the read side answers with it, so an ablation's memory is answered with its own thresholds.
+        ALTER TABLE environments ADD COLUMN config_json TEXT;
+        """,
+    ),
 ]
 
 SCHEMA_VERSION = len(MIGRATIONS)

@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 from pydantic import BaseModel
 
+from ltmem.config import Config, config_from_dict, config_to_dict
 from ltmem.errors import DamagedStoreError, NotFoundError, StoreError
 from ltmem.memory.calibration import Calibration, CalibrationSamples
 from ltmem.memory.engine import SessionOutcome
@@ -286,6 +287,18 @@ class SqliteStore:
             )
         return state
 
+    def config(self, env: str) -> Config | None:
+        """The configuration the environment's last ingest ran with; None for a memory older than that record."""
+        row = self.conn.execute("SELECT config_json FROM environments WHERE name = ?", (env,)).fetchone()
+        if row is None or row[0] is None:
+            return None
+        try:
+            return config_from_dict(json.loads(row[0]))
+        except (ValueError, TypeError) as exc:
+            raise StoreError(
+                f"{self.db_path}: environments.config_json of {env!r} is not a valid configuration: {exc}"
+            ) from None
+
     def label_similarities(self) -> dict[tuple[str, str], float]:
         return {(a, b): float(v) for a, b, v in self.conn.execute("SELECT a, b, similarity FROM label_similarity")}
 
@@ -334,16 +347,28 @@ class SqliteStore:
         digest: str,
         source: str | None,
         computed_embeddings: dict[str, np.ndarray] | None = None,
+        *,
+        config: Config | None = None,
     ) -> None:
-        """Write one session's outcome inside the caller's transaction."""
+        """Write one session's outcome inside the caller's transaction (with the configuration it was decided
+        with, when given; otherwise the environment keeps the one it has)."""
         st, rec = outcome.state, outcome.record
         env = st.environment
         conn.execute(
-            "INSERT INTO environments (name, embedding_dim, last_session, last_applied_session, next_track_number)"
-            " VALUES (?, ?, ?, ?, ?) ON CONFLICT(name) DO UPDATE SET embedding_dim = excluded.embedding_dim,"
+            "INSERT INTO environments"
+            " (name, embedding_dim, last_session, last_applied_session, next_track_number, config_json)"
+            " VALUES (?, ?, ?, ?, ?, ?) ON CONFLICT(name) DO UPDATE SET embedding_dim = excluded.embedding_dim,"
             " last_session = excluded.last_session, last_applied_session = excluded.last_applied_session,"
-            " next_track_number = excluded.next_track_number",
-            (env, st.embedding_dim, st.last_session, st.last_applied_session, st.next_track_number),
+            " next_track_number = excluded.next_track_number,"
+            " config_json = COALESCE(excluded.config_json, environments.config_json)",
+            (
+                env,
+                st.embedding_dim,
+                st.last_session,
+                st.last_applied_session,
+                st.next_track_number,
+                None if config is None else json.dumps(config_to_dict(config), sort_keys=True),
+            ),
         )
         conn.execute(
             "INSERT INTO sessions VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
@@ -370,9 +395,7 @@ class SqliteStore:
                 None if rec.integrity is None else _j(rec.integrity),
             ),
         )
-        conn.execute(
-            "INSERT OR REPLACE INTO calibration VALUES (?, ?)", (env, _j(st.calibration.to_json()))
-        )
+        conn.execute("INSERT OR REPLACE INTO calibration VALUES (?, ?)", (env, _j(st.calibration.to_json())))
         conn.executemany(
             "INSERT OR IGNORE INTO label_similarity VALUES (?, ?, ?)",
             [(a, b, v) for (a, b), v in sorted(outcome.label_pairs.items())],
@@ -672,6 +695,7 @@ class SqliteStore:
         tracks: list[ExportTrack] = []
         events: list[ExportEvent] = []
         calibration: list[dict[str, Any]] = []
+        configs: list[dict[str, Any]] = []
         with self.snapshot():
             for e in envs:
                 sessions += [
@@ -727,7 +751,16 @@ class SqliteStore:
                         )
                     )
                 calibration.append({"environment": e, "appearance": self.calibration(e).summary()})
-        return Export(schema=EXPORT_SCHEMA, sessions=sessions, tracks=tracks, events=events, calibration=calibration)
+                built_with = self.config(e)
+                configs.append({"environment": e, "config": None if built_with is None else config_to_dict(built_with)})
+        return Export(
+            schema=EXPORT_SCHEMA,
+            sessions=sessions,
+            tracks=tracks,
+            events=events,
+            calibration=calibration,
+            configs=configs,
+        )
 
     def calibration(self, env: str) -> Calibration:
         """The environment's appearance calibration as of its last session."""

@@ -57,6 +57,7 @@ class StoreReader(Protocol):
         limit: int | None = None,
     ) -> list[Any]: ...
     def label_counts(self, environment: str) -> dict[int, dict[str, int]]: ...
+    def config(self, environment: str) -> Config | None: ...
 
 
 @dataclass
@@ -72,6 +73,8 @@ class Snapshot:
     """Tracks per label key (normalised, singular, without spaces)."""
     labels: list[str]
     """Distinct labels, in first-seen order."""
+    config: Config = DEFAULT_CONFIG
+    """The configuration the environment was built with: answers use its thresholds (an ablation's own)."""
     _label_matrix: np.ndarray | None = field(default=None, repr=False)
     _counts: dict[int, dict[str, int]] | None = field(default=None, repr=False)
     _event_counts: dict[str, int] | None = field(default=None, repr=False)
@@ -95,9 +98,10 @@ class Memory:
         self,
         store: StoreReader,
         *,
-        config: Config = DEFAULT_CONFIG,
+        config: Config | None = None,
         embedder: Callable[[], TextEmbedder] = get_embedder,
     ) -> None:
+        """`config` overrides the configuration each environment was built with (persisted in the memory)."""
         self.store = store
         self.config = config
         self._embedder_factory = embedder
@@ -125,12 +129,13 @@ class Memory:
             # Meta counts in the same read transaction, so they never run ahead of the sessions above.
             counts = self.store.label_counts(env)
             event_counts = self._count_events(env)
+            config = self.config or self.store.config(env) or DEFAULT_CONFIG
         by_key: dict[str, list[Any]] = {}
         labels: dict[str, None] = {}
         for t in tracks:
             by_key.setdefault(q.label_key(t.label), []).append(t)
             labels.setdefault(t.label, None)
-        snap = Snapshot(env, signature, sessions, tracks, {t.track_id: t for t in tracks}, by_key, list(labels))
+        snap = Snapshot(env, signature, sessions, tracks, {t.track_id: t for t in tracks}, by_key, list(labels), config)
         snap._counts, snap._event_counts = counts, event_counts
         with self._lock:
             self._snapshots[env] = snap
@@ -168,7 +173,8 @@ class Memory:
         if self._labels is None:
             emb = self.embedder()
             self._labels = LabelMatcher(
-                lambda a, b: emb.encode(list(a)) @ emb.encode(list(b)).T, threshold=self.config.reid.label_threshold
+                lambda a, b: emb.encode(list(a)) @ emb.encode(list(b)).T,
+                threshold=(self.config or DEFAULT_CONFIG).reid.label_threshold,
             )
         return self._labels
 

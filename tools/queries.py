@@ -11,8 +11,10 @@ from typing import Annotated, Any, Literal
 
 from pydantic import Field
 
+from ltmem.config import Config
 from ltmem.errors import InputError
 from ltmem.memory import queries as q
+from ltmem.memory.policy import tolerance_m
 from ltmem.models import (
     EventPage,
     EventType,
@@ -55,7 +57,7 @@ def _r(value: float | None, digits: int = 3) -> float | None:
     return None if value is None else round(float(value), digits) + 0.0
 
 
-def _state(memory: Memory, track: Any) -> ObjectState:
+def _state(config: Config, track: Any) -> ObjectState:
     hyps = getattr(track, "hypotheses", None) or []
     views = [HypothesisView(position=q.rounded(h.position) or [], confidence=round(h.confidence, 3)) for h in hyps]
     return ObjectState(
@@ -66,20 +68,20 @@ def _state(memory: Memory, track: Any) -> ObjectState:
         hypotheses=views if len(views) > 1 else None,
         last_seen_session=track.last_seen_session,
         volatility=round(track.volatility, 3),
-        stability=q.stability(track.volatility, memory.config.volatility),
+        stability=q.stability(track.volatility, config.volatility),
         move_count=track.move_count,
         change_count=track.change_count,
     )
 
 
-def _entry(memory: Memory, track: Any) -> VolatilityEntry:
+def _entry(config: Config, track: Any) -> VolatilityEntry:
     return VolatilityEntry(
         track_id=track.track_id,
         label=track.label,
         volatility=round(track.volatility, 3),
         move_count=track.move_count,
         change_count=track.change_count,
-        stability=q.stability(track.volatility, memory.config.volatility),
+        stability=q.stability(track.volatility, config.volatility),
     )
 
 
@@ -115,7 +117,7 @@ def get_live(
     page = tracks[start : start + limit]
     next_cursor = f"o:{start + limit}" if start + limit < len(tracks) else None
     if as_of_session is None or as_of_session == last:
-        objects = [_state(memory, t) for t in page]
+        objects = [_state(snap.config, t) for t in page]
         return LiveResult(environment=snap.environment, as_of_session=last, objects=objects, next_cursor=next_cursor)
     per_track: dict[str, list[Any]] = {}
     for t in page:  # one indexed query per track of the page: cheaper than the whole log up to the session
@@ -132,7 +134,7 @@ def get_live(
                 status=Status.PRESENT if st.present else Status.ABSENT,
                 position=q.rounded(st.position),
                 volatility=round(t.volatility, 3),
-                stability=q.stability(t.volatility, memory.config.volatility),
+                stability=q.stability(t.volatility, snap.config.volatility),
             )
         )
     return LiveResult(
@@ -223,7 +225,7 @@ def volatility_rank(
             if (status is None or Status(t.status) is status) and (key is None or q.label_key(t.label) == key)
         ]
     return VolatilityRank(
-        environment=snap.environment, by=by, order=order, tracks=[_entry(memory, t) for t in ranked[:top_n]]
+        environment=snap.environment, by=by, order=order, tracks=[_entry(snap.config, t) for t in ranked[:top_n]]
     )
 
 
@@ -242,7 +244,7 @@ def compare_sessions(
     track = memory.resolve(snap, object)
     events = memory.store.events(snap.environment, track_id=track.track_id)
     a, b = q.state_at(events, session_a), q.state_at(events, session_b)
-    tolerance = q.motion_tolerance_m(track.volatility, memory.config.change, getattr(track, "residuals_m", ()))
+    tolerance = tolerance_m(snap.config, track.volatility, track.residuals_m)
     distance = None
     if a.present and b.present and a.position is not None and b.position is not None:
         distance = q.distance_m(a.position, b.position)
@@ -360,8 +362,8 @@ def memory_summary(memory: Memory, environment: Environment = None) -> MemorySum
         snap._summary = {
             "status_counts": status_counts,
             "labels": dict(sorted(labels.items(), key=lambda kv: (-kv[1], kv[0]))[:50]),
-            "most_volatile": [_entry(memory, t) for t in memory.ranked(snap, "volatility", True)[:3]],
-            "most_stable": [_entry(memory, t) for t in memory.ranked(snap, "volatility", False)[:3]],
+            "most_volatile": [_entry(snap.config, t) for t in memory.ranked(snap, "volatility", True)[:3]],
+            "most_stable": [_entry(snap.config, t) for t in memory.ranked(snap, "volatility", False)[:3]],
         }
     held = [s.index for s in snap.sessions if s.held]
     return MemorySummary(

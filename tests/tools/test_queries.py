@@ -171,7 +171,7 @@ def test_compare_sessions_reports_the_tolerance_the_memory_judged_moves_by(
     written = memory.store.load_state(dog.environment).tracks[dog.track_id]  # the write side's own state
     # the scripted dog sat exactly still in seven unchanged sessions: its learned tolerance is the floor
     assert written.residuals_m == [0.0] * 7
-    assert res["tolerance_m"] == memory.config.change.tolerance_floor_m == 0.1
+    assert res["tolerance_m"] == memory.snapshot(dog.environment).config.change.tolerance_floor_m == 0.1
     same = call(memory, "compare_sessions", object="fridge", session_a=1, session_b=10)
     assert same["same_location"] is True and same["distance_m"] == 0.0
     gone = call(memory, "compare_sessions", object="vacuum cleaner", session_a=1, session_b=9)
