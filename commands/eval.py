@@ -64,6 +64,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
         metavar="F",
         help="--stress: run only this family (repeatable; the families are listed in the README)",
     )
+    parser.add_argument(
+        "--no-tune",
+        action="store_true",
+        help="run geometric and no-volatility at their default 0.5 m instead of the best of a threshold sweep on"
+        " tuning scenes (seeds 901-903, never the reported ones)",
+    )
     parser.add_argument("--json", type=Path, metavar="OUT", help="write the summary JSON here")
     parser.add_argument("--plots", type=Path, metavar="DIR", help="write PNG plots into this folder")
     parser.add_argument(
@@ -129,12 +135,18 @@ def run(args: argparse.Namespace) -> int:
                     bar.set_postfix_str(f"{job[0].name} {job[1]}")
                     yield job
 
+            from ltmem.evals.sweep import TUNING_SEEDS
+
+            taken = set(args.simulate or ())
+            tuning = [s for s in range(TUNING_SEEDS[0], TUNING_SEEDS[0] + 100) if s not in taken][: len(TUNING_SEEDS)]
             evaluation = harness.evaluate(
                 dirs,
                 methods,
                 args.workdir,
                 progress=progress,  # type: ignore[arg-type]
                 llm_base_url=args.llm_base_url,
+                tune=not args.no_tune,
+                tuning_seeds=tuning,
             )
             print(harness.format_tables(evaluation))
             out_doc.update(evaluation.to_json())

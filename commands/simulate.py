@@ -154,13 +154,15 @@ def configure(parser: argparse.ArgumentParser) -> None:
     )
     stress.add_argument(
         "--unobserved-changes",
-        action="store_true",
-        help="also move and remove objects inside a session's unobserved region (dated when next observed)",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="move and remove objects inside a session's unobserved region, dated when next observed (default on)",
     )
     stress.add_argument(
         "--change-in-misaligned",
-        action="store_true",
-        help="move one object inside each misaligned session (dated to the next regular session)",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="move one object inside each misaligned session, dated to the next regular session (default on)",
     )
     stress.add_argument("--twins-mixed", action="store_true", help="one twin of each pair static, the other volatile")
     parser.add_argument(

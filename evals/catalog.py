@@ -15,8 +15,10 @@ Mount = Literal["floor", "wall", "table"]
 
 TABLE_HEIGHT_M = 0.75
 
-MIN_MOVE_M: dict[VolatilityClass, float] = {"static": float("inf"), "semi-static": 1.0, "volatile": 0.6}
-"""Smallest displacement of a scripted MOVE per volatility class (static objects never move)."""
+MIN_MOVE_M: dict[VolatilityClass, float] = {"static": float("inf"), "semi-static": 0.4, "volatile": 0.3}
+"""Smallest displacement of a scripted MOVE per volatility class (static objects never move). The range straddles
+the method's motion tolerances (0.5-1.0 m by default, learned per track): some true moves are within noise's
+reach and may be missed, as on real data."""
 MAX_MOVE_M: dict[VolatilityClass, float] = {"static": 0.0, "semi-static": 2.5, "volatile": 3.0}
 
 LABEL_COS = 0.7

@@ -23,6 +23,7 @@ from ltmem.config import DEFAULT_CONFIG, Config
 from ltmem.errors import InputError, LtMemError
 from ltmem.evals import metrics
 from ltmem.evals.metrics import EventScore, QaScore
+from ltmem.evals.sweep import THRESHOLDS_M, TUNING_SEEDS, Sweep, sweep_all
 
 log = logging.getLogger(__name__)
 
@@ -180,9 +181,11 @@ def run_method(
     llm_base_url: str | None = None,
     use_chroma: bool = True,
     questions: bool = True,
+    threshold_m: float | None = None,
 ) -> MethodRun:
     """Build a fresh memory for one method in a new folder inside `workdir` and score it. (A new folder each
-    time: Chroma caches its client per path within a process, so a deleted and recreated path breaks it.)"""
+    time: Chroma caches its client per path within a process, so a deleted and recreated path breaks it.)
+    `threshold_m`: the fixed distance threshold of `geometric` or `no-volatility` (ltmem.evals.sweep)."""
     if method not in METHODS + EXTRA_METHODS:
         raise InputError(f"unknown method {method!r}; methods: {', '.join(METHODS)}", field="--method")
     started = time.perf_counter()
@@ -191,7 +194,10 @@ def run_method(
         from ltmem.evals.baselines import geometric_export, naive_export
 
         docs = [json.loads(p.read_text(encoding="utf-8")) for p in scenario.session_paths]
-        export = geometric_export(docs) if method == "geometric" else naive_export(docs)
+        if method == "geometric":
+            export = geometric_export(docs) if threshold_m is None else geometric_export(docs, threshold_m)
+        else:
+            export = naive_export(docs)
         return MethodRun(
             scenario.name,
             method,
@@ -228,7 +234,10 @@ def run_method(
 
             index = ChromaIndex(workdir)
         store = stack.enter_context(SqliteStore(workdir))
-        ingestor = Ingestor(store, index=index, config=method_config(method), judge=judge)
+        config = method_config(method)
+        if threshold_m is not None and method == "no-volatility":
+            config = replace(config, fixed_motion_threshold_m=threshold_m)
+        ingestor = Ingestor(store, index=index, config=config, judge=judge)
         summaries = ingestor.ingest(load_all(scenario.session_paths))
         tokens = sum(s.tokens for s in summaries)
         export = store.export(scenario.environment).model_dump(mode="json")
@@ -316,6 +325,8 @@ class Evaluation:
     runs: list[MethodRun]
     llm_base_url: str | None = None
     """The endpoint `full+llm` judged with; None: the scripted endpoint (SCRIPTED)."""
+    sweeps: dict[tuple[str, str], Sweep] = field(default_factory=dict)
+    """Per (method, scenario kind): the threshold sweep whose best setting the method ran at."""
 
     def llm_row(self) -> dict[str, Any]:
         """What the `full+llm` row measures and how its tokens were counted."""
@@ -327,10 +338,11 @@ class Evaluation:
         return {"label": f"LLM judge at {self.llm_base_url}", "endpoint": self.llm_base_url,
                 "tokens_counted_by": "the endpoint's own usage figures", "compared_with_paper": False}
 
-    def label(self, method: str) -> str:
+    def label(self, method: str, kind: str = "instance") -> str:
         if method == "full+llm":
             return f"LT-Mem + LLM judge: {self.llm_row()['label']}"
-        return LABELS[method]
+        tuned = self.sweeps.get((method, kind))
+        return LABELS[method] if tuned is None else f"{LABELS[method]} at {tuned.best_m:g} m (best of sweep)"
 
     def runs_of(self, method: str) -> list[MethodRun]:
         return [r for r in self.runs if r.method == method]
@@ -377,6 +389,7 @@ class Evaluation:
             "paper": {
                 m: dict(zip(("event_f1", "qa_event", "qa_freq"), v, strict=True)) for m, v in PAPER.items()
             },
+            "sweeps": [sw.to_json() for sw in self.sweeps.values()],
         }
 
 
@@ -406,9 +419,14 @@ def evaluate(
     llm_base_url: str | None = None,
     keep: bool = False,
     questions: bool = True,
+    tune: bool = True,
+    tuning_seeds: Sequence[int] = TUNING_SEEDS,
+    thresholds_m: Sequence[float] = THRESHOLDS_M,
 ) -> Evaluation:
     """Every method on every scenario; memories go to `workdir/<scenario>/<method>-*` (a temporary folder when
-    None, removed afterwards unless `keep`); `questions=False` skips question answering (QA figures None)."""
+    None, removed afterwards unless `keep`); `questions=False` skips question answering (QA figures None).
+    With `tune`, each fixed-threshold method first sweeps its threshold on tuning scenes simulated from
+    `tuning_seeds` (never the reported scenarios) and runs at its best setting (ltmem.evals.sweep)."""
     import tempfile
 
     for m in methods:
@@ -421,6 +439,8 @@ def evaluate(
         workdir = Path(tmp)
     warm = questions and any(m in QA_METHODS for m in methods)
     runs: list[MethodRun] = []
+    kinds = [s.kind for s in scenarios]
+    sweeps = sweep_all(methods, kinds, seeds=tuning_seeds, thresholds_m=thresholds_m) if tune else {}
     jobs = [(s, m) for s in scenarios for m in methods]
     try:
         steps: Iterable[tuple[Scenario, str]] = progress(jobs) if progress else jobs
@@ -432,15 +452,22 @@ def evaluate(
                 run_method(scenario, "full", workdir / "warm-up", use_chroma=use_chroma)
                 warmed.add(scenario.name)
             mem = workdir / scenario.name
+            tuned = sweeps.get((method, scenario.kind))
             runs.append(
                 run_method(
-                    scenario, method, mem, llm_base_url=llm_base_url, use_chroma=use_chroma, questions=questions
+                    scenario,
+                    method,
+                    mem,
+                    llm_base_url=llm_base_url,
+                    use_chroma=use_chroma,
+                    questions=questions,
+                    threshold_m=None if tuned is None else tuned.best_m,
                 )
             )
     finally:
         if tmp is not None and not keep:
             shutil.rmtree(tmp, ignore_errors=True)
-    return Evaluation(scenarios, list(methods), runs, llm_base_url)
+    return Evaluation(scenarios, list(methods), runs, llm_base_url, sweeps)
 
 
 def _fmt(value: float | None, digits: int = 3) -> str:
@@ -546,7 +573,7 @@ def format_tables(evaluation: Evaluation) -> str:
                 ["Method", "QA-Stats", "Occupancy error", "Event F1", "Purity", "Tracks/object"],
                 [
                     [
-                        evaluation.label(m),
+                        evaluation.label(m, "statistics"),
                         _fmt(f["qa_stats"]),
                         _fmt(f["occupancy_error"], 2),
                         _fmt(f["event_f1"]),
@@ -558,4 +585,18 @@ def format_tables(evaluation: Evaluation) -> str:
             )
         )
         out += _per_type_table(stats, "Spatial statistics")
+    out += _sweep_table(evaluation)
     return "\n".join(out)
+
+
+def _sweep_table(evaluation: Evaluation) -> list[str]:
+    if not evaluation.sweeps:
+        return []
+    first = next(iter(evaluation.sweeps.values()))
+    headers = ["Method", "Tuned on", *(f"{t:g} m" for t in first.thresholds_m), "Best"]
+    rows = [
+        [LABELS[sw.method], f"{len(sw.tuning)} {sw.kind} scenes", *(_fmt(f) for f in sw.event_f1), f"{sw.best_m:g} m"]
+        for sw in evaluation.sweeps.values()
+    ]
+    title = "Fixed thresholds swept on tuning scenes (not the reported ones): Event F1 per threshold"
+    return ["", title, "", *_rows(headers, rows)]

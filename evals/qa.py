@@ -339,8 +339,8 @@ def lab_questions(
 
     located = [o for o in U if f.pos[o][last] is not None and any(f.seen[o].values()) and o in precise]
     for o in _pick(rng, located, QUOTAS["current_location"]):
-        as_of = max(t for t, seen in f.seen[o].items() if seen)
-        ask("current_location", {"position": r2(f.pos[o][last]), "as_of_session": as_of}, obj=o)
+        as_of = max(t for t, seen in f.seen[o].items() if seen)  # where it was last seen: all a robot can know
+        ask("current_location", {"position": r2(f.pos[o][as_of]), "as_of_session": as_of}, obj=o)
 
     def always_seen(o: str) -> bool:
         return all(f.seen[o][t] for t in f.regular if f.pos[o][t] is not None)
@@ -348,9 +348,14 @@ def lab_questions(
     moving = [o for o in U if f.changes(o) > 0 and o in precise]
     mobile = [o for o in moving if always_seen(o)] or moving
     for o in _pick(rng, mobile, QUOTAS["trajectory"]):
-        rows = [
-            {"session": t, "present": f.pos[o][t] is not None, "position": r2(f.pos[o][t])} for t in range(1, last + 1)
-        ]
+        # What a robot could know at each session: where it last saw the object (a session that could not see it,
+        # unobserved or misaligned, carries the last sighting; the event log dates a change to its next sighting).
+        rows: list[dict[str, Any]] = []
+        known: tuple[bool, Vec3 | None] = (False, None)
+        for t in range(1, last + 1):
+            if f.seen[o].get(t) or (f.pos[o][t] is None and t in f.regular):
+                known = (f.pos[o][t] is not None, f.pos[o][t])
+            rows.append({"session": t, "present": known[0], "position": r2(known[1])})
         ask("trajectory", {"positions": rows}, obj=o)
 
     for i, item in enumerate(out, start=1):

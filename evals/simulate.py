@@ -56,8 +56,10 @@ TIMES_OF_DAY: dict[str, tuple[int, int]] = {"morning": (8, 11), "afternoon": (13
 P_OCCLUDED_SESSION = 0.35
 """Chance that a session (from session 2 on) leaves a region unobserved, at occlusion = 1."""
 P_LARGE_OFFSET = 0.05
-"""Chance that the observed centroid of a large static object (footprint >= 1 m) is off by 0.3-0.5 m in a
+"""Chance that the observed centroid of a large static object (footprint >= 1 m) is off by LARGE_OFFSET_M in a
 session (noise = 1): a partial view of a sofa or a shelf."""
+LARGE_OFFSET_M = (0.2, 1.2)
+"""Range of such an offset: it straddles the motion tolerances, so a fixed threshold is sometimes tripped by it."""
 P_VOLATILE_MOVE = 0.35
 MOST_MOVED_SHARE = 0.6
 """One volatile object (the brown basket when present) never disappears and moves in this share of the sessions;
@@ -703,7 +705,7 @@ def _observation(
     dz = float(rng.normal(0.0, sigma_z)) if sigma_z > 0 else 0.0
     large = max(obj.size_m[0], obj.size_m[1]) >= 1.0
     if obj.volatility_class == "static" and large and rng.random() < P_LARGE_OFFSET * min(noise, 1):
-        angle, d = rng.uniform(-math.pi, math.pi), noise * rng.uniform(0.3, 0.5)
+        angle, d = rng.uniform(-math.pi, math.pi), noise * rng.uniform(*LARGE_OFFSET_M)
         dx, dy = dx + d * math.cos(angle), dy + d * math.sin(angle)
     p = placement.position
     centroid: Vec3 = (p[0] + float(dx), p[1] + float(dy), p[2] + dz)
@@ -750,8 +752,8 @@ def simulate(
     misalign_shift_m: float | None = None,
     misalign_yaw_deg: float | None = None,
     move_range_m: tuple[float, float] | None = None,
-    unobserved_changes: bool = False,
-    change_in_misaligned: bool = False,
+    unobserved_changes: bool = True,
+    change_in_misaligned: bool = True,
     twins_mixed: bool = False,
 ) -> SimulationResult:
     """Simulate `sessions` visits to an environment; reproducible from `seed`.

@@ -48,10 +48,11 @@ class Variations:
     """Rotation of each misaligned session about the room's centre, degrees (random sign)."""
     move_range_m: tuple[float, float] | None = None
     """Distances of semi-static and volatile moves, drawn uniformly (None: catalog.MIN_MOVE_M..MAX_MOVE_M)."""
-    unobserved_changes: bool = False
-    """Script moves and disappearances of objects inside a session's unobserved region."""
-    change_in_misaligned: bool = False
-    """Script one real move inside each misaligned session."""
+    unobserved_changes: bool = True
+    """Script moves and disappearances of objects inside a session's unobserved region (dated, in the truth, to
+    the next session that observes them)."""
+    change_in_misaligned: bool = True
+    """Script one real move inside each misaligned session (expected in the next verified session)."""
     twins_mixed: bool = False
     """One twin of each pair static, the other volatile."""
 

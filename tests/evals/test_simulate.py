@@ -33,7 +33,9 @@ def lab() -> SimulationResult:
 
 @pytest.fixture(scope="module")
 def labs() -> list[SimulationResult]:
-    return [simulate(seed) for seed in SEEDS]
+    # The scripting rules without the default's hidden changes (those are dated to the next session that can see
+    # them, tested with the stress options below): every change is then visible where it happens.
+    return [simulate(seed, unobserved_changes=False, change_in_misaligned=False) for seed in SEEDS]
 
 
 @pytest.fixture(scope="module")
@@ -476,7 +478,7 @@ def _pair_cosines(results: list[SimulationResult]) -> dict[str, list[float]]:
 def test_stress_options_at_their_defaults_leave_the_output_unchanged() -> None:
     explicit = simulate(
         3, appearance_cos=None, embedder="default", label_variants=0.0, misalign_shift_m=None, misalign_yaw_deg=None,
-        move_range_m=None, unobserved_changes=False, change_in_misaligned=False, twins_mixed=False,
+        move_range_m=None, unobserved_changes=True, change_in_misaligned=True, twins_mixed=False,
     )
     plain = simulate(3)
     assert explicit.sessions == plain.sessions and explicit.ground_truth == plain.ground_truth
