@@ -21,6 +21,7 @@ from ltmem.memory.integrity import IntegrityCheck, RigidCorrection, check
 from ltmem.memory.judge import DeterministicJudge, Judge
 from ltmem.memory.labels import LabelMatcher, LabelSimilarity
 from ltmem.memory.policy import Policy, tolerance_m
+from ltmem.memory.queries import environment_sigma_m
 from ltmem.memory.reid import Assignment, AssociationResult, Retriever, associate
 from ltmem.memory.state import EnvironmentState, TrackState
 from ltmem.models import (
@@ -126,9 +127,10 @@ def process_session(
     # themselves are scored by what earlier sessions taught, so that no sample calibrates its own decision.
     samples = new.calibration
     calibrations = [samples.fit()] * len(observations)
+    env_sigma = environment_sigma_m(t.residuals_m for t in state.tracks.values())
     if config.use_reid and any(e is not None for e in embs):
         pos, neg, comp = collect_samples(
-            new, observations, embs, labels, lambda t: tolerance_m(config, t.volatility, t.residuals_m), idx
+            new, observations, embs, labels, lambda t: tolerance_m(config, t.volatility, t.residuals_m, env_sigma), idx
         )
         samples = samples.extended([pos[i] for i in sorted(pos)], neg, comp)
         learned = samples.fit()
@@ -158,7 +160,7 @@ def process_session(
         return out
     new.calibration = samples
 
-    policy = Policy(config, session.environment, idx)
+    policy = Policy(config, session.environment, idx, environment_sigma_m=env_sigma)
     seen: set[str] = set()
     held_tracks: set[str] = set()
     obs_records: list[ObservationRecord] = []

@@ -31,12 +31,14 @@ from ltmem.memory.state import PendingSession, TrackState
 from ltmem.models import Action, Event, EventType, Hypothesis, Observation, Status
 
 
-def tolerance_m(config: Config, volatility: float, residuals_m: Sequence[float]) -> float:
+def tolerance_m(
+    config: Config, volatility: float, residuals_m: Sequence[float], environment_sigma_m: float | None = None
+) -> float:
     """The motion tolerance of a track: volatility-conditioned and learned from its noise, or the ablation's
     fixed one. The write side decides with it and the read side (compare_sessions) answers with it."""
     if not config.use_volatility:
         return config.fixed_motion_threshold_m
-    return motion_tolerance_m(volatility, config.change, residuals_m)
+    return motion_tolerance_m(volatility, config.change, residuals_m, environment_sigma_m)
 
 
 MAX_RESIDUALS = 16
@@ -51,11 +53,13 @@ class Policy:
     events: list[Event] = field(default_factory=list)
     volatility: list[tuple[str, int, float]] = field(default_factory=list)
     actions: dict[str, Action] = field(default_factory=dict)
+    environment_sigma_m: float | None = None
+    """The environment's typical position noise as of the session's start (the prior of tracks new to it)."""
 
     # -- helpers -------------------------------------------------------------------------------
 
     def tolerance(self, track: TrackState) -> float:
-        return tolerance_m(self.config, track.volatility, track.residuals_m)
+        return tolerance_m(self.config, track.volatility, track.residuals_m, self.environment_sigma_m)
 
     def _record(
         self,

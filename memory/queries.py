@@ -81,7 +81,10 @@ CHI3_MEDIAN = 1.5382
 
 
 def motion_tolerance_m(
-    volatility: float, config: ChangeConfig | None = None, residuals_m: Sequence[float] = ()
+    volatility: float,
+    config: ChangeConfig | None = None,
+    residuals_m: Sequence[float] = (),
+    environment_sigma_m: float | None = None,
 ) -> float:
     """The volatility-conditioned motion tolerance, learned from the track's own noise.
 
@@ -94,16 +97,25 @@ def motion_tolerance_m(
     at 0.2 m, a sofa whose centroid wanders by 0.3 m does not."""
     config = config or ChangeConfig()
     v = min(max(volatility, 0.0), 1.0)
-    prior = config.tolerance_static_m + (config.tolerance_volatile_m - config.tolerance_static_m) * v
+    k = (config.noise_sigmas_static + (config.noise_sigmas_volatile - config.noise_sigmas_static) * v) * math.sqrt(3)
+    band = config.tolerance_static_m + (config.tolerance_volatile_m - config.tolerance_static_m) * v
+    prior_sigma = band / k if environment_sigma_m is None else max(environment_sigma_m, 1e-6)
     n = len(residuals_m)
     if n == 0:
-        return prior
-    k = (config.noise_sigmas_static + (config.noise_sigmas_volatile - config.noise_sigmas_static) * v) * math.sqrt(3)
+        return max(config.tolerance_floor_m, k * prior_sigma)
     n0 = config.noise_prior_sessions
     # Shrinkage on the log scale: the measured per-axis noise and the prior's, weighted by sessions.
     measured = max(sorted(residuals_m)[(n - 1) // 2], 1e-6) / CHI3_MEDIAN
-    sigma = math.exp((n * math.log(measured) + n0 * math.log(prior / k)) / (n + n0))
+    sigma = math.exp((n * math.log(measured) + n0 * math.log(prior_sigma)) / (n + n0))
     return max(config.tolerance_floor_m, k * sigma)
+
+
+def environment_sigma_m(residual_lists: Iterable[Sequence[float]], min_tracks: int = 3) -> float | None:
+    """The per-axis position noise typical of an environment: the median of its tracks' own estimates (tracks
+    with two unchanged sessions or more). The prior of a track with little history of its own; None until
+    `min_tracks` tracks have one (the paper's band is the prior then)."""
+    own = sorted(sorted(r)[(len(r) - 1) // 2] / CHI3_MEDIAN for r in residual_lists if len(r) >= 2)
+    return own[(len(own) - 1) // 2] if len(own) >= min_tracks else None
 
 
 def best_position(position: Sequence[float] | None, hypotheses: Sequence[Any] | None) -> Sequence[float] | None:

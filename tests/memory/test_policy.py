@@ -2,8 +2,9 @@
 
 from support.scenes import look, obs, session
 
-from ltmem.config import Config
+from ltmem.config import ChangeConfig, Config
 from ltmem.memory.engine import process_session
+from ltmem.memory.queries import environment_sigma_m, motion_tolerance_m
 from ltmem.memory.state import EnvironmentState
 from ltmem.models import Action, EventType, Status
 
@@ -165,3 +166,18 @@ def test_processing_a_session_leaves_the_given_state_untouched() -> None:
     process_session(state, session(3, [obs("p3", "printer", (1.25, 0, 0), printer)]))
     after = {tid: (repr(t), [h.model_dump() for h in t.hypotheses]) for tid, t in state.tracks.items()}
     assert after == before
+
+
+def test_a_track_new_to_an_environment_takes_its_prior_noise_from_the_environments_other_tracks() -> None:
+    change = ChangeConfig()
+    precise = environment_sigma_m([[0.03, 0.02, 0.04]] * 4)
+    wandering = environment_sigma_m([[0.4, 0.3, 0.5]] * 4)
+    assert precise is not None and wandering is not None and precise < 0.03 < 0.2 < wandering
+    # no history of its own: the environment's noise decides, where the paper's band (0.5-1.0 m) would not
+    assert motion_tolerance_m(0.5, change, (), precise) < 0.3 < 0.75 < motion_tolerance_m(0.5, change, (), wandering)
+    assert motion_tolerance_m(0.5, change, ()) == 0.75
+    # too few tracks with a history of their own: no environment estimate, the band is the prior
+    assert environment_sigma_m([[0.03, 0.02]] * 2 + [[0.5]]) is None
+    # its own history still outweighs the environment as it grows
+    own = [0.3] * 12
+    assert abs(motion_tolerance_m(0.5, change, own, precise) - motion_tolerance_m(0.5, change, own)) < 0.25
