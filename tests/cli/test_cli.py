@@ -35,6 +35,16 @@ def test_no_command_prints_help_and_exits_2(capsys: pytest.CaptureFixture[str]) 
     assert "COMMAND" in capsys.readouterr().out
 
 
+def test_the_demo_runs_end_to_end_on_its_default_path(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # What `make demo` runs: render, perceive, ingest, score, answer, plot (about a minute of the suite).
+    assert main(["demo", "--out", str(tmp_path / "demo")]) == 0
+    out = capsys.readouterr().out
+    assert "[2/6] rendering RGB-D recordings" in out and "[3/6] perceiving" in out
+    assert "against the simulator's truth: event F1" in out and "answers match the simulator's truth" in out
+    assert len(list((tmp_path / "demo" / "recordings").glob("session-*"))) == 10
+    assert (tmp_path / "demo" / "memory" / "ltmem.sqlite").is_file()
+
+
 def test_the_demo_runs_end_to_end_on_the_quick_path(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["demo", "--no-render", "--out", str(tmp_path / "demo")]) == 0
     out = capsys.readouterr().out
