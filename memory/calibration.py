@@ -48,7 +48,7 @@ NEGATIVE_PAIRS_PER_SESSION = 400
 observations per session."""
 POSITIVE_PRIOR = 10.0
 """Pseudo-count of positives: informativeness is shrunk by n / (n + POSITIVE_PRIOR)."""
-COMPATIBLE_PRIOR = 5.0
+COMPATIBLE_PRIOR = 2.0
 """Label-compatible negatives weigh alpha = m / (m + COMPATIBLE_PRIOR) of the negative distribution: they are
 the confusions that matter (every candidate has a compatible label), and few of them soon outweigh the rest."""
 
