@@ -167,7 +167,7 @@ def test_ingest_with_a_failing_llm_judge_completes_and_records_tokens(tmp_path: 
     from ltmem.store.sqlite import SqliteStore
     from ltmem.store.vectors import ChromaIndex
 
-    result = simulate(3, noise=2.0, sessions=4)
+    result = simulate(1, noise=2.0, sessions=4)  # a noisy scene with ambiguous cases for the judge (7 here)
     paths = [p for p in write_simulation(result, tmp_path / "scene") if p.parent.name == "sessions"]
     with OpenAIStub(default=Reply(content="not a verdict")) as stub:
         client = LlmClient(LlmConfig(base_url=stub.base_url, timeout_s=2))
