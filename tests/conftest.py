@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import atexit
 import os
+import shutil
 import sys
+import tempfile
 from pathlib import Path
 
 import pytest
@@ -16,6 +19,10 @@ if str(TESTS) not in sys.path:
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 os.environ.setdefault("TRANSFORMERS_OFFLINE", "1")
 os.environ.setdefault("ANONYMIZED_TELEMETRY", "False")
+# The sentence-vector cache of this run (subprocesses share it), never the user's ~/.cache/ltmem.
+if "LTMEM_CACHE_DIR" not in os.environ:
+    os.environ["LTMEM_CACHE_DIR"] = tempfile.mkdtemp(prefix="ltmem-test-cache-")
+    atexit.register(shutil.rmtree, os.environ["LTMEM_CACHE_DIR"], True)
 
 DEMO_DATA = Path(os.environ.get("LTMEM_DEMO_DATA", TESTS.parent.parent / "shared" / "data" / "ltmem-demo"))
 
