@@ -47,7 +47,15 @@ def _available() -> list[tuple[str, Any]]:
     return out
 
 
-def build_parser() -> argparse.ArgumentParser:
+def _chosen(argv: Sequence[str] | None) -> str | None:
+    """The command `argv` names (its first word that is not an option); top-level options take no value."""
+    words = sys.argv[1:] if argv is None else argv
+    return next((w for w in words if not w.startswith("-")), None)
+
+
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The whole parser; with `only` (a command name), that command's options alone are configured: some
+    commands' options import their module's data (e.g. eval's method list), which a `tool` call need not pay."""
     parser = argparse.ArgumentParser(
         prog="ltmem",
         description="LT-Mem: a lifelong, object-level memory of the places a robot revisits.",
@@ -58,13 +66,15 @@ def build_parser() -> argparse.ArgumentParser:
     for name, module in _available():
         help_text = module.HELP
         p = sub.add_parser(name, help=help_text, description=help_text)
-        module.configure(p)
-        p.set_defaults(_run=module.run)
+        if only is None or only == name:
+            module.configure(p)
+            p.set_defaults(_run=module.run)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
+    chosen = _chosen(argv)
+    parser = build_parser(chosen if chosen in COMMANDS else None)
     args = parser.parse_args(argv)
     logging.basicConfig(
         level=logging.DEBUG if args.verbose else logging.WARNING,

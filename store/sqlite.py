@@ -15,14 +15,13 @@ from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from pydantic import BaseModel
 
 from ltmem.errors import DamagedStoreError, NotFoundError, StoreError
 from ltmem.memory.calibration import Calibration, CalibrationSamples
-from ltmem.memory.engine import SessionOutcome
 from ltmem.memory.state import EnvironmentState, PendingSession, TrackState
 from ltmem.models import (
     EXPORT_SCHEMA,
@@ -40,6 +39,9 @@ from ltmem.models import (
 )
 from ltmem.models import TrackState as TrackStateModel
 from ltmem.store.schema import migrate
+
+if TYPE_CHECKING:  # the write side's engine pulls in scipy (~0.5 s); readers never need it
+    from ltmem.memory.engine import SessionOutcome
 
 DB_NAME = "ltmem.sqlite"
 

@@ -13,11 +13,12 @@ import os
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any
-
-import httpx
+from typing import TYPE_CHECKING, Any
 
 from ltmem.errors import LtMemError
+
+if TYPE_CHECKING:  # httpx costs ~70 ms to import; only the LLM path needs it
+    import httpx
 
 log = logging.getLogger(__name__)
 
@@ -89,6 +90,8 @@ class LlmClient:
         return cls(LlmConfig.from_env(**overrides))
 
     def _http(self) -> httpx.Client:
+        import httpx
+
         if self._client is None:
             headers = {"Content-Type": "application/json"}
             if self.config.api_key:
@@ -145,6 +148,8 @@ class LlmClient:
             return self._post(body)
 
     def _post(self, body: dict[str, Any]) -> ChatResponse:
+        import httpx
+
         cap = self.config.max_response_bytes
         deadline = time.monotonic() + self.config.timeout_s
         try:
