@@ -19,11 +19,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    import anyio
-
     from ltmem.errors import InputError
-    from ltmem.server.app import build_server, call_local
     from ltmem.sessionio import parse_json_strict
+    from ltmem.store.sqlite import SqliteStore
+    from ltmem.tools.calls import call_direct
+    from ltmem.tools.memory import Memory
     from ltmem.tools.registry import get
 
     spec = get(args.name)  # unknown tool: a clear error before opening anything
@@ -33,7 +33,9 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("must be a JSON object", field="--args")
     spec.validate(arguments)  # one line naming the field, where the SDK's message spans several
     check_memory_opens(args.memory)
-    result = anyio.run(call_local, build_server(args.memory), args.name, arguments)
+    # The same call, result and error text as over MCP (ltmem.tools.calls), without starting an MCP server.
+    with SqliteStore(args.memory, read_only=True) as store:
+        result = call_direct(spec, Memory(store), arguments)
     if result.is_error:
         print(result.message, file=sys.stderr)
         return 1

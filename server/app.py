@@ -29,6 +29,7 @@ from ltmem import __version__, prompts
 from ltmem.config import DEFAULT_CONFIG, Config
 from ltmem.errors import LtMemError
 from ltmem.tools import registry
+from ltmem.tools.calls import LocalResult, failure_message
 from ltmem.tools.embedding import TextEmbedder, get_embedder
 from ltmem.tools.memory import Memory, StoreReader
 from ltmem.tools.registry import ToolSpec
@@ -181,14 +182,11 @@ def _mcp_tool(spec: ToolSpec) -> Callable[..., Any]:
         state = _app_state(ctx)
         try:
             data = spec.run(state.memory, kwargs)
-        except LtMemError as exc:
-            raise ToolError(str(exc)) from exc
-        except sqlite3.DatabaseError as exc:
-            from ltmem.store.sqlite import DB_NAME, damaged, is_damage
-
-            if not is_damage(exc):
+        except (LtMemError, sqlite3.DatabaseError) as exc:
+            message = failure_message(exc, state.store)
+            if message is None:
                 raise
-            raise ToolError(str(damaged(getattr(state.store, "db_path", Path(DB_NAME)), exc))) from exc
+            raise ToolError(message) from exc
         text = registry.compact_json(data)
         return CallToolResult(content=[TextContent(type="text", text=text)], structured_content=data)
 
@@ -199,15 +197,6 @@ def _mcp_tool(spec: ToolSpec) -> Callable[..., Any]:
     handler.__qualname__ = spec.name
     handler.__doc__ = spec.description
     return handler
-
-
-@dataclass(frozen=True)
-class LocalResult:
-    is_error: bool
-    data: dict[str, Any] | None
-    """The structured result (None on error)."""
-    message: str
-    """The text the MCP client sees (the error message on error)."""
 
 
 async def call_local(server: MCPServer[AppState], name: str, arguments: dict[str, Any]) -> LocalResult:
