@@ -52,6 +52,10 @@ def run(args: argparse.Namespace) -> int:
             build_server(args.memory, preload_embedder=not args.no_preload), args.host, args.port, token, path=args.path
         )
         return 0
+    import anyio
+
+    from ltmem.server.stdio import serve
+
     check_memory_opens(args.memory)
-    build_server(args.memory, preload_embedder=not args.no_preload).run("stdio")
+    anyio.run(serve, build_server(args.memory, preload_embedder=not args.no_preload))
     return 0

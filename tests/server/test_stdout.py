@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import json
-import selectors
 import subprocess
 import sys
-import time
 from pathlib import Path
 from typing import Any
+
+from support.processes import read_replies
 
 
 def test_stdout_is_pure_json_rpc_and_logs_go_to_stderr(lab_memory: tuple[Path, dict[str, Any]]) -> None:
@@ -30,21 +30,7 @@ def test_stdout_is_pure_json_rpc_and_logs_go_to_stderr(lab_memory: tuple[Path, d
     assert proc.stdin and proc.stdout and proc.stderr
     proc.stdin.write("".join(json.dumps(m) + "\n" for m in messages).encode())
     proc.stdin.flush()
-    replies: dict[Any, dict[str, Any]] = {}
-    selector = selectors.DefaultSelector()
-    selector.register(proc.stdout, selectors.EVENT_READ)
-    deadline = time.monotonic() + 60
-    try:
-        while not {2, 3} <= set(replies) and time.monotonic() < deadline:
-            if selector.select(timeout=max(0.0, deadline - time.monotonic())):
-                line = proc.stdout.readline()
-                if not line:
-                    break
-                reply = json.loads(line)  # every stdout line is one JSON-RPC message
-                replies[reply.get("id")] = reply
-    finally:
-        proc.stdin.close()
-        proc.wait(timeout=30)
+    replies = read_replies(proc, {2, 3})
     stderr = proc.stderr.read().decode()
     assert replies[2]["result"]["isError"] is True
     assert "unknown environment 'attic'" in replies[2]["result"]["content"][0]["text"]
