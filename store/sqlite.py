@@ -145,6 +145,7 @@ class SqliteStore:
     def __init__(self, memory_dir: str | Path, *, read_only: bool = False, timeout_s: float = 60.0) -> None:
         self.memory_dir = Path(memory_dir)
         self.read_only = read_only
+        self._sessions_memo: dict[str, tuple[int, list[SessionRecord]]] = {}
         path = self.db_path = self.memory_dir / DB_NAME
         if read_only and not path.exists():
             raise NotFoundError(f"no LT-Mem memory at {self.memory_dir} (expected {path}); run `ltmem ingest` first")
@@ -525,6 +526,19 @@ class SqliteStore:
     # -- reading -----------------------------------------------------------------------------------
 
     def sessions(self, env: str) -> list[SessionRecord]:
+        """The sessions of `env` in index order. A read-only store reuses its last read until another
+        connection commits (SQLite's data_version): every query-side call checks them, and parsing each
+        session's metadata again was most of a small tool call's own time."""
+        if not self.read_only or self.conn.in_transaction:
+            return self._read_sessions(env)
+        version = self.conn.execute("PRAGMA data_version").fetchone()[0]
+        hit = self._sessions_memo.get(env)
+        if hit is None or hit[0] != version:
+            hit = (version, self._read_sessions(env))
+            self._sessions_memo[env] = hit
+        return list(hit[1])
+
+    def _read_sessions(self, env: str) -> list[SessionRecord]:
         return [
             SessionRecord(
                 environment=env,
