@@ -1,11 +1,15 @@
-"""`ltmem bench`: the ingest scaling benchmark (see ltmem.evals.bench)."""
+"""`ltmem bench`: the ingest scaling benchmark (see ltmem.evals.bench); `--tools`: the query-side benchmark
+side by side with the MCP reference memory server (see ltmem.evals.bench_tools)."""
 
 from __future__ import annotations
 
 import argparse
 from pathlib import Path
 
-HELP = "benchmark ingest: time and peak memory per session at 100 / 1,000 / 10,000 observations, top-k vs exhaustive"
+HELP = (
+    "benchmark ingest: time and peak memory per session at 100 / 1,000 / 10,000 observations, top-k vs exhaustive;"
+    " --tools: the query side against the MCP reference memory server"
+)
 
 
 def _sizes(text: str) -> list[int]:
@@ -27,9 +31,20 @@ def configure(parser: argparse.ArgumentParser) -> None:
         help="observations per session (default 100,1000,10000)",
     )
     parser.add_argument("--json", type=Path, metavar="OUT", help="also write the figures as JSON")
+    tools = parser.add_argument_group("query side (--tools)")
+    tools.add_argument("--tools", action="store_true", help="benchmark the query side instead of ingest: tool calls "
+                       "over stdio beside the reference memory server (installed with npm into the cache folder), "
+                       "tokens per answer, handshakes, `ltmem ask` and `ltmem tool` wall time and memory")  # fmt: skip
+    tools.add_argument("--objects", type=_sizes, default=[12, 120], metavar="N,N", help="scene sizes (default 12,120)")
+    tools.add_argument("--repeat", type=int, default=50, metavar="N", help="calls per question (default 50)")
+    tools.add_argument("--no-reference", action="store_true", help="leave the reference server out")
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.tools:
+        from ltmem.evals.bench_reference import run_side_by_side
+
+        return run_side_by_side(args.objects, repeat=max(1, args.repeat), reference=not args.no_reference)
     from ltmem.evals.bench import main
 
     main(args.sizes, args.json)

@@ -1,10 +1,13 @@
-"""Benchmark of the query tools: p50 / p99 latency per tool in-process and over MCP stdio, on a memory of
-10,000 tracks and 100,000 events, and tokens per question for the LLM path (tool schemas plus results).
+"""Benchmark of the query tools (`ltmem bench --tools`). Prints figures; not a test.
 
-    .venv/bin/python -m ltmem.evals.bench_tools [--memory DIR] [--tracks 10000] [--sessions 10] [--repeat 200]
+    .venv/bin/python -m ltmem.evals.bench_tools [--objects 12,120] [--repeat 50] [--no-reference]
+    .venv/bin/python -m ltmem.evals.bench_tools --synthetic [--memory DIR] [--tracks 10000] [--repeat 200]
 
-The memory is built once with the store's write API (synthetic tracks: one event per track and session) and
-reused on later runs. Prints figures; not a test.
+By default, side by side with the MCP reference memory server on simulated scenes (ltmem.evals.bench_reference):
+per question both servers' p50 / p95 over stdio and the result tokens, the handshake of both, and the wall time
+and peak memory of `ltmem ask` and `ltmem tool`. `--synthetic`: p50 / p99 per tool in-process and over MCP
+stdio on a memory of 10,000 tracks and 100,000 events, built once with the store's write API (one event per
+track and session) and reused on later runs, and tokens per question for the LLM path.
 """
 
 from __future__ import annotations
@@ -239,14 +242,7 @@ def llm_tokens(mem: Path) -> list[tuple[str, int, int, int]]:
     return out
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0] if __doc__ else None)
-    parser.add_argument("--memory", type=Path, default=Path(tempfile.gettempdir()) / "ltmem-bench-memory")
-    parser.add_argument("--tracks", type=int, default=10_000)
-    parser.add_argument("--sessions", type=int, default=10)
-    parser.add_argument("--repeat", type=int, default=200)
-    parser.add_argument("--skip-stdio", action="store_true")
-    args = parser.parse_args(argv)
+def main_synthetic(args: argparse.Namespace) -> int:
     from ltmem.store.sqlite import SqliteStore
 
     if not (args.memory / "ltmem.sqlite").exists():
@@ -266,6 +262,34 @@ def main(argv: list[str] | None = None) -> int:
     for question, one, two, wp_one in llm_tokens(args.memory):
         print(f"  {one:>5} [{wp_one:>5}] (one turn)  {two:>5} (with a find_objects turn)  {question}")
     return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="python -m ltmem.evals.bench_tools",
+        description="Query-side benchmark: side by side with the MCP reference memory server (default), or the "
+        "large synthetic memory (--synthetic).",
+    )
+    parser.add_argument("--objects", default="12,120", help="scene sizes for the side-by-side (default 12,120)")
+    parser.add_argument("--repeat", type=int, default=None, help="calls per question (default 50; 200 synthetic)")
+    parser.add_argument("--runs", type=int, default=3, help="ltmem ask / ltmem tool runs per question (default 3)")
+    parser.add_argument("--no-reference", action="store_true", help="skip the reference server")
+    parser.add_argument("--synthetic", action="store_true", help="the 10,000-track synthetic memory instead")
+    parser.add_argument("--memory", type=Path, default=Path(tempfile.gettempdir()) / "ltmem-bench-memory")
+    parser.add_argument("--tracks", type=int, default=10_000)
+    parser.add_argument("--sessions", type=int, default=10)
+    parser.add_argument("--skip-stdio", action="store_true")
+    args = parser.parse_args(argv)
+    if args.synthetic:
+        args.repeat = args.repeat or 200
+        return main_synthetic(args)
+    from ltmem.evals.bench_reference import run_side_by_side
+
+    try:
+        sizes = [int(x) for x in args.objects.split(",") if x.strip()]
+    except ValueError:
+        parser.error(f"--objects: not a comma-separated list of integers: {args.objects!r}")
+    return run_side_by_side(sizes, repeat=args.repeat or 50, runs=args.runs, reference=not args.no_reference)
 
 
 if __name__ == "__main__":
