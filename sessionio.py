@@ -13,7 +13,6 @@ from datetime import datetime
 from pathlib import Path
 from typing import Any
 
-import jsonschema
 import numpy as np
 import pydantic
 
@@ -157,6 +156,8 @@ def _check_session_info(session: dict[str, Any], file: str) -> None:
 
 def validate_document(document: Any, file: str, base_dir: Path | None = None) -> SessionFile:
     """Validate a parsed document; raises InputError naming the file and field."""
+    import jsonschema  # here, not at the top: `ltmem tool` reads its --args with this module and never a session
+
     schema = load_schema("session.v1")
     _check_size(document, file, schema)
     validator = jsonschema.Draft202012Validator(schema)
