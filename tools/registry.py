@@ -92,7 +92,7 @@ class ToolSpec:
             params.append(inspect.Parameter("cursor", kind, default=None, annotation=PageCursor))
         return params
 
-    @property
+    @cached_property  # read on every call; inspect.signature was 40% of a small call's own time
     def _own_parameters(self) -> list[inspect.Parameter]:
         return list(inspect.signature(self.fn).parameters.values())[1:]
 
