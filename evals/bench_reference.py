@@ -147,6 +147,51 @@ async def _measure(params: Any, questions: list[Question], side: str, repeat: in
     return out
 
 
+def raw_p50s(params: Any, questions: list[Question], side: str, repeat: int) -> list[float]:
+    """p50 (ms) per question over the same stdio, from a bare JSON-RPC client: the server and the pipe alone,
+    without the SDK client's own work (it validates each result against the tool's output schema with
+    jsonschema, which costs more the richer the schema and the longer the result)."""
+    import json
+
+    cmd = [params.command, *params.args]
+    proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
+                            env=params.env)  # fmt: skip
+    assert proc.stdin is not None and proc.stdout is not None
+    ids = iter(range(1, 10**9))
+
+    def send(message: dict[str, Any]) -> None:
+        assert proc.stdin is not None
+        proc.stdin.write((json.dumps(message) + "\n").encode())
+        proc.stdin.flush()
+
+    def request(method: str, params: dict[str, Any]) -> None:
+        assert proc.stdout is not None
+        i = next(ids)
+        send({"jsonrpc": "2.0", "id": i, "method": method, "params": params})
+        while json.loads(proc.stdout.readline()).get("id") != i:  # skips notifications
+            pass
+
+    out = []
+    try:
+        request("initialize", {"protocolVersion": "2025-06-18", "capabilities": {},
+                               "clientInfo": {"name": "bench", "version": "0"}})  # fmt: skip
+        send({"jsonrpc": "2.0", "method": "notifications/initialized"})
+        for q in questions:
+            name, args = q.ours if side == "ours" else q.reference
+            for _ in range(3):
+                request("tools/call", {"name": name, "arguments": args})
+            samples = []
+            for _ in range(repeat):
+                t = time.perf_counter()
+                request("tools/call", {"name": name, "arguments": args})
+                samples.append((time.perf_counter() - t) * 1000)
+            out.append(statistics.median(samples))
+    finally:
+        proc.stdin.close()
+        proc.wait(timeout=60)
+    return out
+
+
 async def _handshake(params: Any) -> float:
     """Spawn to initialized (the client's initialize request answered and acknowledged)."""
     from mcp import Client
@@ -239,15 +284,19 @@ def run_side_by_side(sizes: list[int], *, repeat: int = 50, runs: int = 3, refer
             questions, entities, ask = scene_facts(mem)
             print(f"\nscene: simulated lab, {n} objects, {SESSIONS} sessions (seed {SEED}); memory {mem}")
             ours = anyio.run(_measure, _ours(mem, env), questions, "ours", repeat, None)
+            raw = raw_p50s(_ours(mem, env), questions, "ours", repeat)
             ref: list[Timing | None] = [None] * len(questions)
+            raw_ref: list[float] | None = None
             hs_ref: list[float] = []
             if entry is not None:
                 graph = work / f"graph-{n}.jsonl"
                 params = reference_server.server_params(entry, graph)
                 ref = list(anyio.run(_measure, params, questions, "reference", repeat, entities))
+                raw_ref = raw_p50s(params, questions, "reference", repeat)  # the graph file is loaded by now
                 hs_ref = [anyio.run(_handshake, params) for _ in range(HANDSHAKES)]
             hs = [anyio.run(_handshake, _ours(mem, env)) for _ in range(HANDSHAKES)]
             _table(questions, ours, ref)
+            _raw_table(questions, raw, raw_ref)
             line = f"  handshake (spawn to initialized), median of {HANDSHAKES}: ltmem {statistics.median(hs):.2f} s"
             if hs_ref:
                 line += f", reference {statistics.median(hs_ref):.2f} s"
@@ -279,3 +328,15 @@ def _table(questions: list[Question], ours: list[Timing], ref: list[Timing | Non
     else:
         summary += f"; median of the p50s: ltmem {p50s:.2f} ms"
     print(summary)
+
+
+def _raw_table(questions: list[Question], ours: list[float], ref: list[float] | None) -> None:
+    print("  p50 (ms) from a bare JSON-RPC client (server and pipe only, no result validation):")
+    w = max(len(q.text) for q in questions) + 2
+    for i, q in enumerate(questions):
+        right = f"   reference {ref[i]:>7.2f}" if ref else ""
+        print(f"    {q.text:<{w}}ltmem {ours[i]:>7.2f}{right}")
+    line = f"    median: ltmem {statistics.median(ours):.2f}"
+    if ref:
+        line += f", reference {statistics.median(ref):.2f}"
+    print(line)
