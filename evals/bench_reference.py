@@ -105,12 +105,12 @@ def scene_facts(mem: Path) -> tuple[list[Question], list[dict[str, Any]], list[s
                  ("list_events", {"session_from": mid, "session_to": mid, "types": changes}), graph),
         Question("Every event (first page, unfiltered)", ("list_events", {}), graph),
     ]  # fmt: skip
-    ask = [
-        "Which object moved most frequently?",
-        f"How many times did the {mover.label} move?",
-        f"When did the {mover.label} first appear?",
-        f"Was the {mover.label} in the same location in S1 and S{last}?",
-        f"Where is the {steady.label} now?",
+    ask = [  # worded unlike the router's prototypes, so that the sentence model runs on each
+        "What gets moved around the most?",
+        f"How often has the {mover.label} been moved?",
+        f"When was the {mover.label} seen for the first time?",
+        f"Is the {mover.label} in the same spot in S1 and S{last}?",
+        f"Where's the {steady.label} at the moment?",
     ]
     return questions, reference_server.entities(trajectories), ask
 
@@ -229,26 +229,32 @@ def measured_run(cmd: list[str], env: dict[str, str]) -> tuple[float, float, int
 
 
 def cli_figures(mem: Path, ask: list[str], runs: int, cache: Path) -> None:
+    """`ltmem ask` on questions new to the vector cache (each run gets a copy of a cache that holds only the
+    router's prototypes, the labels and one other question), and `ltmem tool`."""
     ltmem = [sys.executable, "-m", "ltmem"]
-    cold_env = {**os.environ, "LTMEM_CACHE_DIR": str(cache / "cold")}
-    env = {**os.environ, "LTMEM_CACHE_DIR": str(cache / "warm")}
-    cold = measured_run([*ltmem, "ask", "--memory", str(mem), ask[0]], cold_env)
-    measured_run([*ltmem, "ask", "--memory", str(mem), ask[0]], env)  # fills the warm cache's prototypes
+    base = cache / "base"
+    cold = measured_run([*ltmem, "ask", "--memory", str(mem), "Where did the things end up?"],
+                        {**os.environ, "LTMEM_CACHE_DIR": str(base)})  # fmt: skip
     walls, rss, failed = [], [], 0
-    for _ in range(runs):
-        for question in ask:
+    for r in range(runs):
+        for i, question in enumerate(ask):
+            fresh = cache / f"run-{r}-{i}"
+            shutil.copytree(base, fresh)
+            env = {**os.environ, "LTMEM_CACHE_DIR": str(fresh)}
             wall, peak, code = measured_run([*ltmem, "ask", "--memory", str(mem), question], env)
             walls.append(wall)
             rss.append(peak)
             failed += code != 0
-    print(f"  ltmem ask (deterministic), {len(walls)} runs of {len(ask)} questions: wall median "
-          f"{statistics.median(walls):.2f} s (max {max(walls):.2f}), peak RSS median {statistics.median(rss):.0f} MB "
-          f"(max {max(rss):.0f}); {failed} exited non-zero")  # fmt: skip
+    print(f"  ltmem ask (deterministic), {len(walls)} runs of {len(ask)} questions new to the vector cache: wall "
+          f"median {statistics.median(walls):.2f} s (max {max(walls):.2f}), peak RSS median "
+          f"{statistics.median(rss):.0f} MB (max {max(rss):.0f}); {failed} exited non-zero")  # fmt: skip
+    again = [measured_run([*ltmem, "ask", "--memory", str(mem), ask[0]], env)[0] for _ in range(runs)]
+    print(f"  ltmem ask, a question asked before: wall median {statistics.median(again):.2f} s")
     print(f"  ltmem ask, first run on an empty vector cache: {cold[0]:.2f} s, {cold[1]:.0f} MB")
     tool_walls, tool_rss = [], []
     for _ in range(max(5, runs)):
         wall, peak, code = measured_run([*ltmem, "tool", "get_live", "--memory", str(mem), "--args",
-                                            '{"object": "T0001"}'], env)  # fmt: skip
+                                         '{"object": "T0001"}'], env)  # fmt: skip
         tool_walls.append(wall)
         tool_rss.append(peak)
     print(f"  ltmem tool get_live, {len(tool_walls)} runs: wall median {statistics.median(tool_walls):.2f} s "

@@ -15,13 +15,19 @@ import json
 import math
 import struct
 from collections.abc import Sequence
+from contextlib import AbstractContextManager, nullcontext
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 _DTYPES = {"F32": np.float32, "F16": np.float16, "I64": np.int64}
 BATCH = 64
 """Texts per forward pass; texts are sorted by length first, so a batch pads little."""
+SINGLE_THREAD_TOKENS = 1024
+"""Below this many tokens in a batch, BLAS runs on one thread: on 2 busy cores, waking a second OpenBLAS
+thread made encoding a short question 2-20x slower (15 ms alone, 35-420 ms with two threads)."""
+_controller: Any = None
 
 
 class ModelFormatError(Exception):
@@ -66,6 +72,20 @@ def _gelu(x: np.ndarray) -> np.ndarray:
     poly *= x
     poly *= np.float32(0.5)
     return np.where(x >= 0, x - poly, poly)
+
+
+def _blas_threads(tokens: int) -> AbstractContextManager[Any]:
+    """One BLAS thread for a small batch (threadpoolctl; without it, the library's default)."""
+    global _controller
+    if tokens >= SINGLE_THREAD_TOKENS:
+        return nullcontext()
+    if _controller is None:
+        try:
+            from threadpoolctl import ThreadpoolController
+        except ImportError:
+            return nullcontext()
+        _controller = ThreadpoolController()
+    return _controller.limit(limits=1, user_api="blas")  # type: ignore[no-any-return]
 
 
 def _layer_norm(x: np.ndarray, weight: np.ndarray, bias: np.ndarray, eps: float) -> np.ndarray:
@@ -128,11 +148,15 @@ class MiniLM:
         return out
 
     def _forward(self, texts: list[str]) -> np.ndarray:
-        w = self._w
         encodings = self._tokenizer.encode_batch(texts)
         ids = np.array([e.ids for e in encodings], dtype=np.int64)
         mask = np.array([e.attention_mask for e in encodings], dtype=np.float32)
         types = np.array([e.type_ids for e in encodings], dtype=np.int64)
+        with _blas_threads(ids.size):
+            return self._layers(ids, mask, types)
+
+    def _layers(self, ids: np.ndarray, mask: np.ndarray, types: np.ndarray) -> np.ndarray:
+        w = self._w
         batch, length = ids.shape
         x = (
             w["embeddings.word_embeddings.weight"][ids]
