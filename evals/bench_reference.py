@@ -297,9 +297,13 @@ def run_side_by_side(sizes: list[int], *, repeat: int = 50, runs: int = 3, refer
             if entry is not None:
                 graph = work / f"graph-{n}.jsonl"
                 params = reference_server.server_params(entry, graph)
-                ref = list(anyio.run(_measure, params, questions, "reference", repeat, entities))
-                raw_ref = raw_p50s(params, questions, "reference", repeat)  # the graph file is loaded by now
-                hs_ref = [anyio.run(_handshake, params) for _ in range(HANDSHAKES)]
+                try:
+                    ref = list(anyio.run(_measure, params, questions, "reference", repeat, entities))
+                    raw_ref = raw_p50s(params, questions, "reference", repeat)  # the graph file is loaded by now
+                    hs_ref = [anyio.run(_handshake, params) for _ in range(HANDSHAKES)]
+                except Exception as exc:  # noqa: BLE001 (a baseline that fails is reported, not fatal)
+                    print(f"reference server: failed at {n} objects ({type(exc).__name__}: {exc}); column skipped")
+                    ref, raw_ref, hs_ref = [None] * len(questions), None, []
             hs = [anyio.run(_handshake, _ours(mem, env)) for _ in range(HANDSHAKES)]
             _table(questions, ours, ref)
             _raw_table(questions, raw, raw_ref)
