@@ -15,7 +15,7 @@ from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from pydantic import BaseModel
@@ -23,7 +23,6 @@ from pydantic import BaseModel
 from ltmem.config import Config, config_from_dict, config_to_dict
 from ltmem.errors import DamagedStoreError, NotFoundError, StoreError
 from ltmem.memory.calibration import Calibration, CalibrationSamples
-from ltmem.memory.engine import SessionOutcome
 from ltmem.memory.state import EnvironmentState, PendingSession, TrackState
 from ltmem.models import (
     EXPORT_SCHEMA,
@@ -41,6 +40,9 @@ from ltmem.models import (
 )
 from ltmem.models import TrackState as TrackStateModel
 from ltmem.store.schema import migrate
+
+if TYPE_CHECKING:  # the write side's engine pulls in scipy (~0.5 s); readers never need it
+    from ltmem.memory.engine import SessionOutcome
 
 DB_NAME = "ltmem.sqlite"
 
@@ -144,6 +146,7 @@ class SqliteStore:
     def __init__(self, memory_dir: str | Path, *, read_only: bool = False, timeout_s: float = 60.0) -> None:
         self.memory_dir = Path(memory_dir)
         self.read_only = read_only
+        self._sessions_memo: dict[str, tuple[int, list[SessionRecord]]] = {}
         path = self.db_path = self.memory_dir / DB_NAME
         if read_only and not path.exists():
             raise NotFoundError(f"no LT-Mem memory at {self.memory_dir} (expected {path}); run `ltmem ingest` first")
@@ -546,6 +549,19 @@ class SqliteStore:
     # -- reading -----------------------------------------------------------------------------------
 
     def sessions(self, env: str) -> list[SessionRecord]:
+        """The sessions of `env` in index order. A read-only store reuses its last read until another
+        connection commits (SQLite's data_version): every query-side call checks them, and parsing each
+        session's metadata again was most of a small tool call's own time."""
+        if not self.read_only or self.conn.in_transaction:
+            return self._read_sessions(env)
+        version = self.conn.execute("PRAGMA data_version").fetchone()[0]
+        hit = self._sessions_memo.get(env)
+        if hit is None or hit[0] != version:
+            hit = (version, self._read_sessions(env))
+            self._sessions_memo[env] = hit
+        return list(hit[1])
+
+    def _read_sessions(self, env: str) -> list[SessionRecord]:
         return [
             SessionRecord(
                 environment=env,
