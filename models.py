@@ -7,9 +7,19 @@ metres in the environment's global frame. Closed vocabularies are enums.
 from __future__ import annotations
 
 from enum import StrEnum
-from typing import Any, Literal, get_args
+from typing import Annotated, Any, Generic, Literal, TypeVar, Union, get_args
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    GetJsonSchemaHandler,
+    SerializerFunctionWrapHandler,
+    TypeAdapter,
+    create_model,
+    model_serializer,
+)
+from pydantic.json_schema import JsonSchemaValue
 
 Vec3 = tuple[float, float, float]
 
@@ -208,6 +218,8 @@ class SessionRecord(BaseModel):
     judge_calls: int = 0
     tokens_prompt: int = 0
     tokens_completion: int = 0
+    digest: str | None = None
+    """SHA-256 of the session document's canonical content (what `ingest --replace` changes)."""
 
 
 class ObservationRecord(BaseModel):
@@ -339,6 +351,9 @@ class EventView(_ToolModel):
 
 class EventPage(_ToolModel):
     environment: str
+    track_id: str | None = None
+    """The object of a page filtered by `object` (its events then leave out `track_id` and `label`)."""
+    label: str | None = None
     events: list[EventView]
     next_cursor: str | None = None
     """Pass as `cursor` to get the next page; absent on the last page."""
@@ -357,6 +372,10 @@ class TrajectoryResult(_ToolModel):
     track_id: str
     label: str
     points: list[TrajectoryPoint]
+    total: int
+    """Points in all (one per session)."""
+    next_cursor: str | None = None
+    """Pass as `cursor` for the next page; absent on the last page."""
 
 
 class VolatilityEntry(_ToolModel):
@@ -366,6 +385,8 @@ class VolatilityEntry(_ToolModel):
     move_count: int
     change_count: int
     stability: Stability
+    first_session: int | None = None
+    """The session the track appeared in (its first APPEAR)."""
 
 
 class VolatilityRank(_ToolModel):
@@ -450,7 +471,13 @@ class SessionStats(_ToolModel):
     label: str | None = None
     sessions: list[SessionCounts]
     busiest_session: int | None = None
+    busiest_ties: list[int] | None = None
+    """Other sessions as busy as `busiest_session`."""
     quietest_session: int | None = None
+    quietest_ties: list[int] | None = None
+    total_sessions: int
+    next_cursor: str | None = None
+    """Pass as `cursor` for the next page of sessions; absent on the last page."""
 
 
 class SessionView(_ToolModel):
@@ -466,6 +493,9 @@ class SessionView(_ToolModel):
 class SessionList(_ToolModel):
     environment: str
     sessions: list[SessionView]
+    total: int
+    next_cursor: str | None = None
+    """Pass as `cursor` for the next page; absent on the last page."""
 
 
 class MemorySummary(_ToolModel):
@@ -485,12 +515,239 @@ class MemorySummary(_ToolModel):
     most_stable: list[VolatilityEntry]
 
 
+# ---------------------------------------------------------------------------------------------
+# Typed answers (`answer_query`, `ltmem ask`): one model per query type, a discriminated union on `type`
+# ---------------------------------------------------------------------------------------------
+
+AskType = Literal[
+    QueryType,
+    "session_diff",
+    "inventory",
+    "disappearance",
+    "stable_set",
+    "present_during",
+]
+"""The types `ltmem ask` and `answer_query` answer: the paper's taxonomy plus the questions people also ask."""
+ASK_TYPES: tuple[str, ...] = get_args(AskType)
+
+
+class _Body(_ToolModel):
+    """An answer body: its nulls mean "never" or "absent", so they survive the token-lean `exclude_none` dump,
+    and its fields keep their declared order and JSON names (`from`)."""
+
+    model_config = ConfigDict(extra="forbid", serialize_by_alias=True, validate_by_name=True)
+
+    @model_serializer(mode="wrap")
+    def _keep_nulls(self, handler: SerializerFunctionWrapHandler) -> dict[str, Any]:
+        data = handler(self)
+        return {(f.alias or name): data.get(f.alias or name) for name, f in type(self).model_fields.items()}
+
+
+class SessionValue(_Body):
+    session: int | None
+
+
+class SessionPick(_Body):
+    session: int | None
+    ties: list[int] = Field(default_factory=list)
+    """Other sessions with the same count (a ranking's ties are stated, never hidden)."""
+
+
+class EventAtValue(_Body):
+    session: int
+    event: Literal["APPEAR", "DISAPPEAR", "MOVE", "NONE", "REAPPEAR"]
+    from_: Position | None = Field(alias="from")
+    to: Position | None
+
+
+class BoolValue(_Body):
+    value: bool
+
+
+class CountValue(_Body):
+    count: int
+
+
+class ObjectRefView(_Body):
+    object: str
+    """The label."""
+    track_id: str | None
+
+
+class LeaderValue(_Body):
+    object: str
+    track_id: str | None
+    count: int
+    ties: list[ObjectRefView] = Field(default_factory=list)
+    """Other objects with the same count."""
+
+
+class LocationValue(_Body):
+    position: Position | None
+    as_of_session: int | None
+
+
+class PositionRow(_Body):
+    session: int
+    present: bool
+    position: Position | None
+
+
+class TrajectoryValue(_Body):
+    positions: list[PositionRow]
+
+
+class ChangeView(_Body):
+    track_id: str | None
+    label: str | None
+    session: int
+    position: Position | None
+    """Where it went (APPEAR, MOVE, REAPPEAR) or was last seen (DISAPPEAR)."""
+
+
+class SessionDiffValue(_Body):
+    session_from: int
+    """Changes after this session ..."""
+    session_to: int
+    """... up to and including this one."""
+    total: int
+    changes: dict[str, list[ChangeView]]
+    """State changes grouped by event type (APPEAR, DISAPPEAR, MOVE, REAPPEAR); types with none left out."""
+
+
+class InventoryItem(_Body):
+    track_id: str
+    label: str
+    position: Position | None
+
+
+class InventoryValue(_Body):
+    as_of_session: int | None
+    count: int
+    """Objects present at that session."""
+    objects: list[InventoryItem]
+    omitted: int = 0
+    """Present objects left out of `objects` (the list is capped; `count` counts them all)."""
+
+
+class DisappearanceValue(_Body):
+    sessions: list[int]
+    """Sessions in which it went missing (its DISAPPEAR events); empty when it never did."""
+    reappeared: list[int]
+    present_now: bool
+
+
+class StableSetValue(_Body):
+    moves: int | None
+    """The fewest moves any object made (0: these objects never moved); null when the memory holds none."""
+    objects: list[ObjectRefView]
+    """Every object with that many moves (all tied)."""
+
+
+class PresenceValue(_Body):
+    session_from: int
+    session_to: int
+    value: bool
+    """Present in every session of the range."""
+    present: list[int]
+    absent: list[int]
+
+
+class UnsupportedValue(_Body):
+    kind: Literal["attribute", "not_understood", "language"]
+    detail: str
+
+
+B = TypeVar("B", bound=_Body)
+
+
+class Candidate(_ToolModel, Generic[B]):
+    """One of several tracks a description fits, with its own answer when the question was not narrowed."""
+
+    track_id: str
+    label: str
+    position: Position | None = None
+    near: str | None = None
+    """The nearest stable object's label (how a person tells the candidates apart)."""
+    chosen: bool = False
+    """The candidate a narrowing phrase picked."""
+    answer: B | None = None
+    text: str | None = None
+
+
 class QueryAnswer(_ToolModel):
-    """A typed answer computed from memory (the `answer` schema depends on `type`; see `ltmem ask`)."""
+    """A typed answer computed from memory: one subclass per type (`ANSWER_MODELS`), discriminated on `type`."""
 
     type: str
-    answer: dict[str, Any]
+    answer: Any
     text: str
+    candidates: list[Any] | None = None
+    """Several tracks fit the object: each named, with its own answer unless a phrase narrowed them."""
+    narrowed_by: str | None = None
+    """The phrase that picked one candidate ("T0012", "the other", "near the sofa", "the one that moved")."""
+
+    @classmethod
+    def __get_pydantic_json_schema__(cls, core_schema: Any, handler: GetJsonSchemaHandler) -> JsonSchemaValue:
+        if cls.model_fields["type"].annotation is str:  # the base (and tool wrappers of it): the whole union
+            return {"type": "object", **handler(TypeAdapter(TypedAnswer).core_schema)}  # type: ignore[arg-type]
+        return handler(core_schema)
+
+
+ANSWER_BODIES: dict[str, type[_Body]] = {
+    "first_appearance": SessionValue,
+    "event_at": EventAtValue,
+    "moved_at": BoolValue,
+    "present_at": BoolValue,
+    "reappeared_at": BoolValue,
+    "stayed_at": BoolValue,
+    "same_location": BoolValue,
+    "landmark": BoolValue,
+    "move_count": CountValue,
+    "most_moved": LeaderValue,
+    "most_stable": LeaderValue,
+    "last_move": SessionValue,
+    "current_location": LocationValue,
+    "trajectory": TrajectoryValue,
+    "busiest_session": SessionPick,
+    "quietest_session": SessionPick,
+    "session_diff": SessionDiffValue,
+    "inventory": InventoryValue,
+    "disappearance": DisappearanceValue,
+    "stable_set": StableSetValue,
+    "present_during": PresenceValue,
+    "unsupported": UnsupportedValue,
+}
+"""The answer body of every type (`unsupported`: what the memory cannot answer, and why)."""
+
+PER_OBJECT_TYPES = frozenset(ASK_TYPES) - {
+    "most_moved",
+    "most_stable",
+    "busiest_session",
+    "quietest_session",
+    "session_diff",
+    "inventory",
+    "stable_set",
+}
+"""Types about one object: a description that fits several tracks is answered per candidate."""
+
+
+def _answer_model(qtype: str, body: type[_Body]) -> type[QueryAnswer]:
+    name = "".join(p.capitalize() for p in qtype.split("_")) + "Answer"
+    fields: dict[str, Any] = {
+        "type": (Literal[qtype], qtype),  # type: ignore[valid-type]
+        "answer": (body | None, ...) if qtype in PER_OBJECT_TYPES else (body, ...),
+    }
+    if qtype in PER_OBJECT_TYPES:
+        fields["candidates"] = (list[Candidate[body]] | None, None)  # type: ignore[valid-type]
+    else:
+        fields["candidates"] = (None, None)
+    model: type[QueryAnswer] = create_model(name, __base__=QueryAnswer, __doc__=f"The `{qtype}` answer.", **fields)
+    return model
+
+
+ANSWER_MODELS: dict[str, type[QueryAnswer]] = {t: _answer_model(t, b) for t, b in ANSWER_BODIES.items()}
+"""One answer model per type; `answer` is null only when several candidates disagree (see `candidates`)."""
+TypedAnswer = Annotated[Union[tuple(ANSWER_MODELS.values())], Field(discriminator="type")]  # type: ignore[valid-type]  # noqa: UP007
 
 
 class AskToolCall(_ToolModel):
@@ -501,14 +758,47 @@ class AskToolCall(_ToolModel):
 class AskTokens(_ToolModel):
     prompt: int = 0
     completion: int = 0
+    tool_output: int = 0
+    """WordPiece tokens (all-MiniLM-L6-v2) of the tool results the answer consumed, as compact JSON."""
 
 
 class AskResult(BaseModel):
-    """`ltmem ask --json`: the question, its query type, the typed answer and the tool calls behind it."""
+    """`ltmem ask --json`: the question, then a typed answer's fields (`TypedAnswer`), the tool calls behind it
+    and the tokens it cost. Its schema is the union's, one variant per type (`ask_json_schema`)."""
 
     question: str
     type: str | None
     answer: dict[str, Any] | None
     text: str
+    candidates: list[dict[str, Any]] | None = None
+    narrowed_by: str | None = None
     tool_calls: list[AskToolCall]
     tokens: AskTokens
+
+    @classmethod
+    def of(cls, question: str, typed: QueryAnswer, calls: list[AskToolCall], tokens: AskTokens) -> AskResult:
+        data = typed.model_dump(mode="json", exclude_none=True)
+        return cls(question=question, **{"answer": None, **data}, tool_calls=calls, tokens=tokens)
+
+    @property
+    def answered(self) -> bool:
+        """An answer for the question, or one per candidate (unsupported questions are not answered)."""
+        return self.type != "unsupported" and (self.answer is not None or bool(self.candidates))
+
+    def document(self) -> dict[str, Any]:
+        """The `--json` document: optional fields only when set."""
+        data = self.model_dump(mode="json")
+        return {k: v for k, v in data.items() if v is not None or k in ("type", "answer")}
+
+
+def ask_json_schema() -> dict[str, Any]:
+    """The JSON Schema of `ltmem ask --json`: per type, the answer model's fields plus the question, the tool
+    calls and the tokens."""
+    extra = {
+        "question": (str, ...),
+        "tool_calls": (list[AskToolCall], ...),
+        "tokens": (AskTokens, ...),
+    }
+    variants = [create_model(f"Ask{m.__name__}", __base__=m, **extra) for m in ANSWER_MODELS.values()]  # type: ignore[call-overload]
+    union = Annotated[Union[tuple(variants)], Field(discriminator="type")]  # type: ignore[valid-type]  # noqa: UP007
+    return {"type": "object", **TypeAdapter(union).json_schema(mode="serialization")}  # type: ignore[arg-type]

@@ -9,6 +9,8 @@ import sys
 from ltmem.commands._common import add_environment, add_memory
 
 HELP = "answer a question from the memory (deterministic router, or an LLM agent with --llm openai)"
+EXIT_UNSUPPORTED = 2
+"""Exit code of a question the memory cannot answer ("cannot answer from memory: ..."): not an error."""
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -47,7 +49,7 @@ def run(args: argparse.Namespace) -> int:
                 "answer": None,
                 "text": f"error: {exc}",
                 "tool_calls": [],
-                "tokens": {"prompt": 0, "completion": 0},
+                "tokens": {"prompt": 0, "completion": 0, "tool_output": 0},
             }
             print(json.dumps(doc, ensure_ascii=False))
             print(f"ltmem ask: error: {exc}", file=sys.stderr)
@@ -57,7 +59,9 @@ def run(args: argparse.Namespace) -> int:
         if callable(close):
             close()
     if args.json:
-        print(json.dumps(result.model_dump(mode="json"), ensure_ascii=False))
+        print(json.dumps(result.document(), ensure_ascii=False))
     else:
         print(result.text)
-    return 0 if result.answer is not None else 1
+    if result.type == "unsupported":
+        return EXIT_UNSUPPORTED
+    return 0 if result.answered else 1

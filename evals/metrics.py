@@ -106,8 +106,9 @@ QA_CATEGORIES: dict[str, tuple[str, ...]] = {
 }
 POSITION_TOLERANCE_M = 0.3
 """Two positions match when their Euclidean distance is at most this."""
-IGNORED_KEYS = frozenset({"track_id"})
-"""Answer fields that are not compared: a memory's own track ids (the ground truth has none)."""
+IGNORED_KEYS = frozenset({"track_id", "ties"})
+"""Answer fields that are not compared: a memory's own track ids (the ground truth has none), and the ties a
+ranking answer states beside its leader (the ground truth lists tied leaders in an item's `accept`)."""
 
 
 def qa_category(qtype: str) -> str | None:

@@ -8,7 +8,7 @@ Positions are metres in the environment's world frame.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, Protocol
 
@@ -176,6 +176,32 @@ def event_in(events: Iterable[EventLike], session: int) -> EventLike | None:
     return found
 
 
+def changes_between(events: Iterable[EventLike], after: int, upto: int) -> dict[EventType, list[Any]]:
+    """State changes in sessions `after` < k <= `upto`, grouped by type (types in STATE_CHANGE_EVENTS order,
+    events by session then log order); types without events are left out."""
+    picked = [e for e in events if e.type in STATE_CHANGE_EVENTS and after < e.session <= upto]
+    out: dict[EventType, list[Any]] = {}
+    for kind in STATE_CHANGE_EVENTS:
+        group = sorted((e for e in picked if e.type is kind), key=lambda e: e.session)
+        if group:
+            out[kind] = group
+    return out
+
+
+def disappearances(events: Iterable[EventLike]) -> tuple[list[int], list[int]]:
+    """The sessions in which a track went missing (DISAPPEAR) and came back (REAPPEAR), ascending."""
+    ordered = list(events)
+    gone = sorted({e.session for e in ordered if e.type is EventType.DISAPPEAR})
+    back = sorted({e.session for e in ordered if e.type is EventType.REAPPEAR})
+    return gone, back
+
+
+def presence_over(events: Iterable[EventLike], sessions: Sequence[int]) -> tuple[list[int], list[int]]:
+    """Of `sessions` (ascending), those in which the track was present and those in which it was not."""
+    states = replay(events, sessions)
+    return [s.session for s in states if s.present], [s.session for s in states if not s.present]
+
+
 def first_session_of(events: Iterable[EventLike], types: Sequence[EventType]) -> int | None:
     sessions = [e.session for e in events if e.type in types]
     return min(sessions) if sessions else None
@@ -237,6 +263,30 @@ def most_stable(tracks: Iterable[TrackLike]) -> Any | None:
     return min(pool, key=lambda t: (t.volatility, t.move_count, t.change_count, t.track_id))
 
 
+def tied_leaders(ranked: Sequence[Any], key: Callable[[Any], Any]) -> list[Any]:
+    """The head of a ranking that shares the leader's `key` (the leader first): a ranking's ties."""
+    if not ranked:
+        return []
+    top = key(ranked[0])
+    return [r for r in ranked if key(r) == top]
+
+
+def fewest_moves(tracks: Iterable[TrackLike]) -> tuple[int | None, list[Any]]:
+    """The fewest moves any track made and every track that made that many, by track id."""
+    pool = sorted(tracks, key=lambda t: (t.move_count, t.track_id))
+    if not pool:
+        return None, []
+    return pool[0].move_count, [t for t in pool if t.move_count == pool[0].move_count]
+
+
+def session_leaders(totals: Mapping[int, int], *, most: bool) -> list[int]:
+    """Every session with the most (or fewest) observations, earliest first: the busiest or quietest and its ties."""
+    if not totals:
+        return []
+    best = max(totals.values()) if most else min(totals.values())
+    return sorted(s for s, n in totals.items() if n == best)
+
+
 def session_totals(label_counts: Mapping[int, Mapping[str, int]], label: str | None = None) -> dict[int, int]:
     """Observations per session: of one label (equal label keys) or of every label."""
     out: dict[int, int] = {}
@@ -262,6 +312,20 @@ def quietest(totals: Mapping[int, int]) -> int | None:
 # ---------------------------------------------------------------------------------------------
 # Naming objects
 # ---------------------------------------------------------------------------------------------
+
+
+def nearest(position: Sequence[float], others: Iterable[Any], where: Callable[[Any], Sequence[float] | None]) -> Any:
+    """The record of `others` whose position (`where`) is closest to `position`; None when none is placed."""
+    best, best_d = None, math.inf
+    for other in others:
+        p = where(other)
+        if p is None:
+            continue
+        d = distance_m(position, p)
+        if d < best_d:
+            best, best_d = other, d
+    return best
+
 
 def exact_label_matches(reference: str, labels: Iterable[str]) -> list[str]:
     """Labels equal to the reference up to case, articles, spacing and a plural s."""

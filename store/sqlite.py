@@ -541,11 +541,12 @@ class SqliteStore:
                 tokens_prompt=r[12],
                 tokens_completion=r[13],
                 integrity=None if r[14] is None else json.loads(r[14]),
+                digest=r[15],
             )
             for r in self.conn.execute(
                 "SELECT idx, session_id, recorded_at, metadata_json, held, anchor_displacement_m, anchors,"
                 " n_observations, matches, new_tracks, holds, judge_calls, tokens_prompt, tokens_completion,"
-                " integrity_json FROM sessions WHERE environment = ? ORDER BY idx",
+                " integrity_json, digest FROM sessions WHERE environment = ? ORDER BY idx",
                 (env,),
             )
         ]

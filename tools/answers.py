@@ -1,28 +1,55 @@
-"""Typed answers per query type, computed from tool results (never from an LLM): the shapes `ltmem ask --json`
-returns and the evaluation compares.
+"""Typed answers per query type, computed from memory (never from an LLM): the models of `ltmem.models`
+(`ANSWER_MODELS`, one per type) that `ltmem ask --json`, `answer_query` and the evaluation share.
 
-- first_appearance, last_move, busiest_session, quietest_session: {"session": int | null}
-- event_at: {"session", "event", "from", "to"}
-- moved_at, present_at, reappeared_at, stayed_at, same_location, landmark: {"value": bool}
-- move_count: {"count": int}; most_moved, most_stable: {"object", "track_id", "count"}
-- current_location: {"position", "as_of_session"}; trajectory: {"positions": [{"session", "present", "position"}]}
+The composer calls the query tools' functions (`ltmem.tools.queries`) directly, on typed results, and keeps
+each call and its compact JSON (what an agent would have read: `ltmem ask` counts its tokens). A description
+that fits several tracks is answered for each of them, unless a narrowing phrase picks some (`narrow`).
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import re
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Annotated, Any
 
 from pydantic import Field
 
-from ltmem.errors import InputError
-from ltmem.models import QUERY_TYPES, AskToolCall, EventType, QueryAnswer, QueryType, Stability
-from ltmem.tools.memory import Memory
+from ltmem.errors import InputError, NotFoundError
+from ltmem.memory import queries as q
+from ltmem.models import (
+    ANSWER_MODELS,
+    ASK_TYPES,
+    PER_OBJECT_TYPES,
+    AskToolCall,
+    AskType,
+    BoolValue,
+    ChangeView,
+    CountValue,
+    DisappearanceValue,
+    EventAtValue,
+    EventType,
+    EventView,
+    InventoryItem,
+    InventoryValue,
+    LeaderValue,
+    LocationValue,
+    ObjectRefView,
+    PositionRow,
+    PresenceValue,
+    QueryAnswer,
+    SessionDiffValue,
+    SessionPick,
+    SessionValue,
+    Stability,
+    StableSetValue,
+    Status,
+    TrajectoryValue,
+    _Body,
+)
+from ltmem.tools import queries as tq
+from ltmem.tools.memory import Memory, Snapshot
 
-QA_TYPES = QUERY_TYPES
-
-NEEDS_OBJECT = frozenset(QA_TYPES) - {"most_moved", "most_stable", "busiest_session", "quietest_session"}
 SESSIONS_NEEDED = {
     "event_at": 1,
     "moved_at": 1,
@@ -30,319 +57,558 @@ SESSIONS_NEEDED = {
     "reappeared_at": 1,
     "stayed_at": 1,
     "same_location": 2,
+    "present_during": 2,
+    "session_diff": 1,
 }
-"""Types that need session numbers, and how many."""
+"""Types that need session numbers, and how many at least."""
+MAX_SESSIONS = {**SESSIONS_NEEDED, "current_location": 1, "inventory": 1, "session_diff": 2}
+"""How many session numbers a type takes at most (the others take none)."""
+NEEDS_OBJECT = PER_OBJECT_TYPES
+INVENTORY_LISTED = 50
+"""An inventory lists this many objects at most (its `count` counts all)."""
+RANKED = 3
+"""A ranking answer reads this many leaders first, and more while they may still tie (up to MAX_RANKED)."""
+MAX_RANKED = 500
 
-_SESSION = {"type": ["integer", "null"]}
-_POS = {"anyOf": [{"type": "array", "items": {"type": "number"}, "minItems": 3, "maxItems": 3}, {"type": "null"}]}
-_BOOL = {
-    "type": "object",
-    "properties": {"value": {"type": "boolean"}},
-    "required": ["value"],
-    "additionalProperties": False,
-}
-_LEADER = {
-    "type": "object",
-    "properties": {
-        "object": {"type": "string"},
-        "track_id": {"type": ["string", "null"]},
-        "count": {"type": "integer"},
-    },
-    "required": ["object", "track_id", "count"],
-    "additionalProperties": False,
-}
+Handler = Callable[["Composer", Any, list[int]], tuple[_Body, str]]
 
 
-def _obj(props: dict[str, Any]) -> dict[str, Any]:
-    return {"type": "object", "properties": props, "required": list(props), "additionalProperties": False}
+@dataclass(frozen=True)
+class Narrowing:
+    """Which of several candidates a phrase picks: a track id, "the other", "near <anchor>", "the one that moved"."""
+
+    kind: str
+    """track, other, near or moved."""
+    phrase: str
+    anchor: str | None = None
 
 
-ANSWER_SCHEMAS: dict[str, dict[str, Any]] = {
-    "first_appearance": _obj({"session": _SESSION}),
-    "last_move": _obj({"session": _SESSION}),
-    "busiest_session": _obj({"session": _SESSION}),
-    "quietest_session": _obj({"session": _SESSION}),
-    "event_at": _obj(
-        {
-            "session": {"type": "integer"},
-            "event": {"enum": ["APPEAR", "DISAPPEAR", "MOVE", "NONE", "REAPPEAR"]},
-            "from": _POS,
-            "to": _POS,
-        }
-    ),
-    **{t: _BOOL for t in ("moved_at", "present_at", "reappeared_at", "stayed_at", "same_location", "landmark")},
-    "move_count": _obj({"count": {"type": "integer"}}),
-    "most_moved": _LEADER,
-    "most_stable": _LEADER,
-    "current_location": _obj({"position": _POS, "as_of_session": {"type": ["integer", "null"]}}),
-    "trajectory": _obj(
-        {
-            "positions": {
-                "type": "array",
-                "items": _obj({"session": {"type": "integer"}, "present": {"type": "boolean"}, "position": _POS}),
-            }
-        }
-    ),
-}
-"""One JSON Schema per query type: the exact shape of `answer`."""
+_NEAR = re.compile(r"\b(?:near|next to|beside|by|close to)\s+(?:the\s+)?([a-z][a-z ]{1,40}?)\s*[?.!,]?$", re.I)
+_TRACK = re.compile(r"\bT\d{3,}\b")
 
 
-def _yes(value: bool) -> str:
-    return "Yes" if value else "No"
+def narrowing(phrase: str | None) -> Narrowing | None:
+    """The narrowing a phrase states, or None."""
+    if not phrase or not phrase.strip():
+        return None
+    text = phrase.strip()
+    if m := _TRACK.search(text):
+        return Narrowing("track", text, m.group(0))
+    if re.search(r"\bother\b", text, re.I):
+        return Narrowing("other", text)
+    if re.search(r"\b(?:moved|has moved|was moved|got moved|moves)\b", text, re.I):
+        return Narrowing("moved", text)
+    if m := _NEAR.search(text):
+        return Narrowing("near", text, m.group(1).strip())
+    raise InputError(
+        f"cannot narrow by {text!r}: use a track id, 'the other', 'near <object>' or 'the one that moved'",
+        field="narrow",
+    )
+
+
+def _name(label: str) -> str:
+    return label if label[:1].isupper() else f"the {label}"
+
+
+def _cap(text: str) -> str:
+    return text[:1].upper() + text[1:]
 
 
 def _fmt(p: Sequence[float] | None) -> str:
     return "unknown" if p is None else "(" + ", ".join(f"{v:.2f}" for v in p) + ")"
 
 
+def _yes(value: bool) -> str:
+    return "Yes" if value else "No"
+
+
+def _sessions(ks: Sequence[int]) -> str:
+    return ", ".join(f"S{k}" for k in ks) if ks else "none"
+
+
+def _plural(n: int, word: str) -> str:
+    return f"{n} {word}{'' if n == 1 else 's'}"
+
+
+def _joined(names: Sequence[str]) -> str:
+    return names[0] if len(names) == 1 else ", ".join(names[:-1]) + " and " + names[-1]
+
+
 @dataclass
 class Composer:
-    """Answers one typed query by calling the tools; records every call."""
+    """Answers one typed query from the query functions; records every call and its result."""
 
     memory: Memory
     environment: str | None = None
     calls: list[AskToolCall] = field(default_factory=list)
+    outputs: list[str] = field(default_factory=list)
+    """The compact JSON of every tool result read, in order."""
 
-    def call(self, name: str, **args: Any) -> dict[str, Any]:
+    def call(self, fn: Callable[..., Any], **args: Any) -> Any:
         args = {k: v for k, v in args.items() if v is not None}
         if self.environment is not None:
             args.setdefault("environment", self.environment)
-        self.calls.append(AskToolCall(name=name, args=args))
-        from ltmem.tools import registry
+        self.calls.append(AskToolCall(name=fn.__name__, args=args))
+        result = fn(self.memory, **args)
+        self.outputs.append(result.model_dump_json(exclude_none=True))
+        return result
 
-        return registry.compact(registry.get(name)(self.memory, args))
-
-    def answer(self, qtype: str, obj: str | None = None, sessions: Sequence[int] = ()) -> tuple[dict[str, Any], str]:
-        """(answer, text) for a query type; raises InputError when the object or sessions are missing."""
-        if qtype not in QA_TYPES:
-            raise InputError(f"unknown query type {qtype!r}; types: {', '.join(QA_TYPES)}", field="type")
+    def answer(
+        self, qtype: str, obj: str | None = None, sessions: Sequence[int] = (), narrow: str | None = None
+    ) -> QueryAnswer:
+        """The typed answer; raises InputError when the object or sessions are missing or too many."""
+        if qtype not in ASK_TYPES:
+            raise InputError(f"unknown query type {qtype!r}; types: {', '.join(ASK_TYPES)}", field="type")
+        model = ANSWER_MODELS[qtype]
         if qtype in NEEDS_OBJECT and not obj:
             raise InputError(f"a {qtype} question needs an object (which object?)", field="object")
-        need = SESSIONS_NEEDED.get(qtype, 0)
+        need, most = SESSIONS_NEEDED.get(qtype, 0), MAX_SESSIONS.get(qtype, 0)
         if len(sessions) < need:
-            raise InputError(f"a {qtype} question needs {need} session number(s)", field="session")
-        if sessions:
-            snap = self.memory.snapshot(self.environment)
-            for k in sessions:
-                self.memory.check_session(snap, k)
-        handler = getattr(self, f"_{qtype}")
-        return handler(obj, list(sessions))  # type: ignore[no-any-return]
+            raise InputError(f"a {qtype} question needs {need} session number(s)", field="sessions")
+        if len(sessions) > most:
+            raise InputError(f"a {qtype} question takes at most {most} session number(s)", field="sessions")
+        snap = self.memory.snapshot(self.environment)
+        for k in sessions:
+            self.memory.check_session(snap, k)
+        handler: Handler = getattr(type(self), f"_{qtype}")
+        if qtype not in NEEDS_OBJECT:
+            body, text = handler(self, None, list(sessions))
+            return model(type=qtype, answer=body, text=text)
+        assert obj is not None
+        return self._per_object(model, handler, snap, obj, list(sessions), narrowing(narrow))
 
-    # -- helpers ---------------------------------------------------------------------------------
+    # -- several candidates -------------------------------------------------------------------
 
-    def _live(self, obj: str, session: int | None = None) -> dict[str, Any] | None:
-        res = self.call("get_live", object=obj, as_of_session=session)
-        objects = res["objects"]
-        return objects[0] if objects else None
+    def _per_object(
+        self,
+        model: type[QueryAnswer],
+        handler: Handler,
+        snap: Snapshot,
+        obj: str,
+        sessions: list[int],
+        narrow: Narrowing | None,
+    ) -> QueryAnswer:
+        qtype = model.model_fields["type"].default
+        tracks = self.memory.candidates(snap, obj)
+        if len(tracks) == 1:
+            body, text = handler(self, tracks[0], sessions)
+            return model(type=qtype, answer=body, text=text)
+        picked = self._narrowed(snap, tracks, narrow) if narrow else tracks
+        if not picked:
+            phrase = narrow.phrase if narrow else ""
+            raise NotFoundError(f"none of the {len(tracks)} objects that '{obj}' fits is '{phrase}'")
+        narrowed = len(picked) < len(tracks)
+        listed = {t.track_id: self._candidate(snap, t, chosen=narrowed and t in picked) for t in tracks}
+        answers = []
+        for t in picked:
+            body, text = handler(self, t, sessions)
+            answers.append(body)
+            listed[t.track_id].update(answer=body, text=text)
+        by = narrow.phrase if narrow and narrowed else None
+        if len(picked) == 1:
+            others = ", ".join(k for k in listed if k != picked[0].track_id)
+            text = f"{listed[picked[0].track_id]['text'].rstrip('.')} ({picked[0].track_id}; the others: {others})."
+            return model(type=qtype, answer=answers[0], text=text, candidates=list(listed.values()), narrowed_by=by)
+        head = f"'{obj}' fits {_plural(len(tracks), 'object')}" + (f", {len(picked)} of them {by}" if by else "")
+        parts = [
+            f"{c['track_id']}" + (f" (near the {c['near']})" if c["near"] else "") + f": {c['text']}"
+            for c in listed.values()
+            if "text" in c
+        ]
+        same = all(b == answers[0] for b in answers)
+        return model(
+            type=qtype,
+            answer=answers[0] if same else None,
+            text=head + ". " + " ".join(parts),
+            candidates=list(listed.values()),
+            narrowed_by=by,
+        )
 
-    def _events(self, obj: str, types: Sequence[str] | None = None, session: int | None = None) -> list[dict[str, Any]]:
+    def _narrowed(self, snap: Snapshot, tracks: list[Any], narrow: Narrowing) -> list[Any]:
+        if narrow.kind == "track":
+            return [t for t in tracks if t.track_id == narrow.anchor]
+        if narrow.kind == "other":  # candidates in order of track id: "the other" is not the first one
+            return tracks[1:]
+        if narrow.kind == "moved":
+            return [t for t in tracks if t.move_count > 0]
+        anchors = [a for a in self.memory.candidates(snap, narrow.anchor or "") if a not in tracks]
+        placed = [a for a in anchors if _pos(a) is not None]
+        if not placed:
+            raise NotFoundError(f"'{narrow.anchor}' has no known position to be near")
+        best = min(tracks, key=lambda t: _dist_to(t, placed))
+        return [best]
+
+    def _candidate(self, snap: Snapshot, track: Any, chosen: bool) -> dict[str, Any]:
+        """A `Candidate` (as its fields: the answer model validates it into its own body type)."""
+        return {
+            "track_id": track.track_id,
+            "label": track.label,
+            "position": q.rounded(_pos(track)),
+            "near": self._landmark_near(snap, track),
+            "chosen": chosen,
+        }
+
+    def _landmark_near(self, snap: Snapshot, track: Any) -> str | None:
+        """The label of the stable object nearest to a track: how a person tells two backpacks apart."""
+        here = _pos(track)
+        if here is None:
+            return None
+        key = q.label_key(track.label)
+        stable = [
+            t
+            for t in snap.tracks
+            if q.label_key(t.label) != key
+            and Status(t.status) is Status.PRESENT
+            and q.stability(t.volatility, self.memory.config.volatility) is Stability.STATIC
+        ]
+        near = q.nearest(here, stable, _pos)
+        return None if near is None else str(near.label)
+
+    # -- reads ----------------------------------------------------------------------------------
+
+    def _live(self, track: Any, session: int | None = None) -> Any:
+        res = self.call(tq.get_live, object=track.track_id, as_of_session=session)
+        return res.objects[0] if res.objects else None
+
+    def _events(
+        self, track: Any, types: Sequence[EventType] | None = None, session: int | None = None, none: bool = False
+    ) -> list[EventView]:
         res = self.call(
-            "list_events",
-            object=obj,
+            tq.list_events,
+            object=track.track_id,
             types=list(types) if types else None,
             session_from=session,
             session_to=session,
+            include_none=none or None,
             limit=500,
         )
-        return list(res["events"])
+        return list(res.events)
 
-    def _name(self, obj: str) -> str:
-        return f"the {obj}" if not obj[:1].isupper() else obj
+    def _first_session(self) -> int:
+        res = self.call(tq.list_sessions, limit=1)
+        return res.sessions[0].index if res.sessions else 1
 
-    # -- Delta ----------------------------------------------------------------------------------
+    # -- Delta ------------------------------------------------------------------------------------
 
-    def _first_appearance(self, obj: str, s: list[int]) -> tuple[dict[str, Any], str]:
-        events = self._events(obj, ["APPEAR"])
-        session = min((e["session"] for e in events), default=None)
-        text = (
-            f"{self._name(obj).capitalize()} first appeared in Session {session}."
-            if session
-            else (f"{self._name(obj).capitalize()} never appeared.")
-        )
-        return {"session": session}, text
+    def _first_appearance(self, t: Any, s: list[int]) -> tuple[_Body, str]:
+        session = min((e.session for e in self._events(t, [EventType.APPEAR])), default=None)
+        verb = f"first appeared in Session {session}" if session else "never appeared"
+        return SessionValue(session=session), f"{_cap(_name(t.label))} {verb}."
 
-    def _last_move(self, obj: str, s: list[int]) -> tuple[dict[str, Any], str]:
-        events = self._events(obj, ["MOVE"])
-        session = max((e["session"] for e in events), default=None)
-        text = (
-            f"{self._name(obj).capitalize()} last moved in Session {session}."
-            if session
-            else (f"{self._name(obj).capitalize()} never moved.")
-        )
-        return {"session": session}, text
+    def _last_move(self, t: Any, s: list[int]) -> tuple[_Body, str]:
+        session = max((e.session for e in self._events(t, [EventType.MOVE])), default=None)
+        verb = f"last moved in Session {session}" if session else "never moved"
+        return SessionValue(session=session), f"{_cap(_name(t.label))} {verb}."
 
-    def _event_here(self, obj: str, t: int) -> dict[str, Any] | None:
-        events = [e for e in self._events(obj, session=t) if e["type"] != EventType.ALIGNMENT_FAILURE.value]
-        changes = [e for e in events if e["type"] != "NONE"]
+    def _event_here(self, t: Any, k: int) -> EventView | None:
+        events = [e for e in self._events(t, session=k, none=True) if e.type is not EventType.ALIGNMENT_FAILURE]
+        changes = [e for e in events if e.type is not EventType.NONE]
         picked = changes or events
         return picked[0] if picked else None
 
-    def _event_at(self, obj: str, s: list[int]) -> tuple[dict[str, Any], str]:
-        t = s[0]
-        e = self._event_here(obj, t)
-        name = self._name(obj)
-        if e is None or e["type"] == "NONE":
-            live = self._live(obj, t)
-            here = live.get("position") if live and live["status"] == "present" else None
-            answer = {"session": t, "event": "NONE", "from": here, "to": here}
-            return answer, f"At Session {t}, nothing changed for {name}" + (
-                f"; it stayed at {_fmt(here)}." if here else "."
-            )
-        kind = e["type"]
-        src, dst = e.get("previous_position"), e.get("position")
-        if kind == "APPEAR":
+    def _event_at(self, t: Any, s: list[int]) -> tuple[_Body, str]:
+        k, name = s[0], _name(t.label)
+        e = self._event_here(t, k)
+        if e is None or e.type is EventType.NONE:
+            live = self._live(t, k)
+            here = live.position if live is not None and live.status is Status.PRESENT else None
+            stayed = f"; it stayed at {_fmt(here)}." if here else "."
+            return _event_at(k, "NONE", here, here), (f"At Session {k}, nothing changed for {name}{stayed}")
+        src, dst = e.previous_position, e.position
+        if e.type is EventType.APPEAR:
             src = None
-        elif kind == "DISAPPEAR":
+        elif e.type is EventType.DISAPPEAR:
             src, dst = src or dst, None
-        answer = {"session": t, "event": kind, "from": src, "to": dst}
         verbs = {
-            "APPEAR": f"{name} appeared at {_fmt(dst)}",
-            "MOVE": f"{name} moved from {_fmt(src)} to {_fmt(dst)}",
-            "DISAPPEAR": f"{name} disappeared (last seen at {_fmt(src)})",
-            "REAPPEAR": f"{name} reappeared at {_fmt(dst)}",
+            EventType.APPEAR: f"{name} appeared at {_fmt(dst)}",
+            EventType.MOVE: f"{name} moved from {_fmt(src)} to {_fmt(dst)}",
+            EventType.DISAPPEAR: f"{name} disappeared (last seen at {_fmt(src)})",
+            EventType.REAPPEAR: f"{name} reappeared at {_fmt(dst)}",
         }
-        return answer, f"At Session {t}, {verbs[kind]}."
+        body = _event_at(k, e.type.value, src, dst)
+        return body, f"At Session {k}, {verbs[e.type]}."
 
-    def _moved_at(self, obj: str, s: list[int]) -> tuple[dict[str, Any], str]:
-        t = s[0]
-        moved = any(e["type"] == "MOVE" for e in self._events(obj, ["MOVE"], session=t))
+    def _happened(self, t: Any, kind: EventType, k: int) -> bool:
+        return any(e.type is kind for e in self._events(t, [kind], session=k))
+
+    def _moved_at(self, t: Any, s: list[int]) -> tuple[_Body, str]:
+        moved = self._happened(t, EventType.MOVE, s[0])
         verb = "moved" if moved else "did not move"
-        return {"value": moved}, f"{_yes(moved)}: {self._name(obj)} {verb} at Session {t}."
+        return BoolValue(value=moved), f"{_yes(moved)}: {_name(t.label)} {verb} at Session {s[0]}."
 
-    def _reappeared_at(self, obj: str, s: list[int]) -> tuple[dict[str, Any], str]:
-        t = s[0]
-        back = any(e["type"] == "REAPPEAR" for e in self._events(obj, ["REAPPEAR"], session=t))
+    def _reappeared_at(self, t: Any, s: list[int]) -> tuple[_Body, str]:
+        back = self._happened(t, EventType.REAPPEAR, s[0])
         verb = "came back" if back else "did not come back"
-        return {"value": back}, f"{_yes(back)}: {self._name(obj)} {verb} at Session {t}."
+        return BoolValue(value=back), f"{_yes(back)}: {_name(t.label)} {verb} at Session {s[0]}."
 
-    def _present_at(self, obj: str, s: list[int]) -> tuple[dict[str, Any], str]:
-        t = s[0]
-        live = self._live(obj, t)
-        present = bool(live and live["status"] == "present")
-        where = f" at {_fmt(live.get('position'))}" if present and live else ""
+    def _present_at(self, t: Any, s: list[int]) -> tuple[_Body, str]:
+        live = self._live(t, s[0])
+        present = live is not None and live.status is Status.PRESENT
+        where = f" at {_fmt(live.position)}" if present else ""
         verb = "was there" if present else "was not there"
-        return {"value": present}, f"{_yes(present)}: {self._name(obj)} {verb} at Session {t}{where}."
+        return BoolValue(value=present), f"{_yes(present)}: {_name(t.label)} {verb} at Session {s[0]}{where}."
 
-    def _stayed_at(self, obj: str, s: list[int]) -> tuple[dict[str, Any], str]:
-        t = s[0]
-        e = self._event_here(obj, t)
-        live = self._live(obj, t)
-        stayed = (e is None or e["type"] == "NONE") and bool(live and live["status"] == "present")
+    def _stayed_at(self, t: Any, s: list[int]) -> tuple[_Body, str]:
+        e = self._event_here(t, s[0])
+        if e is None:  # not seen there: it stayed only if it was still present (outside the session's coverage)
+            live = self._live(t, s[0])
+            stayed = live is not None and live.status is Status.PRESENT
+        else:  # a NONE is a sighting within the motion tolerance
+            stayed = e.type is EventType.NONE
         verb = "stayed in place" if stayed else "did not stay in place"
-        return {"value": stayed}, f"{_yes(stayed)}: {self._name(obj)} {verb} at Session {t}."
+        return BoolValue(value=stayed), f"{_yes(stayed)}: {_name(t.label)} {verb} at Session {s[0]}."
 
-    def _same_location(self, obj: str, s: list[int]) -> tuple[dict[str, Any], str]:
+    def _same_location(self, t: Any, s: list[int]) -> tuple[_Body, str]:
         a, b = s[0], s[1]
-        res = self.call("compare_sessions", object=obj, session_a=a, session_b=b)
-        same = bool(res["same_location"])
-        d = res.get("distance_m")
-        detail = f"{d:.2f} m apart, tolerance {res['tolerance_m']:.2f} m" if d is not None else "not in both"
-        verb = "was" if same else "was not"
-        return {
-            "value": same
-        }, f"{_yes(same)}: {self._name(obj)} {verb} in the same location in S{a} and S{b} ({detail})."
+        res = self.call(tq.compare_sessions, object=t.track_id, session_a=a, session_b=b)
+        d = res.distance_m
+        detail = f"{d:.2f} m apart, tolerance {res.tolerance_m:.2f} m" if d is not None else "not in both"
+        verb = "was" if res.same_location else "was not"
+        return BoolValue(value=res.same_location), (
+            f"{_yes(res.same_location)}: {_name(t.label)} {verb} in the same location in S{a} and S{b} ({detail})."
+        )
 
-    def _trajectory(self, obj: str, s: list[int]) -> tuple[dict[str, Any], str]:
-        res = self.call("get_trajectory", object=obj)
-        rows = [
-            {"session": p["session"], "present": p["present"], "position": p.get("position")} for p in res["points"]
-        ]
-        parts = [f"S{r['session']} {_fmt(r['position']) if r['present'] else 'absent'}" for r in rows]
-        return {"positions": rows}, f"{self._name(obj).capitalize()}: " + "; ".join(parts) + "."
+    def _trajectory(self, t: Any, s: list[int]) -> tuple[_Body, str]:
+        res = self.call(tq.get_trajectory, object=t.track_id, limit=500)
+        rows = [PositionRow(session=p.session, present=p.present, position=p.position) for p in res.points]
+        parts = [f"S{r.session} {_fmt(r.position) if r.present else 'absent'}" for r in rows]
+        return TrajectoryValue(positions=rows), f"{_cap(_name(t.label))}: " + "; ".join(parts) + "."
+
+    def _disappearance(self, t: Any, s: list[int]) -> tuple[_Body, str]:
+        events = self._events(t, [EventType.DISAPPEAR, EventType.REAPPEAR])
+        gone, back = q.disappearances(events)
+        now = t.status == Status.PRESENT
+        name = _cap(_name(t.label))
+        if not gone:
+            text = f"{name} never went missing."
+        else:
+            text = f"{name} went missing in {_sessions(gone)}"
+            text += f" and came back in {_sessions(back)}" if back else ""
+            text += "; it is here now." if now else "; it has not come back."
+        return DisappearanceValue(sessions=gone, reappeared=back, present_now=now), text
+
+    def _present_during(self, t: Any, s: list[int]) -> tuple[_Body, str]:
+        a, b = min(s), max(s)
+        inside = [k for k in self.memory.snapshot(self.environment).session_indices if a <= k <= b]
+        # presence changes only with these events (a MOVE is of a present object)
+        kinds = [EventType.APPEAR, EventType.DISAPPEAR, EventType.REAPPEAR]
+        res = self.call(tq.list_events, object=t.track_id, types=kinds, session_to=b, limit=500)
+        present, absent = q.presence_over(res.events, inside)
+        every = not absent
+        name = _name(t.label)
+        if every:
+            text = f"Yes: {name} was there in every session from S{a} to S{b}."
+        elif not present:
+            text = f"No: {name} was not there in any session from S{a} to S{b}."
+        else:
+            text = f"Not throughout: {name} was there in {_sessions(present)}, not in {_sessions(absent)}."
+        return PresenceValue(session_from=a, session_to=b, value=every, present=present, absent=absent), text
 
     # -- Meta / Live ------------------------------------------------------------------------------
 
-    def _move_count(self, obj: str, s: list[int]) -> tuple[dict[str, Any], str]:
-        live = self._live(obj)
-        count = int(live.get("move_count") or 0) if live else 0
-        return {"count": count}, f"{self._name(obj).capitalize()} moved {count} time{'s' if count != 1 else ''}."
+    def _move_count(self, t: Any, s: list[int]) -> tuple[_Body, str]:
+        live = self._live(t)
+        n = int(live.move_count or 0) if live is not None else 0
+        return CountValue(count=n), f"{_cap(_name(t.label))} moved {_plural(n, 'time')}."
 
-    def _current_location(self, obj: str, s: list[int]) -> tuple[dict[str, Any], str]:
-        t = s[0] if s else None
-        live = self._live(obj, t)
+    def _current_location(self, t: Any, s: list[int]) -> tuple[_Body, str]:
+        k = s[0] if s else None
+        live = self._live(t, k)
         if live is None:
-            return {
-                "position": None,
-                "as_of_session": t,
-            }, f"{self._name(obj).capitalize()} had not appeared by Session {t}."
-        position = live.get("position")
-        as_of = t if t is not None else live.get("last_seen_session")
-        state = "" if live["status"] == "present" else f" (status: {live['status']}; last known position)"
-        return {"position": position, "as_of_session": as_of}, f"At {_fmt(position)} as of Session {as_of}{state}."
-
-    def _landmark(self, obj: str, s: list[int]) -> tuple[dict[str, Any], str]:
-        live = self._live(obj)
-        events = self._events(obj, ["APPEAR", "DISAPPEAR", "MOVE", "REAPPEAR"])
-        sessions = self.call("list_sessions")["sessions"]
-        first = sessions[0]["index"] if sessions else 1
-        changes = [e for e in events if e["type"] != "APPEAR" or e["session"] > first]
-        if live is None:
-            return {"value": False}, f"No: {self._name(obj)} is not in the memory now."
-        ok = live["status"] == "present" and not changes and live["stability"] != Stability.VOLATILE
-        v = live["volatility"]
-        if ok:
-            where = _fmt(live.get("position"))
-            return {"value": True}, f"Yes. Volatility {v:.2f} ({live['stability']}), never changed; use it at {where}."
-        why = f"{len(changes)} state change(s)" if changes else f"status {live['status']}, {live['stability']}"
-        return {"value": False}, f"No: {self._name(obj)} is not a reliable landmark ({why}; volatility {v:.2f})."
-
-    def _leader(self, stable: bool) -> tuple[dict[str, Any], str]:
-        if stable:
-            res = self.call("volatility_rank", by="changes", order="least", status="present", top_n=1)
-        else:
-            res = self.call("volatility_rank", by="moves", order="most", top_n=1)
-        if not res["tracks"]:
-            return {"object": "", "track_id": None, "count": 0}, "The memory holds no objects."
-        top = res["tracks"][0]
-        if not stable:
-            n = top["move_count"]
-            return {"object": top["label"], "track_id": top["track_id"], "count": n}, (
-                f"The {top['label']} ({top['track_id']}, {n} moves)."
+            return LocationValue(position=None, as_of_session=k), (
+                f"{_cap(_name(t.label))} had not appeared by Session {k}."
             )
-        events = self._events(top["track_id"], ["APPEAR", "DISAPPEAR", "MOVE", "REAPPEAR"])
-        sessions = self.call("list_sessions")["sessions"]
-        first = sessions[0]["index"] if sessions else 1
-        n = sum(1 for e in events if e["type"] != "APPEAR" or e["session"] > first)
-        return {"object": top["label"], "track_id": top["track_id"], "count": n}, (
-            f"The {top['label']} ({top['track_id']}): volatility {top['volatility']:.2f}, {n} state changes."
+        as_of = k if k is not None else live.last_seen_session
+        state = "" if live.status is Status.PRESENT else f" (status: {live.status}; last known position)"
+        return LocationValue(position=live.position, as_of_session=as_of), (
+            f"{_cap(_name(t.label))}: at {_fmt(live.position)} as of Session {as_of}{state}."
         )
 
-    def _most_moved(self, obj: str | None, s: list[int]) -> tuple[dict[str, Any], str]:
-        return self._leader(stable=False)
+    def _landmark(self, t: Any, s: list[int]) -> tuple[_Body, str]:
+        live = self._live(t)
+        if live is None:
+            return BoolValue(value=False), f"No: {_name(t.label)} is not in the memory now."
+        # its state changes, but for appearing in the first session (present from the start)
+        changed = int(live.change_count or 0) - int(t.created_session == self._first_session())
+        ok = live.status is Status.PRESENT and not changed and live.stability is not Stability.VOLATILE
+        v = live.volatility
+        if ok:
+            return BoolValue(value=True), (
+                f"Yes. Volatility {v:.2f} ({live.stability}), never changed; use it at {_fmt(live.position)}."
+            )
+        why = f"{_plural(changed, 'state change')}" if changed else f"status {live.status}, {live.stability}"
+        return BoolValue(value=False), f"No: {_name(t.label)} is not a reliable landmark ({why}; volatility {v:.2f})."
 
-    def _most_stable(self, obj: str | None, s: list[int]) -> tuple[dict[str, Any], str]:
-        return self._leader(stable=True)
+    def _ranked(self, more: Callable[[Any, Any], bool], **args: Any) -> list[Any]:
+        """A ranking's head, read a few at a time until it holds every tie (`more(leader, last)`: the last entry
+        read may still tie), so that a clear leader costs few tokens."""
+        n = RANKED
+        while True:
+            tracks = list(self.call(tq.volatility_rank, top_n=n, **args).tracks)
+            if len(tracks) < n or not more(tracks[0], tracks[-1]) or n >= MAX_RANKED:
+                return tracks
+            n *= 4
 
-    def _session_pick(self, busiest: bool) -> tuple[dict[str, Any], str]:
-        res = self.call("session_stats")
-        session = res.get("busiest_session" if busiest else "quietest_session")
-        row = next((r for r in res["sessions"] if r["session"] == session), None)
-        if row is None:
-            return {"session": None}, "The memory holds no sessions."
-        meta = row.get("metadata") or {}
-        when = ", ".join(f"{k} {v}" for k, v in meta.items())
-        when = f" ({when})" if when else (f" ({row['recorded_at']})" if row.get("recorded_at") else "")
+    def _most_moved(self, t: Any, s: list[int]) -> tuple[_Body, str]:
+        tracks = self._ranked(lambda a, b: a.move_count == b.move_count, by="moves", order="most")
+        if not tracks:
+            return LeaderValue(object="", track_id=None, count=0), "The memory holds no objects."
+        tied = q.tied_leaders(tracks, lambda e: e.move_count)
+        top, n = tied[0], tied[0].move_count
+        body = LeaderValue(object=top.label, track_id=top.track_id, count=n, ties=_refs(tied[1:]))
+        return body, _leader_text(tied, _plural(n, "move"))
+
+    def _most_stable(self, t: Any, s: list[int]) -> tuple[_Body, str]:
+        # the least-changed object present now; an APPEAR in the first session is no change, so an entry one
+        # change behind the leader may still tie with it
+        tracks = self._ranked(
+            lambda a, b: b.change_count <= a.change_count + 1, by="changes", order="least", status=Status.PRESENT
+        )
+        if not tracks:
+            return LeaderValue(object="", track_id=None, count=0), "The memory holds no objects."
+        first = self._first_session()
+
+        def changes(e: Any) -> int:
+            return int(e.change_count) - int(e.first_session == first)
+
+        ranked = sorted(tracks, key=changes)  # stable: keeps the rank's order among equals
+        tied = q.tied_leaders(ranked, changes)
+        top, n = tied[0], changes(tied[0])
+        body = LeaderValue(object=top.label, track_id=top.track_id, count=n, ties=_refs(tied[1:]))
+        return body, _leader_text(tied, _plural(n, "state change"))
+
+    def _stable_set(self, t: Any, s: list[int]) -> tuple[_Body, str]:
+        res = self.call(tq.volatility_rank, by="moves", order="least", top_n=500)
+        fewest, tracks = q.fewest_moves(res.tracks)
+        objects = _refs(tracks)
+        if fewest is None:
+            return StableSetValue(moves=None, objects=[]), "The memory holds no objects."
+        names = [f"the {o.object} ({o.track_id})" for o in objects]
+        if fewest == 0:
+            text = f"{_plural(len(objects), 'object')} never moved: {_joined(names)}."
+        else:
+            text = f"Every object moved; the fewest moves ({fewest}): {_joined(names)}."
+        return StableSetValue(moves=fewest, objects=objects), text
+
+    def _inventory(self, t: Any, s: list[int]) -> tuple[_Body, str]:
+        k = s[0] if s else None
+        res = self.call(tq.get_live, as_of_session=k, limit=500)
+        here = [o for o in res.objects if o.status is Status.PRESENT]
+        items = [InventoryItem(track_id=o.track_id, label=o.label, position=o.position) for o in here]
+        listed = items[:INVENTORY_LISTED]
+        more = len(items) - len(listed)
+        when = f"at Session {res.as_of_session}" if k is not None else f"now (Session {res.as_of_session})"
+        names = _joined([f"{i.label} ({i.track_id})" for i in listed]) if listed else "nothing"
+        text = f"{_plural(len(items), 'object')} {when}: {names}" + (f" and {more} more." if more else ".")
+        return InventoryValue(as_of_session=res.as_of_session, count=len(items), objects=listed, omitted=more), text
+
+    def _session_diff(self, t: Any, s: list[int]) -> tuple[_Body, str]:
+        # two sessions: what changed after the first, up to the second; one: what changed in it
+        after, upto = (min(s), max(s)) if len(set(s)) > 1 else (s[0] - 1, s[0])
+        res = self.call(
+            tq.list_events, types=list(q.STATE_CHANGE_EVENTS), session_from=after + 1, session_to=upto, limit=500
+        )
+        grouped = q.changes_between(res.events, after, upto)
+        changes = {
+            kind.value: [
+                ChangeView(
+                    track_id=e.track_id,
+                    label=e.label,
+                    session=e.session,
+                    position=e.previous_position if kind is EventType.DISAPPEAR else e.position,
+                )
+                for e in events
+            ]
+            for kind, events in grouped.items()
+        }
+        total = sum(len(v) for v in changes.values())
+        span = f"between S{after} and S{upto}" if after >= 1 else f"up to S{upto}"
+        if not total:
+            text = f"Nothing changed {span}."
+        else:
+            parts = [
+                f"{_plural(len(v), kind.lower())}: " + ", ".join(f"{c.label} ({c.track_id}, S{c.session})" for c in v)
+                for kind, v in changes.items()
+            ]
+            text = f"{_plural(total, 'change')} {span}. " + "; ".join(parts) + "."
+        return SessionDiffValue(session_from=after, session_to=upto, total=total, changes=changes), text
+
+    def _session_pick(self, busiest: bool) -> tuple[_Body, str]:
+        res = self.call(tq.session_stats, top_labels=1, limit=500)
+        session = res.busiest_session if busiest else res.quietest_session
+        ties = (res.busiest_ties if busiest else res.quietest_ties) or []
+        rows = {r.session: r for r in res.sessions}
+        if session is None or session not in rows:
+            return SessionPick(session=None), "The memory holds no sessions."
         word = "most" if busiest else "fewest"
-        return {"session": session}, f"Session {session}{when}: the {word} objects observed ({row['total']})."
+        picked = [session, *ties]
+        described = [f"Session {k}{_when(rows[k].metadata, rows[k].recorded_at)}" for k in picked if k in rows]
+        n = rows[session].total
+        if ties:
+            text = f"A tie: {_joined(described)} had the {word} objects observed ({n} each)."
+        else:
+            text = f"{described[0]}: the {word} objects observed ({n})."
+        return SessionPick(session=session, ties=ties), text
 
-    def _busiest_session(self, obj: str | None, s: list[int]) -> tuple[dict[str, Any], str]:
+    def _busiest_session(self, t: Any, s: list[int]) -> tuple[_Body, str]:
         return self._session_pick(busiest=True)
 
-    def _quietest_session(self, obj: str | None, s: list[int]) -> tuple[dict[str, Any], str]:
+    def _quietest_session(self, t: Any, s: list[int]) -> tuple[_Body, str]:
         return self._session_pick(busiest=False)
 
 
+def _event_at(session: int, event: str, src: Sequence[float] | None, dst: Sequence[float] | None) -> EventAtValue:
+    return EventAtValue.model_validate({"session": session, "event": event, "from": src, "to": dst})
+
+
+def _refs(entries: Sequence[Any]) -> list[ObjectRefView]:
+    return [ObjectRefView(object=e.label, track_id=e.track_id) for e in entries]
+
+
+def _leader_text(tied: Sequence[Any], count: str) -> str:
+    if len(tied) == 1:
+        return f"The {tied[0].label} ({tied[0].track_id}, {count})."
+    names = [f"the {e.label} ({e.track_id})" for e in tied]
+    return f"A tie of {len(tied)}, {count} each: {_joined(names)}."
+
+
+def _when(metadata: dict[str, Any] | None, recorded_at: str | None) -> str:
+    """A session's plain metadata values (weekday, time) in words; nested data (matrices, perception details)
+    is never printed."""
+    plain = [f"{k} {v}" for k, v in (metadata or {}).items() if isinstance(v, str | int | float) and len(str(v)) <= 40]
+    if plain:
+        return f" ({', '.join(plain[:3])})"
+    return f" ({recorded_at})" if recorded_at else ""
+
+
+def _pos(track: Any) -> Sequence[float] | None:
+    return q.best_position(track.position, getattr(track, "hypotheses", None))
+
+
+def _dist_to(track: Any, anchors: Sequence[Any]) -> float:
+    here = _pos(track)
+    if here is None:
+        return float("inf")
+    return min(q.distance_m(here, p) for a in anchors if (p := _pos(a)) is not None)
 
 
 def answer_query(
     memory: Memory,
-    type: QueryType,
-    object: Annotated[str | None, Field(description="label or track id")] = None,
+    type: AskType,
+    object: Annotated[str | None, Field(description="label or track id", max_length=200)] = None,
     sessions: Annotated[list[Annotated[int, Field(ge=1)]] | None, Field(max_length=2)] = None,
     environment: Annotated[str | None, Field(description="environment; omit when there is one")] = None,
+    narrow: Annotated[
+        str | None,
+        Field(
+            description="which of several objects with that label: a track id, 'the other', 'near the sofa', "
+            "'the one that moved'",
+            max_length=200,
+        ),
+    ] = None,
 ) -> QueryAnswer:
-    """The exact typed answer to one query type, computed from memory; `sessions`: one for the *_at types,
-    two for same_location, none or one for current_location."""
-    composer = Composer(memory, environment)
-    answer, text = composer.answer(type, object, sessions or [])
-    return QueryAnswer(type=type, answer=answer, text=text)
+    """The exact typed answer to one query type, computed from memory; `sessions`: one for the *_at types and
+    session_diff (what changed in it), two for same_location, present_during (a range) and session_diff (after
+    the first, up to the second), none or one for current_location and inventory. An object that several
+    tracks fit is answered per candidate (`candidates`), or for those `narrow` picks."""
+    return Composer(memory, environment).answer(type, object, sessions or [], narrow)

@@ -10,16 +10,14 @@ import logging
 import re
 from typing import Any
 
-import jsonschema
-
 from ltmem import prompts
 from ltmem.errors import AmbiguousError, InputError, LtMemError, NotFoundError
-from ltmem.models import AskResult, AskTokens, AskToolCall
+from ltmem.models import ANSWER_MODELS, AskResult, AskTokens, AskToolCall, UnsupportedValue
 from ltmem.tools import registry
-from ltmem.tools.answers import ANSWER_SCHEMAS, NEEDS_OBJECT, Composer
+from ltmem.tools.answers import NEEDS_OBJECT, Composer
 from ltmem.tools.llm import LlmClient, LlmError
 from ltmem.tools.memory import Memory
-from ltmem.tools.router import OBJECT_MIN_SCORE, find_object, mask_sessions, route
+from ltmem.tools.router import CONFIDENCE_MIN, OBJECT_MIN_SCORE, find_object, mask_sessions, route, unsupported
 
 log = logging.getLogger(__name__)
 
@@ -35,12 +33,19 @@ AGENT_TOOLS = tuple(registry.get(n) for n in ("find_objects", "get_live", "list_
 to keep the tool schemas cheap (the answer itself is computed from memory after answer_query)."""
 
 
-_ANSWER_VALIDATORS = {t: jsonschema.Draft202012Validator(s) for t, s in ANSWER_SCHEMAS.items()}
+def tool_output_tokens(outputs: list[str]) -> int:
+    """WordPiece tokens of the tool results an answer read (the counter of the evaluation's LLM figures)."""
+    from ltmem.evals.tokens import count_tokens
+
+    return sum(count_tokens(text) for text in outputs)
 
 
-def _check_answer(qtype: str, answer: dict[str, Any]) -> None:
-    """Every answer leaves in its type's exact schema (a violation is a bug, so it raises)."""
-    _ANSWER_VALIDATORS[qtype].validate(answer)
+def cannot_answer(question: str, why: UnsupportedValue) -> AskResult:
+    """The `unsupported` answer: what the memory cannot answer, and why (no other type is forced onto it)."""
+    typed = ANSWER_MODELS["unsupported"](
+        type="unsupported", answer=why, text=f"cannot answer from memory: {why.detail}"
+    )
+    return AskResult.of(question, typed, [], AskTokens())
 
 
 def choose_environment(memory: Memory, question: str, environment: str | None) -> str:
@@ -90,28 +95,56 @@ def ask(
         raise InputError("the question is empty", field="question")
     if len(question) > 2000:
         raise InputError("the question is longer than 2000 characters", field="question")
-    env = choose_environment(memory, question, environment)
+    if llm not in ("none", "openai"):
+        raise InputError(f"unknown --llm {llm!r}: none or openai", field="--llm")
+    if environment is not None:
+        memory.environment(environment)  # an unknown environment is an error before anything else
+    why = unsupported(question) if llm == "none" else None
+    if why is not None:
+        return cannot_answer(question, why)
+    try:
+        env = choose_environment(memory, question, environment)
+    except AmbiguousError:
+        # a question that no environment could answer is unsupported, whichever environment it meant
+        envs = memory.store.environments()
+        vague = [_not_understood(memory, question, e) for e in envs] if llm == "none" else [None]
+        if all(v is not None for v in vague) and vague[0] is not None:
+            return cannot_answer(question, vague[0])
+        raise
     if llm == "none":
         return _ask_router(memory, question, env)
-    if llm == "openai":
-        return _ask_agent(memory, question, env, client or LlmClient.from_env())
-    raise InputError(f"unknown --llm {llm!r}: none or openai", field="--llm")
+    return _ask_agent(memory, question, env, client or LlmClient.from_env())
+
+
+def _routed(memory: Memory, question: str, env: str) -> Any:
+    snap = memory.snapshot(env)
+    shared = {tracks[0].label for tracks in snap.by_key.values() if len(tracks) > 1}
+    return route(question, snap.labels, snap.last_session, memory.embedder(), set(snap.by_id), shared)
+
+
+def _not_understood(memory: Memory, question: str, env: str) -> UnsupportedValue | None:
+    score = _routed(memory, question, env).score
+    if score >= CONFIDENCE_MIN:
+        return None
+    detail = f"the question fits none of the query types (routing score {score:.2f} < {CONFIDENCE_MIN:.2f})"
+    return UnsupportedValue(kind="not_understood", detail=detail)
 
 
 def _ask_router(memory: Memory, question: str, env: str) -> AskResult:
-    snap = memory.snapshot(env)
-    shared = {tracks[0].label for tracks in snap.by_key.values() if len(tracks) > 1}
-    routed = route(question, snap.labels, snap.last_session, memory.embedder(), set(snap.by_id), shared)
+    routed = _routed(memory, question, env)
+    if routed.score < CONFIDENCE_MIN:
+        why = _not_understood(memory, question, env)
+        assert why is not None
+        return cannot_answer(question, why)
     if routed.type in NEEDS_OBJECT and routed.object is None:
+        labels = memory.snapshot(env).labels
         raise NotFoundError(
-            f"the question names no known object in environment '{env}'; known labels: " + ", ".join(snap.labels[:25])
+            f"the question names no known object in environment '{env}'; known labels: " + ", ".join(labels[:25])
         )
     composer = Composer(memory, env)
-    answer, text = composer.answer(routed.type, routed.object, routed.sessions)
-    _check_answer(routed.type, answer)
-    return AskResult(
-        question=question, type=routed.type, answer=answer, text=text, tool_calls=composer.calls, tokens=AskTokens()
-    )
+    typed = composer.answer(routed.type, routed.object, routed.sessions, routed.narrow)
+    tokens = AskTokens(tool_output=tool_output_tokens(composer.outputs))
+    return AskResult.of(question, typed, composer.calls, tokens)
 
 
 def _ask_agent(memory: Memory, question: str, env: str, client: LlmClient, max_turns: int = 6) -> AskResult:
@@ -123,6 +156,7 @@ def _ask_agent(memory: Memory, question: str, env: str, client: LlmClient, max_t
     messages: list[dict[str, Any]] = [{"role": "system", "content": system}, {"role": "user", "content": question}]
     tools = [*registry.openai_tools(AGENT_TOOLS, drop=("environment",)), SUBMIT_TOOL]
     calls: list[AskToolCall] = []
+    outputs: list[str] = []
     tokens = AskTokens()
     retried = False
     for _ in range(max_turns):
@@ -146,7 +180,7 @@ def _ask_agent(memory: Memory, question: str, env: str, client: LlmClient, max_t
                 messages.append(_tool_msg(call.id, f"error: arguments are not a JSON object ({exc})"))
                 continue
             if call.name == "answer_query":
-                result = _submit(memory, env, question, args, calls, tokens)
+                result = _submit(memory, env, question, args, calls, tokens, outputs)
                 if result is not None:
                     return result
                 messages.append(_tool_msg(call.id, "error: invalid answer_query arguments"))
@@ -158,7 +192,8 @@ def _ask_agent(memory: Memory, question: str, env: str, client: LlmClient, max_t
                 content = registry.compact_json(spec.run(memory, spec.validate(args)))
             except LtMemError as exc:
                 content = f"error: {exc}"
-            messages.append(_tool_msg(call.id, content[:MAX_TOOL_RESULT_CHARS]))
+            outputs.append(content[:MAX_TOOL_RESULT_CHARS])
+            messages.append(_tool_msg(call.id, outputs[-1]))
     raise LlmError(f"the LLM did not finish within {max_turns} turns")
 
 
@@ -175,7 +210,13 @@ def _chat_with_retry(client: LlmClient, messages: list[dict[str, Any]], tools: l
 
 
 def _submit(
-    memory: Memory, env: str, question: str, args: dict[str, Any], calls: list[AskToolCall], tokens: AskTokens
+    memory: Memory,
+    env: str,
+    question: str,
+    args: dict[str, Any],
+    calls: list[AskToolCall],
+    tokens: AskTokens,
+    outputs: list[str],
 ) -> AskResult | None:
     try:
         args = _SUBMIT_SCHEMA.validate(args)
@@ -183,7 +224,7 @@ def _submit(
         return None
     composer = Composer(memory, env)
     try:
-        answer, text = composer.answer(args["type"], args.get("object"), args.get("sessions") or [])
+        typed = composer.answer(args["type"], args.get("object"), args.get("sessions") or [], args.get("narrow"))
     except LtMemError as exc:
         log.info("answer_query failed: %s", exc)
         return AskResult(
@@ -194,15 +235,8 @@ def _submit(
             tool_calls=[*calls, *composer.calls],
             tokens=tokens,
         )
-    _check_answer(args["type"], answer)
-    return AskResult(
-        question=question,
-        type=args["type"],
-        answer=answer,
-        text=text,
-        tool_calls=[*calls, *composer.calls],
-        tokens=tokens,
-    )
+    tokens.tool_output = tool_output_tokens([*outputs, *composer.outputs])
+    return AskResult.of(question, typed, [*calls, *composer.calls], tokens)
 
 
 def _tool_msg(call_id: str, content: str) -> dict[str, Any]:

@@ -7,6 +7,7 @@ resolution (exact id, unique label, then semantic match).
 from __future__ import annotations
 
 import difflib
+import json
 import logging
 import re
 import threading
@@ -112,15 +113,14 @@ class Memory:
 
     def snapshot(self, environment: str | None) -> Snapshot:
         env = self.environment(environment)
-        sessions = sorted(self.store.sessions(env), key=lambda s: s.index)
-        signature = tuple((s.index, s.id, s.held, s.observations, s.recorded_at) for s in sessions)
+        signature = _signature(self.store.sessions(env))
         snap = self._snapshots.get(env)
         if snap is not None and snap.signature == signature:
             return snap
         with self._read_transaction():
             # sessions and tracks from one committed state, even while another process ingests
             sessions = sorted(self.store.sessions(env), key=lambda s: s.index)
-            signature = tuple((s.index, s.id, s.held, s.observations, s.recorded_at) for s in sessions)
+            signature = _signature(sessions)
             tracks = sorted(self.store.tracks(env), key=lambda t: t.track_id)
             # Meta counts in the same read transaction, so they never run ahead of the sessions above.
             counts = self.store.label_counts(env)
@@ -196,35 +196,36 @@ class Memory:
 
     def resolve(self, snap: Snapshot, reference: str) -> Any:
         """The one track a reference names: exact track id, then unique label, then semantic match."""
+        tracks = self.candidates(snap, reference)
+        if len(tracks) == 1:
+            return tracks[0]
+        raise self._ambiguous(snap, reference, tracks)
+
+    def candidates(self, snap: Snapshot, reference: str) -> list[Any]:
+        """Every track a reference may name (one for a track id or a unique label; several when a label or
+        description fits several equally), by track id; NotFoundError when none does."""
         ref = reference.strip()
         if not ref:
             raise InputError("object must not be empty", field="object")
         track = snap.by_id.get(ref) or snap.by_id.get(ref.upper())
         if track is not None:
-            return track
+            return [track]
         if not snap.tracks:
             raise NotFoundError(f"environment '{snap.environment}' has no objects yet")
         exact = snap.by_key.get(q.label_key(ref))
         if exact:
-            if len(exact) == 1:
-                return exact[0]
-            raise self._ambiguous(snap, reference, exact)
+            return list(exact)
         # The labels re-identification would take for this one (ltmem.memory.labels: "couch" for a sofa).
         matcher = self.labels()
         compatible = [t for lab in snap.labels if matcher.compatible(ref, lab) for t in snap.by_key[q.label_key(lab)]]
         if compatible:
-            if len(compatible) == 1:
-                return compatible[0]
-            raise self._ambiguous(snap, reference, compatible)
+            return sorted(compatible, key=lambda t: t.track_id)
         hits = self._semantic_labels(snap, ref)
         if not hits:
             raise self._unknown(snap, reference)
-        best_label, best_score = hits[0]
+        best_score = hits[0][1]
         close = [lab for lab, score in hits if score >= best_score - SEMANTIC_MARGIN]
-        pool = [t for lab in close for t in snap.by_key.get(q.label_key(lab), [])]
-        if len(pool) == 1:
-            return pool[0]
-        raise self._ambiguous(snap, reference, pool)
+        return sorted((t for lab in close for t in snap.by_key.get(q.label_key(lab), [])), key=lambda t: t.track_id)
 
     def check_label(self, snap: Snapshot, label: str) -> None:
         """A label filter must name a label the environment holds: a typo is the same not-found error as an
@@ -317,6 +318,15 @@ class Memory:
         if key not in snap._rankings:
             snap._rankings[key] = q.rank_tracks(snap.tracks, by=by, most=most)
         return snap._rankings[key]
+
+
+def _signature(sessions: Sequence[SessionRecord]) -> tuple[Any, ...]:
+    """What a snapshot is valid for: each session's content digest (a replaced session has another) and what
+    ingesting decided of it (held, realigned)."""
+    return tuple(
+        (s.index, s.id, s.digest, s.held, s.observations, json.dumps(s.integrity, sort_keys=True))
+        for s in sorted(sessions, key=lambda s: s.index)
+    )
 
 
 _RELATION = re.compile(r"\s+(?:near|next to|beside|by|close to|around|at|in front of|behind)\s+(?:the\s+)?", re.I)

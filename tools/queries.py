@@ -44,6 +44,12 @@ Environment = Annotated[str | None, Field(description="environment; omit when th
 SessionIndex = Annotated[int, Field(ge=1, description="session index (1-based)")]
 OptionalSession = Annotated[int | None, Field(ge=1, description="session index (1-based)")]
 Cursor = Annotated[str | None, Field(description="next_cursor of the previous page", max_length=100)]
+PageLimit = Annotated[int, Field(ge=1, le=500, description="items per page")]
+IncludePerception = Annotated[
+    bool, Field(description="keep the perception block of session metadata (alignment, embedder; large)")
+]
+PERCEPTION_KEY = "perception"
+"""The session-metadata key that `ltmem perceive` writes its alignment and embedder details under."""
 
 
 def event_id(event: Any) -> int:
@@ -80,6 +86,7 @@ def _entry(memory: Memory, track: Any) -> VolatilityEntry:
         move_count=track.move_count,
         change_count=track.change_count,
         stability=q.stability(track.volatility, memory.config.volatility),
+        first_session=getattr(track, "created_session", None),
     )
 
 
@@ -149,12 +156,16 @@ def list_events(
     environment: Environment = None,
     limit: Annotated[int, Field(ge=1, le=500, description="events per page")] = 50,
     cursor: Cursor = None,
+    include_none: Annotated[bool, Field(description="also the NONE events (an object seen unchanged)")] = False,
 ) -> EventPage:
-    """Delta memory: events (APPEAR, DISAPPEAR, MOVE, NONE, REAPPEAR, ALIGNMENT_FAILURE), oldest first; pass
-    `next_cursor` back as `cursor` for the next page."""
+    """Delta memory: events (APPEAR, DISAPPEAR, MOVE, REAPPEAR, ALIGNMENT_FAILURE; NONE only with
+    `include_none` or in `types`), oldest first; pass `next_cursor` back as `cursor` for the next page."""
     snap = memory.snapshot(environment)
     track = memory.resolve(snap, object) if object is not None else None
     after = _offset(cursor, "e:") if cursor is not None else None
+    if not types and not include_none:
+        # NONE is one event per object per session: most of the log, and no change at all
+        types = [t for t in EventType if t is not EventType.NONE]
     events = memory.store.events(
         snap.environment,
         track_id=track.track_id if track is not None else None,
@@ -171,8 +182,9 @@ def list_events(
             id=event_id(e),
             session=e.session,
             type=e.type,
-            track_id=e.track_id,
-            label=snap.by_id[e.track_id].label if e.track_id in snap.by_id else None,
+            # one object's page names it once, in the page (tokens: agents pay per repeated field)
+            track_id=None if track is not None else e.track_id,
+            label=None if track is not None or e.track_id not in snap.by_id else snap.by_id[e.track_id].label,
             position=q.rounded(e.position),
             previous_position=q.rounded(e.previous_position),
             displacement_m=_r(e.displacement_m),
@@ -180,14 +192,25 @@ def list_events(
         for e in events
     ]
     next_cursor = f"e:{event_id(events[-1])}" if more and events else None
-    return EventPage(environment=snap.environment, events=views, next_cursor=next_cursor)
+    return EventPage(
+        environment=snap.environment,
+        track_id=track.track_id if track is not None else None,
+        label=track.label if track is not None else None,
+        events=views,
+        next_cursor=next_cursor,
+    )
 
 
-def get_trajectory(memory: Memory, object: ObjectRef, environment: Environment = None) -> TrajectoryResult:
-    """Where one object was across all sessions: per session whether present, its position and its event."""
+def get_trajectory(
+    memory: Memory, object: ObjectRef, environment: Environment = None, limit: PageLimit = 50, cursor: Cursor = None
+) -> TrajectoryResult:
+    """Where one object was across all sessions: per session whether present, its position and its event;
+    `total` points in all, paged (`next_cursor`)."""
     snap = memory.snapshot(environment)
     track = memory.resolve(snap, object)
-    events = memory.store.events(snap.environment, track_id=track.track_id)
+    start = _offset(cursor, "p:")
+    page = snap.session_indices[start : start + limit]
+    events = memory.store.events(snap.environment, track_id=track.track_id, session_to=page[-1] if page else None)
     points = [
         TrajectoryPoint(
             session=st.session,
@@ -195,9 +218,16 @@ def get_trajectory(memory: Memory, object: ObjectRef, environment: Environment =
             position=q.rounded(st.position) if st.present else None,
             event=st.event,
         )
-        for st in q.replay(events, snap.session_indices)
+        for st in q.replay(events, page)
     ]
-    return TrajectoryResult(environment=snap.environment, track_id=track.track_id, label=track.label, points=points)
+    return TrajectoryResult(
+        environment=snap.environment,
+        track_id=track.track_id,
+        label=track.label,
+        points=points,
+        total=len(snap.session_indices),
+        next_cursor=_next(start, limit, len(snap.session_indices)),
+    )
 
 
 def volatility_rank(
@@ -291,9 +321,13 @@ def session_stats(
     label: Annotated[str | None, Field(description="count only this label", max_length=200)] = None,
     environment: Environment = None,
     top_labels: Annotated[int, Field(ge=1, le=1000, description="labels listed per session, most seen first")] = 20,
+    limit: PageLimit = 50,
+    cursor: Cursor = None,
+    include_perception: IncludePerception = False,
 ) -> SessionStats:
     """Meta memory: per-session observation counts per label with each session's metadata (occupancy over
-    time, e.g. parked cars), plus the busiest and quietest session; `total` counts every label."""
+    time, e.g. parked cars), plus the busiest and quietest session and their ties over all sessions; `total`
+    counts every label; sessions paged (`next_cursor`)."""
     snap = memory.snapshot(environment)
     if label:
         memory.check_label(snap, label)
@@ -301,7 +335,8 @@ def session_stats(
     totals = q.session_totals(counts, label)
     key = q.label_key(label) if label else None
     rows = []
-    for s in snap.sessions:
+    start = _offset(cursor, "p:")
+    for s in snap.sessions[start : start + limit]:
         per = counts.get(s.index, {})
         if key is not None:
             per = {lab: n for lab, n in per.items() if q.label_key(lab) == key}
@@ -310,26 +345,39 @@ def session_stats(
                 session=s.index,
                 id=s.id,
                 recorded_at=s.recorded_at,
-                metadata=s.metadata or None,
+                metadata=_metadata(s.metadata, include_perception),
                 held=s.held,
                 integrity=IntegrityView.of(s.integrity),
                 total=totals.get(s.index, 0),
                 counts=dict(sorted(per.items(), key=lambda kv: (-kv[1], kv[0]))[:top_labels]),
             )
         )
-    usable = {r.session: r.total for r in rows if not r.held}
+    usable = {s.index: totals.get(s.index, 0) for s in snap.sessions if not s.held}
+    busiest, quietest = q.session_leaders(usable, most=True), q.session_leaders(usable, most=False)
     return SessionStats(
         environment=snap.environment,
         label=label,
         sessions=rows,
-        busiest_session=q.busiest(usable),
-        quietest_session=q.quietest(usable),
+        busiest_session=busiest[0] if busiest else None,
+        busiest_ties=busiest[1:] or None,
+        quietest_session=quietest[0] if quietest else None,
+        quietest_ties=quietest[1:] or None,
+        total_sessions=len(snap.sessions),
+        next_cursor=_next(start, limit, len(snap.sessions)),
     )
 
 
-def list_sessions(memory: Memory, environment: Environment = None) -> SessionList:
-    """The sessions (visits) of an environment: index, id, time, metadata, whether held, observations."""
+def list_sessions(
+    memory: Memory,
+    environment: Environment = None,
+    limit: PageLimit = 50,
+    cursor: Cursor = None,
+    include_perception: IncludePerception = False,
+) -> SessionList:
+    """The sessions (visits) of an environment: index, id, time, metadata, whether held, observations;
+    `total` sessions in all, paged (`next_cursor`)."""
     snap = memory.snapshot(environment)
+    start = _offset(cursor, "p:")
     return SessionList(
         environment=snap.environment,
         sessions=[
@@ -337,14 +385,28 @@ def list_sessions(memory: Memory, environment: Environment = None) -> SessionLis
                 index=s.index,
                 id=s.id,
                 recorded_at=s.recorded_at,
-                metadata=s.metadata or None,
+                metadata=_metadata(s.metadata, include_perception),
                 held=s.held,
                 integrity=IntegrityView.of(s.integrity),
                 observations=s.observations,
             )
-            for s in snap.sessions
+            for s in snap.sessions[start : start + limit]
         ],
+        total=len(snap.sessions),
+        next_cursor=_next(start, limit, len(snap.sessions)),
     )
+
+
+def _metadata(metadata: dict[str, Any] | None, include_perception: bool) -> dict[str, Any] | None:
+    """A session's metadata without the perception block (frames, poses, matrices) unless asked for it."""
+    if not metadata:
+        return None
+    kept = metadata if include_perception else {k: v for k, v in metadata.items() if k != PERCEPTION_KEY}
+    return kept or None
+
+
+def _next(start: int, limit: int, total: int) -> str | None:
+    return f"p:{start + limit}" if start + limit < total else None
 
 
 def memory_summary(memory: Memory, environment: Environment = None) -> MemorySummary:

@@ -18,8 +18,6 @@ from ltmem.errors import InputError, NotFoundError
 from ltmem.tools import answers, queries
 from ltmem.tools.memory import Memory
 
-_NEXT = "pass it back as cursor for the rest of a truncated result"
-PageCursor = Annotated[str | None, Field(description="next_cursor of the previous page", max_length=100)]
 MAX_INT = 2**31 - 1
 """Largest integer any tool argument takes (session indices included), unless the tool documents less: beyond
 SQLite's 64 bits a query overflows, and no memory holds 2^31 sessions."""
@@ -51,9 +49,6 @@ class ToolSpec:
     name: str
     fn: Callable[..., BaseModel]
     title: str
-    pages: str | None = None
-    """The result list the registry pages with a `cursor` of its own, for a tool without one whose list can
-    outgrow MAX_RESULT_BYTES (the tool computes the whole list; the page is sliced from it)."""
     _cache: dict[str, Any] = field(default_factory=dict, compare=False, repr=False)
 
     @property
@@ -79,18 +74,13 @@ class ToolSpec:
                 Field(None, description=f"true when the result was cut to {MAX_RESULT_BYTES} bytes of JSON"),
             ),
             omitted=(int | None, Field(None, description="items left out of the longest list when truncated")),
-            **({"next_cursor": (str | None, Field(None, description=_NEXT))} if self.pages else {}),
         )
 
     @property
     def parameters(self) -> list[inspect.Parameter]:
         """The tool's inputs: the function's parameters after the memory, with resolved annotations (integers
         strict and bounded)."""
-        params = [p.replace(annotation=strict_ints(self.hints[p.name])) for p in self._own_parameters]
-        if self.pages:
-            kind = inspect.Parameter.POSITIONAL_OR_KEYWORD
-            params.append(inspect.Parameter("cursor", kind, default=None, annotation=PageCursor))
-        return params
+        return [p.replace(annotation=strict_ints(self.hints[p.name])) for p in self._own_parameters]
 
     @property
     def _own_parameters(self) -> list[inspect.Parameter]:
@@ -121,30 +111,26 @@ class ToolSpec:
         return {name: getattr(model, name) for name in type(model).model_fields}
 
     def __call__(self, memory: Memory, args: Mapping[str, Any]) -> BaseModel:
-        """The tool's whole result model (a registry `cursor` is checked but not applied: see `run`)."""
+        """The tool's result model."""
         return self._fn(memory, self.validate(args))
 
     def _fn(self, memory: Memory, kwargs: Mapping[str, Any]) -> BaseModel:
         return self.fn(memory, **{p.name: kwargs[p.name] for p in self._own_parameters if p.name in kwargs})
 
     def run(self, memory: Memory, kwargs: Mapping[str, Any]) -> Json:
-        """The tool on validated arguments as compact JSON, as MCP clients and agents get it: the `pages` list
-        from the cursor on, and capped by `bound`."""
-        data = compact(self._fn(memory, kwargs))
-        if self.pages:
-            data[self.pages] = data.get(self.pages, [])[_page_start(kwargs.get("cursor")) :]
-        return bound(self.name, kwargs, data)
+        """The tool on validated arguments as compact JSON, as MCP clients and agents get it, capped by `bound`."""
+        return bound(self.name, kwargs, compact(self._fn(memory, kwargs)))
 
 
 TOOLS: tuple[ToolSpec, ...] = (
     ToolSpec("get_live", queries.get_live, "Current state of objects"),
     ToolSpec("list_events", queries.list_events, "Event log (Delta memory)"),
-    ToolSpec("get_trajectory", queries.get_trajectory, "One object across all sessions", pages="points"),
+    ToolSpec("get_trajectory", queries.get_trajectory, "One object across all sessions"),
     ToolSpec("volatility_rank", queries.volatility_rank, "Objects by volatility (Meta memory)"),
     ToolSpec("compare_sessions", queries.compare_sessions, "One object in two sessions"),
     ToolSpec("find_objects", queries.find_objects, "Resolve a description to objects"),
-    ToolSpec("session_stats", queries.session_stats, "Counts per session and label", pages="sessions"),
-    ToolSpec("list_sessions", queries.list_sessions, "Sessions of an environment", pages="sessions"),
+    ToolSpec("session_stats", queries.session_stats, "Counts per session and label"),
+    ToolSpec("list_sessions", queries.list_sessions, "Sessions of an environment"),
     ToolSpec("memory_summary", queries.memory_summary, "Overview of the memory"),
     ToolSpec("answer_query", answers.answer_query, "Typed answer to one query type"),
 )
@@ -163,6 +149,7 @@ Json = dict[str, Any]
 MAX_RESULT_BYTES = 256 * 1024
 """Largest tool result as compact JSON: MCP sends it twice (text and structured), and an agent pays per token."""
 
+
 def _page(args: Mapping[str, Any], kept: list[Any]) -> str:
     return f"p:{_page_start(args.get('cursor')) + len(kept)}"
 
@@ -171,7 +158,7 @@ def _page(args: Mapping[str, Any], kept: list[Any]) -> str:
 _RESUME: dict[str, Callable[[Mapping[str, Any], list[Any]], str | None]] = {
     "get_live": lambda args, kept: None if args.get("object") else f"o:{_start(args.get('cursor')) + len(kept)}",
     "list_events": lambda args, kept: f"e:{kept[-1]['id']}",
-    **{t.name: _page for t in TOOLS if t.pages},
+    **{name: _page for name in ("get_trajectory", "session_stats", "list_sessions")},
 }
 
 

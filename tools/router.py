@@ -1,10 +1,15 @@
-"""The deterministic question router of `ltmem ask --llm none`: question -> (type, object, sessions).
+"""The deterministic question router of `ltmem ask --llm none`: question -> (type, object, sessions) or "cannot
+answer from memory".
 
-Session references come from patterns ("Session 6", "S6", "sessions 1 and 10", "the first/last session").
-The object is the known label the question names (exactly, or by sentence-embedding similarity of a phrase).
-The type is the nearest prototype question by sentence embedding, after masking the object and the sessions,
-nudged by cue words for the pairs that embeddings confuse (busiest / quietest, most moved / most stable),
-and restricted to the types that fit the number of sessions and whether an object is named.
+Session references come from patterns ("Session 6", "S6", "sessions 1 and 10", "S3-S6", "the first/last
+session"). The object is the known label the question names (exactly, or by sentence-embedding similarity of a
+phrase); a phrase that picks one of several such objects ("the other", "near the sofa", "the one that moved")
+is taken out first and passed on as the narrowing. The type is the nearest prototype question by sentence
+embedding, after masking the object and the sessions, nudged by cue words for the pairs that embeddings confuse
+(busiest / quietest, most moved / most stable), and restricted to the types that fit the number of sessions and
+whether an object is named. A question in another language, about an attribute the memory does not hold, or
+scoring below the calibrated confidence (`CONFIDENCE_MIN`, see `tools.calibration`) is unsupported.
+The tables are in `tools.router_data`.
 """
 
 from __future__ import annotations
@@ -16,279 +21,37 @@ from functools import cache
 import numpy as np
 
 from ltmem.memory import queries as q
-from ltmem.tools.answers import NEEDS_OBJECT, QA_TYPES, SESSIONS_NEEDED
+from ltmem.models import ASK_TYPES, UnsupportedValue
+from ltmem.tools.answers import MAX_SESSIONS, NEEDS_OBJECT, SESSIONS_NEEDED
 from ltmem.tools.embedding import TextEmbedder
 from ltmem.tools.memory import SEMANTIC_MARGIN
-
-PROTOTYPES: dict[str, tuple[str, ...]] = {
-    "first_appearance": (
-        "When did the object first appear?",
-        "When was the object observed for the first time?",
-        "In which session did the object appear first?",
-        "When did we first see the object?",
-        "What is the earliest session with the object?",
-    ),
-    "event_at": (
-        "What happened to the object at session N?",
-        "What event was recorded for the object in session N?",
-        "What did the object do in session N?",
-        "Describe the change of the object at session N.",
-        "What was the status change of the object during session N?",
-    ),
-    "moved_at": (
-        "Did the object move at session N?",
-        "Was the object relocated in session N?",
-        "Did the position of the object change at session N?",
-        "Was the object displaced during session N?",
-        "Did someone shift the object in session N?",
-    ),
-    "present_at": (
-        "Was the object in the room at session N?",
-        "Was the object there during session N?",
-        "Was the object visible in session N?",
-        "Did the robot see the object in session N?",
-        "Did the object exist in the scene at session N?",
-    ),
-    "reappeared_at": (
-        "Did the object come back at session N?",
-        "Did the object reappear in session N?",
-        "Was the object back in session N after being gone?",
-        "Did the missing object show up again in session N?",
-    ),
-    "stayed_at": (
-        "Did the object stay in place at session N?",
-        "Did the object remain in the same position at session N?",
-        "Was the object unchanged in session N?",
-        "Did the object keep its location in session N?",
-        "Did the object stay put in session N?",
-    ),
-    "same_location": (
-        "Was the object in the same location in session N and session M?",
-        "Was the object at the same position in session N as in session M?",
-        "Did the object have the same place in session N and session M?",
-    ),
-    "landmark": (
-        "Can I use the object as a navigation landmark?",
-        "Is the object stable enough to navigate by?",
-        "Could the object serve as a fixed reference for localization?",
-        "Is the object a dependable anchor for the robot's map?",
-    ),
-    "move_count": (
-        "How many times did the object move?",
-        "What is the number of moves of the object?",
-        "How many moves did the object make?",
-        "How frequently was the object relocated in total?",
-    ),
-    "most_moved": (
-        "Which object moved most frequently?",
-        "What thing moves the most?",
-        "Which object is the most volatile?",
-        "Which item is relocated more than any other?",
-    ),
-    "most_stable": (
-        "Which object is the most stable?",
-        "Which thing never moves?",
-        "Which object is the least volatile?",
-        "What item is the most static?",
-    ),
-    "last_move": (
-        "When was the last time the object moved?",
-        "When did the object move most recently?",
-        "What is the latest session in which the object was relocated?",
-        "When was the object last displaced?",
-    ),
-    "current_location": (
-        "Where is the object now?",
-        "Where is the object currently?",
-        "What is the present location of the object?",
-        "Where can I find the object?",
-        "Where was the object at session N?",
-        "Where did the object end up?",
-    ),
-    "trajectory": (
-        "Where has the object been across all sessions?",
-        "Show the path of the object over time.",
-        "List the positions of the object in every session.",
-        "What is the location history of the object?",
-    ),
-    "busiest_session": (
-        "When is it hardest to find a place to park?",
-        "When is the parking lot busiest?",
-        "Which session had the most cars?",
-        "When is the car park full?",
-    ),
-    "quietest_session": (
-        "When should I go if I want to find a parking spot?",
-        "When is the parking lot emptiest?",
-        "Which session had the fewest cars?",
-        "When is parking easy?",
-    ),
-}
-
-# fmt: off
-CUES: dict[str, tuple[tuple[str, float], ...]] = {
-    "first_appearance": (("first", 1), ("earliest", 1), ("show up", 0.5), ("initially", 1),),
-    "event_at": (("what happened", 2), ("anything change", 2), ("what changed", 2), ("anything happen", 2),
-        ("what event", 2),),
-    "moved_at": (("move", 1), ("relocat", 1), ("changed position", 2), ("change position", 2), ("displac", 1),
-        ("shift", 1), ("changed location", 2), ("change location", 2), ("changed place", 2),),
-    "present_at": (("in the room", 2), ("present", 1.5), ("be found", 1.5), ("visible", 1.5), ("there", 0.5),
-        ("seen", 1), ("see ", 1), ("around", 0.5), ("exist", 1),),
-    "reappeared_at": (("come back", 2), ("came back", 2), ("reappear", 2), ("re-appear", 2), ("return", 2),
-        ("back", 1), ("again", 1),),
-    "stayed_at": (("stay", 2), ("remain", 2), ("same spot", 2), ("same place", 1.5), ("where it was", 2),
-        ("in place", 2), ("put", 1), ("unchanged", 2), ("still", 0.5), ("left where", 2),),
-    "same_location": (("same location", 1), ("same place", 1), ("same spot", 1), ("same position", 1),),
-    "landmark": (("landmark", 2), ("reference", 1.5), ("navigat", 1.5), ("anchor", 1), ("reliable", 1),),
-    "move_count": (("how many", 3), ("how often", 3), ("count", 4), ("number of", 2), ("moves", 1),),
-    "most_moved": (("most frequent", 2), ("most often", 2), ("the most", 1), ("volatile", 1), ("moved most", 2),),
-    "most_stable": (("stable", 2), ("static", 2), ("least", 2), ("never", 2), ("fewest", 2), ("rarely", 2),
-        ("hardly", 2), ("seldom", 2), ("barely", 2), ("stay", 2), ("put", 1), ("steady", 2), ("unchanged", 2),),
-    "last_move": (("last", 1.5), ("most recent", 2), ("latest", 1.5),),
-    "current_location": (("now", 1.5), ("currently", 1.5), ("current", 1.5), ("end up", 4), ("ended up", 4),
-        ("where is", 1), ("after all", 2), ("at present", 1.5), ("latest position", 3), ("latest location", 3),),
-    "trajectory": (("across all", 2), ("every session", 2), ("each session", 2), ("history", 2), ("trace", 2),
-        ("over time", 2), ("all sessions", 1.5), ("session by session", 2), ("been", 1), ("path", 1),),
-    "busiest_session": (("hardest", 4), ("hard ", 4), ("difficult", 4), ("crowded", 2), ("busiest", 2), ("busy", 1),
-        ("fullest", 2), ("full", 1), ("most cars", 2), ("peak", 1), ("packed", 2), ("avoid", 6),
-        ("most vehicles", 2),),
-    "quietest_session": (("easiest", 4), ("easy", 3), ("fewest", 3), ("emptiest", 3), ("empty", 1), ("free", 2),
-        ("available", 2), ("quietest", 2), ("quiet", 1), ("find a", 1), ("least", 1), ("open spot", 2),),
-}
-# fmt: on
-"""Cue phrases per type (weights): a word or two that embeddings underweight, e.g. "hardest" versus "easiest"."""
+from ltmem.tools.router_data import ATTRIBUTES, CUES, ENGLISH, ORDINALS, PROTOTYPES, STOP
 
 CUE_BONUS = 0.05
 """Score added per unit of cue weight (capped at MAX_CUE_BONUS)."""
 MAX_CUE_BONUS = 0.3
 OBJECT_MIN_SCORE = 0.6
 """A phrase names a label when their similarity reaches this."""
+CONFIDENCE_MIN = 0.45
+"""Below this routing score a question is not understood: the threshold that best separates the held-out
+in-scope questions from the out-of-scope ones of `router_data` (`python -m ltmem.tools.calibration` prints it;
+a test checks that it is the calibration's result)."""
 
-_ORDINALS = {
-    "first": 1,
-    "second": 2,
-    "third": 3,
-    "fourth": 4,
-    "fifth": 5,
-    "sixth": 6,
-    "seventh": 7,
-    "eighth": 8,
-    "ninth": 9,
-    "tenth": 10,
-    "eleventh": 11,
-    "twelfth": 12,
-}
 _NUM = r"(\d{1,6})"
 _SESSION_LIST = re.compile(
-    r"\bsessions?\s*#?\s*" + _NUM + r"((?:\s*(?:,|and|&|to|vs\.?|versus)\s*(?:s|session)?\s*#?\s*\d{1,6})*)", re.I
+    r"\bsessions?\s*#?\s*"
+    + _NUM
+    + r"((?:\s*(?:,|and|&|to|until|through|vs\.?|versus|-|–)\s*(?:s|session)?\s*#?\s*\d{1,6})*)",
+    re.I,
 )
 _S_SHORT = re.compile(r"\bS\s?" + _NUM + r"\b")
-_ORDINAL_SESSION = re.compile(
-    r"\b(" + "|".join(_ORDINALS) + r"|last|latest|final|previous)\s+(?:session|visit)\b", re.I
-)
+_ORDINAL_SESSION = re.compile(r"\b(" + "|".join(ORDINALS) + r"|last|latest|final|previous)\s+(?:session|visit)\b", re.I)
 _TRACK_ID = re.compile(r"\b(T\d{3,})\b")
-
-_STOP = {
-    "the",
-    "a",
-    "an",
-    "in",
-    "at",
-    "on",
-    "of",
-    "to",
-    "for",
-    "did",
-    "does",
-    "do",
-    "was",
-    "were",
-    "is",
-    "are",
-    "be",
-    "been",
-    "has",
-    "have",
-    "had",
-    "when",
-    "where",
-    "what",
-    "which",
-    "how",
-    "many",
-    "times",
-    "time",
-    "session",
-    "sessions",
-    "s",
-    "and",
-    "or",
-    "it",
-    "its",
-    "i",
-    "me",
-    "my",
-    "can",
-    "could",
-    "should",
-    "would",
-    "will",
-    "as",
-    "all",
-    "across",
-    "every",
-    "by",
-    "with",
-    "from",
-    "that",
-    "this",
-    "there",
-    "first",
-    "last",
-    "move",
-    "moved",
-    "moves",
-    "now",
-    "same",
-    "location",
-    "place",
-    "spot",
-    "room",
-    "object",
-    "objects",
-    "item",
-    "thing",
-    "still",
-    "come",
-    "back",
-    "stay",
-    "use",
-    "any",
-    "anything",
-    "happened",
-    "change",
-    "changed",
-    "position",
-    "most",
-    "least",
-    "often",
-    "frequently",
-    "during",
-    "again",
-    "over",
-    "than",
-    "before",
-    "after",
-    "appear",
-    "seen",
-    "present",
-    "around",
-    "left",
-    "ever",
-    "between",
-    "versus",
-    "vs",
-}
+_SINCE = re.compile(r"\bsince\b", re.I)
+_OTHER = re.compile(r"\bthe other\b", re.I)
+_MOVED_ONE = re.compile(r"\b(?:the one\s+)?(?:that|which)\s+(?:has\s+|was\s+|got\s+)?moved\b", re.I)
+_NEAR = re.compile(r"\b(near|next to|beside|close to)\s+(?:the\s+)?([a-z][a-z ]*[a-z])", re.I)
+_LETTER = re.compile(r"[^\W\d_]")
 
 
 @dataclass(frozen=True)
@@ -298,6 +61,49 @@ class Routed:
     """The label (or track id) the question names, as the memory spells it."""
     sessions: tuple[int, ...]
     score: float
+    """The confidence: the best score of a type that fits the sessions named (prototype similarity plus cue
+    bonus, before the object-fit penalty), which CONFIDENCE_MIN bounds."""
+    narrow: str | None = None
+    """The phrase that picks one of several objects of the label ("the other", "near the sofa", ...)."""
+
+
+def unsupported(question: str) -> UnsupportedValue | None:
+    """Why a question cannot be answered from memory before routing it: another language, or an attribute the
+    memory does not hold."""
+    letters = _LETTER.findall(question)
+    latin = sum(1 for c in letters if c.isascii())
+    words = set(re.findall(r"[a-z']+", question.lower()))
+    if letters and (latin < len(letters) / 2 or not words & ENGLISH):
+        return UnsupportedValue(kind="language", detail="the router understands English questions only")
+    for pattern, what in ATTRIBUTES:
+        if re.search(pattern, question, re.I):
+            return UnsupportedValue(
+                kind="attribute", detail=f"the memory holds positions, events and counts of objects, not {what}"
+            )
+    return None
+
+
+def split_narrowing(question: str, labels: list[str]) -> tuple[str, str | None]:
+    """The question without a phrase that narrows several objects down, and that phrase: "the other X",
+    "X near the <known label>", "the X that moved" / "the one that moved"."""
+    if m := _OTHER.search(question):
+        return question[: m.start()] + "the" + question[m.end() :], "the other"
+    keys = {q.label_key(lab) for lab in labels}
+    for m in _MOVED_ONE.finditer(question):
+        before = re.findall(r"[a-z]+", question[: m.start()].lower())
+        # "the one that moved", or "the <known label> that moved" (not "the object that was moved most")
+        if m.group(0).lower().startswith("the one") or any(
+            q.label_key(" ".join(before[-n:])) in keys for n in (1, 2, 3)
+        ):
+            return (question[: m.start()] + question[m.end() :]).replace("  ", " "), "the one that moved"
+    for m in _NEAR.finditer(question):
+        words = m.group(2).split()
+        for n in range(len(words), 0, -1):  # the longest known label after "near"
+            anchor = " ".join(words[:n])
+            if q.label_key(anchor) in keys:
+                end = m.start(2) + len(anchor)
+                return (question[: m.start()].rstrip() + question[end:]).strip(), f"{m.group(1)} the {anchor}"
+    return question, None
 
 
 def session_refs(question: str, last_session: int | None) -> list[int]:
@@ -311,8 +117,8 @@ def session_refs(question: str, last_session: int | None) -> list[int]:
         found.append((m.start(), int(m.group(1))))
     for m in _ORDINAL_SESSION.finditer(question):
         word = m.group(1).lower()
-        if word in _ORDINALS:
-            found.append((m.start(), _ORDINALS[word]))
+        if word in ORDINALS:
+            found.append((m.start(), ORDINALS[word]))
         elif last_session is not None and word in ("last", "latest", "final"):
             found.append((m.start(), last_session))
     out: list[int] = []
@@ -333,7 +139,7 @@ def _phrases(words: list[str], max_len: int = 4) -> list[tuple[int, int]]:
     for n in range(max_len, 0, -1):
         for i in range(len(words) - n + 1):
             span = words[i : i + n]
-            if span[0] in _STOP or span[-1] in _STOP:
+            if span[0] in STOP or span[-1] in STOP:
                 continue
             spans.append((i, i + n))
     return spans
@@ -413,8 +219,8 @@ def classify(
     embedder: TextEmbedder,
     span: tuple[int, int] | None = None,
 ) -> tuple[str, float]:
-    """The query type; `has_object` None when the question names a label shared by several tracks (a class of
-    objects, e.g. "cars", fits both per-object and aggregate questions)."""
+    """The query type and the confidence (see `Routed.score`); `has_object` None when the question names a label
+    shared by several tracks (a class of objects, e.g. "cars", fits both per-object and aggregate questions)."""
     types, matrix = _prototype_matrix(id(embedder), embedder)
     masked = _masked(question, span)
     sims = matrix @ embedder.one(masked)
@@ -422,17 +228,19 @@ def classify(
     for t, s in zip(types, sims, strict=True):
         best[t] = max(best.get(t, -1.0), float(s))
     scored: dict[str, float] = {}
-    for t in QA_TYPES:
+    confidence = -1.0
+    for t in ASK_TYPES:
         s = best.get(t, -1.0) + min(MAX_CUE_BONUS, CUE_BONUS * cue_score(question, t))
-        need = SESSIONS_NEEDED.get(t, 0)
-        fits = n_sessions <= 1 if t == "current_location" else n_sessions == need
+        fits = SESSIONS_NEEDED.get(t, 0) <= n_sessions <= MAX_SESSIONS.get(t, 0)
         if not fits:
             s -= 1.0
+        # how well the question's form is understood, whether or not it names a known object
+        confidence = max(confidence, s)
         if has_object is not None and (t in NEEDS_OBJECT) != has_object:
             s -= 0.3
         scored[t] = s
     winner = max(scored, key=lambda t: scored[t])
-    return winner, scored[winner]
+    return winner, confidence
 
 
 def route(
@@ -443,7 +251,9 @@ def route(
     track_ids: set[str] | None = None,
     shared_labels: set[str] | None = None,
 ) -> Routed:
-    """Classify a question and extract its object and sessions (`shared_labels`: labels of several tracks)."""
+    """Classify a question and extract its object, sessions and narrowing phrase (`shared_labels`: labels of
+    several tracks)."""
+    question, narrow = split_narrowing(question, labels)
     sessions = session_refs(question, last_session)
     ids = _TRACK_ID.findall(question)
     obj: str | None
@@ -464,4 +274,7 @@ def route(
             span = next(((i, i + len(target)) for i in range(len(plain)) if plain[i : i + len(target)] == target), None)
     has_object = None if obj is not None and obj in (shared_labels or set()) else obj is not None
     qtype, score = classify(question, has_object, len(sessions), embedder, span)
-    return Routed(qtype, obj if qtype in NEEDS_OBJECT else None, tuple(sessions), score)
+    if qtype == "session_diff" and len(sessions) == 1 and _SINCE.search(question) and last_session is not None:
+        sessions = [sessions[0], last_session]  # "since S3": what changed after S3, up to now
+    per_object = qtype in NEEDS_OBJECT
+    return Routed(qtype, obj if per_object else None, tuple(sessions), score, narrow if per_object else None)

@@ -18,8 +18,10 @@ from support.scripted import shared_scripted_memory, track_ids
 
 from ltmem.errors import AmbiguousError, LtMemError, NotFoundError
 from ltmem.evals import metrics
+from ltmem.evals.tokens import count_tokens
+from ltmem.models import ask_json_schema
 from ltmem.store.sqlite import SqliteStore
-from ltmem.tools.answers import ANSWER_SCHEMAS
+from ltmem.tools import registry
 from ltmem.tools.ask import ask
 from ltmem.tools.llm import LlmClient, LlmConfig
 from ltmem.tools.memory import Memory
@@ -36,7 +38,8 @@ TRAJECTORY = [
 ]
 
 # (question, environment, type, answer): the issue's taxonomy forms over the scripted lab and parking lot. The
-# answers of most_moved and most_stable also name the track id, which the test adds from the memory.
+# answers of most_moved and most_stable also name the track ids (of the leader and its ties), which the test adds
+# from the memory: the fridge, the printer and the white chair never changed after the first session.
 TAXONOMY: list[tuple[str, str, str, dict[str, Any]]] = [
     ("When did the scissors first appear?", "lab", "first_appearance", {"session": 3}),
     (
@@ -55,9 +58,14 @@ TAXONOMY: list[tuple[str, str, str, dict[str, Any]]] = [
         "Which object moved most frequently?",
         "lab",
         "most_moved",
-        {"object": "brown basket", "count": 4},
+        {"object": "brown basket", "count": 4, "ties": []},
     ),
-    ("Which object is the most stable?", "lab", "most_stable", {"object": "fridge", "count": 0}),
+    (
+        "Which object is the most stable?",
+        "lab",
+        "most_stable",
+        {"object": "fridge", "count": 0, "ties": ["printer", "white chair"]},
+    ),
     ("When was the last time the white board moved?", "lab", "last_move", {"session": 7}),
     ("Was the robot dog in the same location in S1 and S10?", "lab", "same_location", {"value": False}),
     ("Where is the green chair now?", "lab", "current_location", {"position": [2.95, 0.89, 0.25], "as_of_session": 10}),
@@ -68,8 +76,8 @@ TAXONOMY: list[tuple[str, str, str, dict[str, Any]]] = [
         "current_location",
         {"position": [2.0, 1.0, 0.0], "as_of_session": 7},
     ),
-    ("When should I go if I want to find a parking spot?", "parking", "quietest_session", {"session": 4}),
-    ("When is it hardest to find a place to park?", "parking", "busiest_session", {"session": 5}),
+    ("When should I go if I want to find a parking spot?", "parking", "quietest_session", {"session": 4, "ties": []}),
+    ("When is it hardest to find a place to park?", "parking", "busiest_session", {"session": 5, "ties": []}),
 ]
 
 # Reworded questions, written apart from the router's prototypes: (question, environment, type).
@@ -150,10 +158,11 @@ def test_taxonomy_forms_get_exact_typed_answers(
     memory: Memory, ids: dict[str, str], question: str, env: str, qtype: str, answer: dict[str, Any]
 ) -> None:
     if qtype in ("most_moved", "most_stable"):
-        answer = {"object": answer["object"], "track_id": ids[answer["object"]], "count": answer["count"]}
+        ties = [{"object": label, "track_id": ids[label]} for label in answer["ties"]]
+        answer = {"object": answer["object"], "track_id": ids[answer["object"]], "count": answer["count"], "ties": ties}
     result = ask(memory, question, environment=env)
     assert (result.type, result.answer) == (qtype, answer)
-    jsonschema.validate(result.answer, ANSWER_SCHEMAS[qtype])
+    jsonschema.validate(result.document(), ask_json_schema())
     assert result.text and result.tool_calls and result.tokens.prompt == 0
 
 
@@ -192,14 +201,23 @@ def test_the_environment_is_inferred_from_the_object_or_required(memory: Memory)
         ask(memory, "Which object is the most stable?")
 
 
-def test_unknown_or_ambiguous_objects_are_clear_errors(memory: Memory, ids: dict[str, str]) -> None:
+def test_unknown_objects_and_sessions_are_clear_errors(memory: Memory) -> None:
     with pytest.raises(NotFoundError, match="known labels: robot dog"):
         ask(memory, "When did the spaceship first appear?", environment="lab")
-    with pytest.raises(AmbiguousError, match=ids["green chair"]) as err:
-        ask(memory, "Where is the chair now?", environment="lab")
-    assert ids["white chair"] in str(err.value)
     with pytest.raises(NotFoundError, match="session 12"):
         ask(memory, "Did the fridge move at session 12?", environment="lab")
+
+
+def test_a_description_that_fits_two_objects_is_answered_for_each(memory: Memory, ids: dict[str, str]) -> None:
+    result = ask(memory, "Where is the chair now?", environment="lab")
+    assert result.type == "current_location" and result.answer is None  # the two answers differ
+    assert result.candidates is not None
+    got = {c["track_id"]: (c["label"], c["answer"]) for c in result.candidates}
+    assert got == {
+        ids["green chair"]: ("green chair", {"position": [2.95, 0.89, 0.25], "as_of_session": 10}),
+        ids["white chair"]: ("white chair", {"position": [6.0, 6.0, 0.0], "as_of_session": 10}),
+    }
+    assert ids["green chair"] in result.text and ids["white chair"] in result.text
 
 
 # -- a real memory: simulated scenes, ingested, asked their own ground-truth questions -------------------
@@ -255,8 +273,13 @@ def test_cli_json_output_has_exactly_the_documented_fields(capsys: pytest.Captur
     doc = json.loads(capsys.readouterr().out)
     assert list(doc) == ["question", "type", "answer", "text", "tool_calls", "tokens"]
     assert doc["type"] == "first_appearance" and doc["answer"] == item["answer"]
-    assert doc["tokens"] == {"prompt": 0, "completion": 0}
     assert all(set(c) == {"name", "args"} for c in doc["tool_calls"])
+    # the tool-output tokens are those of the calls' results as an agent gets them from the tools
+    with SqliteStore(mem, read_only=True) as store:
+        memory = Memory(store)
+        results = [registry.compact_json(registry.get(c["name"]).run(memory, c["args"])) for c in doc["tool_calls"]]
+    assert doc["tokens"] == {"prompt": 0, "completion": 0, "tool_output": sum(map(count_tokens, results))}
+    assert doc["tokens"]["tool_output"] > 0
     assert main(["ask", "--memory", str(mem), "--json", "--environment", "attic", "Q?"]) == 1
     out = capsys.readouterr()
     assert json.loads(out.out)["answer"] is None and "attic" in out.err
@@ -353,5 +376,5 @@ def test_cli_llm_openai_reads_the_endpoint_from_the_environment(
     assert main(["ask", "--memory", str(mem), "--json", "--llm", "openai", item["question"]]) == 0
     doc = json.loads(capsys.readouterr().out)
     assert doc["type"] == "move_count" and doc["answer"] == item["answer"]
-    assert doc["tokens"] == {"prompt": 1100, "completion": 25}
+    assert (doc["tokens"]["prompt"], doc["tokens"]["completion"]) == (1100, 25) and doc["tokens"]["tool_output"] > 0
     assert stub.requests[0]["model"] == "scripted"

@@ -100,15 +100,22 @@ def test_get_live_pages_all_objects(memory: Memory) -> None:
 
 
 def test_list_events_pages_with_next_cursor_until_the_end(memory: Memory) -> None:
-    seen: list[int] = []
-    cursor = None
-    for _ in range(100):
-        page = call(memory, "list_events", limit=7, cursor=cursor)
-        seen += [e["id"] for e in page["events"]]
-        cursor = page.get("next_cursor")
-        if cursor is None:
-            break
-    assert seen == sorted(seen) and len(seen) == len(set(seen)) == 92
+    def pages(**args: object) -> list[dict[str, Any]]:
+        seen: list[dict[str, Any]] = []
+        cursor = None
+        for _ in range(100):
+            page = call(memory, "list_events", limit=7, cursor=cursor, **args)
+            seen += page["events"]
+            cursor = page.get("next_cursor")
+            if cursor is None:
+                break
+        return seen
+
+    every = pages(include_none=True)
+    ids = [e["id"] for e in every]
+    assert ids == sorted(ids) and len(ids) == len(set(ids)) == 92
+    # without include_none the NONE events (an object seen unchanged) are left out, the rest kept in order
+    assert pages() == [e for e in every if e["type"] != "NONE"] and len(pages()) == 27
 
 
 def test_list_events_filters_by_object_type_and_session(memory: Memory) -> None:

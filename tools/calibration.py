@@ -1,0 +1,65 @@
+"""Calibrating the router's confidence threshold (`router.CONFIDENCE_MIN`) on held-out questions.
+
+The router's score for a question is its winning type's prototype similarity plus cue bonus. Scored on the
+held-out in-scope questions of `router_data` (written apart from the prototypes and from the tests' wordings)
+and on out-of-scope ones, the threshold is the score that best separates the two sets: the one with the highest
+balanced accuracy (mean of the in-scope share kept and the out-of-scope share refused), the lowest such score
+on ties (answering is preferred to refusing). `python -m ltmem.tools.calibration` prints it with both rates.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from ltmem.tools.embedding import TextEmbedder, get_embedder
+from ltmem.tools.router import route
+from ltmem.tools.router_data import CALIBRATION_IN_SCOPE, CALIBRATION_LABELS, CALIBRATION_OUT_OF_SCOPE
+
+CALIBRATION_SESSIONS = 10
+"""The calibration questions' memory has sessions 1..10 (for "the last session")."""
+
+
+@dataclass(frozen=True)
+class Calibration:
+    threshold: float
+    in_scope_kept: float
+    """Share of in-scope questions scoring at or above the threshold."""
+    out_of_scope_refused: float
+    in_scope_routed: float
+    """Share of in-scope questions routed to their own type (for information: not what the threshold fits)."""
+
+
+def best_threshold(inside: list[float], outside: list[float]) -> float:
+    """The midpoint between two adjacent scores with the highest balanced accuracy (the lowest on ties)."""
+    points = sorted(set(inside) | set(outside))
+    cuts = [points[0] - 1e-3] + [(a + b) / 2 for a, b in zip(points, points[1:], strict=False)]
+    best, best_acc = cuts[0], -1.0
+    for cut in cuts:
+        acc = (sum(s >= cut for s in inside) / len(inside) + sum(s < cut for s in outside) / len(outside)) / 2
+        if acc > best_acc + 1e-12:
+            best, best_acc = cut, acc
+    return best
+
+
+def calibrate(embedder: TextEmbedder | None = None) -> Calibration:
+    emb = embedder or get_embedder()
+    labels = list(CALIBRATION_LABELS)
+    routed = [(route(q, labels, CALIBRATION_SESSIONS, emb), t) for q, t in CALIBRATION_IN_SCOPE]
+    inside = [r.score for r, _ in routed]
+    outside = [route(q, labels, CALIBRATION_SESSIONS, emb).score for q in CALIBRATION_OUT_OF_SCOPE]
+    cut = round(best_threshold(inside, outside), 3)
+    return Calibration(
+        threshold=cut,
+        in_scope_kept=sum(s >= cut for s in inside) / len(inside),
+        out_of_scope_refused=sum(s < cut for s in outside) / len(outside),
+        in_scope_routed=sum(r.type == t for r, t in routed) / len(routed),
+    )
+
+
+if __name__ == "__main__":
+    c = calibrate()
+    print(
+        f"CONFIDENCE_MIN = {c.threshold}: in scope kept {c.in_scope_kept:.0%}, out of scope refused "
+        f"{c.out_of_scope_refused:.0%}, in scope routed to its type {c.in_scope_routed:.0%} "
+        f"({len(CALIBRATION_IN_SCOPE)} in scope, {len(CALIBRATION_OUT_OF_SCOPE)} out of scope)"
+    )
