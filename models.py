@@ -7,6 +7,7 @@ metres in the environment's global frame. Closed vocabularies are enums.
 from __future__ import annotations
 
 from enum import StrEnum
+from functools import cache
 from typing import Annotated, Any, Generic, Literal, TypeVar, Union, get_args
 
 from pydantic import (
@@ -775,6 +776,20 @@ class AskResult(BaseModel):
     tool_calls: list[AskToolCall]
     tokens: AskTokens
 
+    @model_serializer(mode="wrap")
+    def _keep_type_and_answer(self, handler: SerializerFunctionWrapHandler) -> dict[str, Any]:
+        # `type` and `answer` stay in the token-lean dump even when null (the schema requires them)
+        data = handler(self)
+        return {
+            k: data[k] if k in data else getattr(self, k)
+            for k in type(self).model_fields
+            if k in data or k in ("type", "answer")
+        }
+
+    @classmethod
+    def __get_pydantic_json_schema__(cls, core_schema: Any, handler: GetJsonSchemaHandler) -> JsonSchemaValue:
+        return {"type": "object", **handler(TypeAdapter(_ask_union()).core_schema)}
+
     @classmethod
     def of(cls, question: str, typed: QueryAnswer, calls: list[AskToolCall], tokens: AskTokens) -> AskResult:
         data = typed.model_dump(mode="json", exclude_none=True)
@@ -787,18 +802,21 @@ class AskResult(BaseModel):
 
     def document(self) -> dict[str, Any]:
         """The `--json` document: optional fields only when set."""
-        data = self.model_dump(mode="json")
-        return {k: v for k, v in data.items() if v is not None or k in ("type", "answer")}
+        return self.model_dump(mode="json", exclude_none=True)
 
 
-def ask_json_schema() -> dict[str, Any]:
-    """The JSON Schema of `ltmem ask --json`: per type, the answer model's fields plus the question, the tool
-    calls and the tokens."""
+@cache
+def _ask_union() -> Any:
+    """Per type, the answer model plus the question, the tool calls and the tokens; discriminated on `type`."""
     extra = {
         "question": (str, ...),
         "tool_calls": (list[AskToolCall], ...),
         "tokens": (AskTokens, ...),
     }
     variants = [create_model(f"Ask{m.__name__}", __base__=m, **extra) for m in ANSWER_MODELS.values()]  # type: ignore[call-overload]
-    union = Annotated[Union[tuple(variants)], Field(discriminator="type")]  # type: ignore[valid-type]  # noqa: UP007
-    return {"type": "object", **TypeAdapter(union).json_schema(mode="serialization")}  # type: ignore[arg-type]
+    return Annotated[Union[tuple(variants)], Field(discriminator="type")]  # type: ignore[valid-type]  # noqa: UP007
+
+
+def ask_json_schema() -> dict[str, Any]:
+    """The JSON Schema of `ltmem ask --json` and of the `ask` tool's result."""
+    return {"type": "object", **TypeAdapter(_ask_union()).json_schema(mode="serialization")}

@@ -1,36 +1,24 @@
 """`ltmem ask`: question -> tool calls -> typed answer, by the deterministic router (no network) or by an LLM
-agent loop over the same tools. Either way the answer itself is computed from memory by `answers.Composer`;
-the LLM only routes (picks tools, the query type, the object and sessions) and the text is composed here.
+agent loop over the same tools (`tools.agent`). Either way the answer itself is computed from memory by
+`answers.Composer`; the LLM only routes (picks tools, the query type, the object and sessions) and the text is
+composed here. `ask_question` is the same as a query tool (MCP `ask`).
 """
 
 from __future__ import annotations
 
-import json
 import logging
 import re
-from typing import Any
+from typing import Annotated, Any
 
-from ltmem import prompts
-from ltmem.errors import AmbiguousError, InputError, LtMemError, NotFoundError
-from ltmem.models import ANSWER_MODELS, AskResult, AskTokens, AskToolCall, UnsupportedValue
-from ltmem.tools import registry
+from pydantic import Field
+
+from ltmem.errors import AmbiguousError, InputError, NotFoundError
+from ltmem.models import ANSWER_MODELS, AskResult, AskTokens, UnsupportedValue
 from ltmem.tools.answers import NEEDS_OBJECT, Composer
-from ltmem.tools.llm import LlmClient, LlmError
 from ltmem.tools.memory import Memory
 from ltmem.tools.router import CONFIDENCE_MIN, OBJECT_MIN_SCORE, find_object, mask_sessions, route, unsupported
 
 log = logging.getLogger(__name__)
-
-MAX_TOOL_RESULT_CHARS = 6000
-"""Tool results fed back to the LLM are cut here (they are compact JSON and usually far smaller)."""
-
-SUBMIT_TOOL: dict[str, Any] = registry.openai_tools((registry.get("answer_query"),), drop=("environment",))[0]
-"""The finishing call of the agent loop: `answer_query` (the same tool MCP clients get)."""
-_SUBMIT_SCHEMA = registry.get("answer_query")
-
-AGENT_TOOLS = tuple(registry.get(n) for n in ("find_objects", "get_live", "list_events", "list_sessions"))
-"""The tools the agent loop offers besides answer_query: enough to resolve names and check facts, few enough
-to keep the tool schemas cheap (the answer itself is computed from memory after answer_query)."""
 
 
 def tool_output_tokens(outputs: list[str]) -> int:
@@ -87,7 +75,7 @@ def ask(
     *,
     environment: str | None = None,
     llm: str = "none",
-    client: LlmClient | None = None,
+    client: Any = None,
 ) -> AskResult:
     """Answer one question. Raises LtMemError (unknown object, session, environment; LLM failure)."""
     question = question.strip()
@@ -113,7 +101,10 @@ def ask(
         raise
     if llm == "none":
         return _ask_router(memory, question, env)
-    return _ask_agent(memory, question, env, client or LlmClient.from_env())
+    from ltmem.tools.agent import ask_agent  # httpx and the tool registry only when an LLM is asked
+    from ltmem.tools.llm import LlmClient
+
+    return ask_agent(memory, question, env, client or LlmClient.from_env())
 
 
 def _routed(memory: Memory, question: str, env: str) -> Any:
@@ -147,97 +138,20 @@ def _ask_router(memory: Memory, question: str, env: str) -> AskResult:
     return AskResult.of(question, typed, composer.calls, tokens)
 
 
-def _ask_agent(memory: Memory, question: str, env: str, client: LlmClient, max_turns: int = 6) -> AskResult:
-    snap = memory.snapshot(env)
-    system = prompts.load("agent") + (
-        f"\n\nEnvironment: {json.dumps(env)}; sessions {snap.session_indices[:1]}..{snap.session_indices[-1:]}; "
-        f"{len(snap.tracks)} objects."
-    )
-    messages: list[dict[str, Any]] = [{"role": "system", "content": system}, {"role": "user", "content": question}]
-    tools = [*registry.openai_tools(AGENT_TOOLS, drop=("environment",)), SUBMIT_TOOL]
-    calls: list[AskToolCall] = []
-    outputs: list[str] = []
-    tokens = AskTokens()
-    retried = False
-    for _ in range(max_turns):
-        reply = _chat_with_retry(client, messages, tools)
-        tokens.prompt += reply.tokens_prompt
-        tokens.completion += reply.tokens_completion
-        if not reply.tool_calls:
-            if retried:
-                raise LlmError("the LLM answered without calling answer_query")
-            retried = True
-            messages.append({"role": "assistant", "content": reply.content or ""})
-            messages.append({"role": "user", "content": "Call answer_query with the type, object and sessions."})
-            continue
-        messages.append({**reply.raw_message, "role": "assistant"})
-        for call in reply.tool_calls:
-            try:
-                args = json.loads(call.arguments or "{}")
-                if not isinstance(args, dict):
-                    raise ValueError("arguments are not an object")
-            except ValueError as exc:
-                messages.append(_tool_msg(call.id, f"error: arguments are not a JSON object ({exc})"))
-                continue
-            if call.name == "answer_query":
-                result = _submit(memory, env, question, args, calls, tokens, outputs)
-                if result is not None:
-                    return result
-                messages.append(_tool_msg(call.id, "error: invalid answer_query arguments"))
-                continue
-            calls.append(AskToolCall(name=call.name, args=args))
-            try:
-                spec = registry.get(call.name)
-                args.setdefault("environment", env)
-                content = registry.compact_json(spec.run(memory, spec.validate(args)))
-            except LtMemError as exc:
-                content = f"error: {exc}"
-            outputs.append(content[:MAX_TOOL_RESULT_CHARS])
-            messages.append(_tool_msg(call.id, outputs[-1]))
-    raise LlmError(f"the LLM did not finish within {max_turns} turns")
-
-
-def _chat_with_retry(client: LlmClient, messages: list[dict[str, Any]], tools: list[dict[str, Any]]) -> Any:
-    """One chat turn; a failing, late or malformed reply is retried once, then it is a clear failure."""
-    try:
-        return client.chat(messages, tools=tools, max_tokens=400)
-    except LlmError as first:
-        log.info("LLM turn failed, retrying once: %s", first)
-    try:
-        return client.chat(messages, tools=tools, max_tokens=400)
-    except LlmError as exc:
-        raise LlmError(f"the LLM endpoint failed: {exc}") from exc
-
-
-def _submit(
+def ask_question(
     memory: Memory,
-    env: str,
-    question: str,
-    args: dict[str, Any],
-    calls: list[AskToolCall],
-    tokens: AskTokens,
-    outputs: list[str],
-) -> AskResult | None:
-    try:
-        args = _SUBMIT_SCHEMA.validate(args)
-    except InputError:
-        return None
-    composer = Composer(memory, env)
-    try:
-        typed = composer.answer(args["type"], args.get("object"), args.get("sessions") or [], args.get("narrow"))
-    except LtMemError as exc:
-        log.info("answer_query failed: %s", exc)
-        return AskResult(
-            question=question,
-            type=args["type"],
-            answer=None,
-            text=f"error: {exc}",
-            tool_calls=[*calls, *composer.calls],
-            tokens=tokens,
-        )
-    tokens.tool_output = tool_output_tokens([*outputs, *composer.outputs])
-    return AskResult.of(question, typed, [*calls, *composer.calls], tokens)
+    question: Annotated[str, Field(min_length=1, max_length=2000, description="a question in English")],
+    environment: Annotated[str | None, Field(description="environment; omit when there is one", max_length=200)] = None,
+) -> AskResult:
+    """Answer a question in words with the deterministic router, as `ltmem ask` does: the typed answer, its
+    text, the tool calls behind it and their tokens; `type` "unsupported" for what the memory cannot answer."""
+    return ask(memory, question, environment=environment)
 
 
-def _tool_msg(call_id: str, content: str) -> dict[str, Any]:
-    return {"role": "tool", "tool_call_id": call_id, "content": content}
+def __getattr__(name: str) -> Any:
+    # the agent loop's tool lists, for callers that read them here (loaded with the registry on first use)
+    if name in ("AGENT_TOOLS", "SUBMIT_TOOL"):
+        from ltmem.tools import agent
+
+        return getattr(agent, name)
+    raise AttributeError(name)

@@ -15,7 +15,7 @@ from typing import Annotated, Any, Union, get_args, get_origin
 from pydantic import BaseModel, ConfigDict, Field, Strict, ValidationError, create_model
 
 from ltmem.errors import InputError, NotFoundError
-from ltmem.tools import answers, queries
+from ltmem.tools import answers, ask, queries
 from ltmem.tools.memory import Memory
 
 MAX_INT = 2**31 - 1
@@ -133,6 +133,7 @@ TOOLS: tuple[ToolSpec, ...] = (
     ToolSpec("list_sessions", queries.list_sessions, "Sessions of an environment"),
     ToolSpec("memory_summary", queries.memory_summary, "Overview of the memory"),
     ToolSpec("answer_query", answers.answer_query, "Typed answer to one query type"),
+    ToolSpec("ask", ask.ask_question, "Answer a question in words"),
 )
 
 _BY_NAME = {t.name: t for t in TOOLS}

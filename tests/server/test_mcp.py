@@ -31,6 +31,7 @@ ARGS: dict[str, dict[str, Any]] = {
     "list_sessions": {},
     "memory_summary": {},
     "answer_query": {"type": "first_appearance", "object": "scissors"},
+    "ask": {"question": "Where is the chair now?"},
 }
 
 
