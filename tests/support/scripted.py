@@ -126,6 +126,19 @@ S9; the fridge is the most stable and stays in place; the white board last moved
 
 LAB_SESSIONS = 10
 
+OFFICE: Script = {
+    "backpack by the sofa": ("backpack", 0.6, {k: (1.0, 0.0, 0.0) for k in range(1, 5)}),
+    "backpack by the desk": ("backpack", 0.6, {1: (8, 4, 0), 2: (8, 4, 0), 3: (8, 7, 0), 4: (8, 7, 0)}),
+    "stool that stays": ("stool", 0.5, {k: (4.0, 4.0, 0.0) for k in range(1, 5)}),
+    "stool that goes": ("stool", 0.5, {1: (5, 1, 0), 2: (5, 1, 0), 3: "gone"}),
+    "sofa": ("sofa", 0.05, {k: (0.0, 0.5, 0.0) for k in range(1, 5)}),
+    "desk": ("desk", 0.05, {k: (9.0, 9.0, 0.0) for k in range(1, 5)}),
+}
+"""A four-session office with two objects per label: two backpacks (T0001 stays by the sofa, T0002 by the desk
+moves in S3) and two stools (T0003 stays, T0004 is gone from S3), with a sofa (T0005) and a desk (T0006)."""
+
+OFFICE_SESSIONS = 4
+
 PARKING_CARS = {1: 12, 2: 30, 3: 25, 4: 8, 5: 40, 6: 22}
 """Cars per session in the parking lot: busiest S5, quietest S4. Each car is seen in one session only (at
 (i, 0, 0), i = 0, 1, ...) and is gone in the next."""
@@ -224,19 +237,35 @@ def scripted_memory(root: Path, with_parking: bool = False) -> Path:
     return ingest(write_documents(docs, root / "sessions"), root / "mem")
 
 
-_CACHE: dict[bool, Path] = {}
+def office_memory(root: Path) -> Path:
+    """The scripted office (`OFFICE`) as session files under `root/sessions`, ingested into `root/mem`."""
+    docs = session_documents("office", OFFICE_SESSIONS, OFFICE, seed=3)
+    return ingest(write_documents(docs, root / "sessions"), root / "mem")
+
+
+_CACHE: dict[str, Path] = {}
 _ROOT: Path | None = None
+
+
+def _shared(name: str, build: Any) -> Path:
+    global _ROOT
+    if name not in _CACHE:
+        if _ROOT is None:
+            _ROOT = Path(tempfile.mkdtemp(prefix="ltmem-scripted-"))
+            atexit.register(shutil.rmtree, _ROOT, True)
+        _CACHE[name] = build(_ROOT / name)
+    return _CACHE[name]
 
 
 def shared_scripted_memory(with_parking: bool = True) -> Path:
     """The scripted memory, built once per test process (open it read-only; do not write to it)."""
-    global _ROOT
-    if with_parking not in _CACHE:
-        if _ROOT is None:
-            _ROOT = Path(tempfile.mkdtemp(prefix="ltmem-scripted-"))
-            atexit.register(shutil.rmtree, _ROOT, True)
-        _CACHE[with_parking] = scripted_memory(_ROOT / ("lab-parking" if with_parking else "lab"), with_parking)
-    return _CACHE[with_parking]
+    name = "lab-parking" if with_parking else "lab"
+    return _shared(name, lambda root: scripted_memory(root, with_parking))
+
+
+def shared_office_memory() -> Path:
+    """The scripted office (two objects per label), built once per test process (open it read-only)."""
+    return _shared("office", office_memory)
 
 
 def track_ids(store: Any, environment: str = "lab") -> dict[str, str]:
