@@ -47,7 +47,8 @@ def test_a_running_server_serves_the_replaced_session(tmp_path: Path) -> None:
                 )
                 assert run.returncode == 0, run.stderr.decode()
                 second = (await client.call_tool("get_live", {"object": "sofa"})).structured_content
-                events = (await client.call_tool("list_events", {"object": "sofa", "session_from": 3})).structured_content
+                since = {"object": "sofa", "session_from": 3}
+                events = (await client.call_tool("list_events", since)).structured_content
                 return first, second, events
 
     first, second, events = anyio.run(go)
