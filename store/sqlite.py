@@ -569,8 +569,10 @@ class SqliteStore:
         session_to: int | None = None,
         after_id: int | None = None,
         limit: int | None = None,
+        newest_first: bool = False,
     ) -> list[Event]:
-        """Delta memory in (session, track) order; `after_id` and `limit` page through it by event id."""
+        """Delta memory in (session, track) order; `after_id` and `limit` page through it by event id
+        (`newest_first`: in reverse, `after_id` then the id the page continues below)."""
         sql = [
             "SELECT id, session, track_id, type, observation_id, position_json, previous_position_json,"
             " displacement_m, decided_session, details_json FROM events WHERE environment = ?"
@@ -589,9 +591,9 @@ class SqliteStore:
             sql.append("AND session <= ?")
             args.append(session_to)
         if after_id is not None:
-            sql.append("AND id > ?")
+            sql.append("AND id < ?" if newest_first else "AND id > ?")
             args.append(after_id)
-        sql.append("ORDER BY id")
+        sql.append("ORDER BY id DESC" if newest_first else "ORDER BY id")
         if limit is not None:
             sql.append("LIMIT ?")
             args.append(limit)

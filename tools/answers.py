@@ -296,7 +296,8 @@ class Composer:
         return SessionValue(session=session), f"{_cap(_name(t.label))} {verb}."
 
     def _last_move(self, t: Any, s: list[int]) -> tuple[_Body, str]:
-        session = max((e.session for e in self._events(t, [EventType.MOVE])), default=None)
+        res = self.call(tq.list_events, object=t.track_id, types=[EventType.MOVE], order="newest", limit=1)
+        session = max((e.session for e in res.events), default=None)
         verb = f"last moved in Session {session}" if session else "never moved"
         return SessionValue(session=session), f"{_cap(_name(t.label))} {verb}."
 

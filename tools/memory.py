@@ -56,6 +56,7 @@ class StoreReader(Protocol):
         session_to: int | None = None,
         after_id: int | None = None,
         limit: int | None = None,
+        newest_first: bool = False,
     ) -> list[Any]: ...
     def label_counts(self, environment: str) -> dict[int, dict[str, int]]: ...
 

@@ -157,9 +157,11 @@ def list_events(
     limit: Annotated[int, Field(ge=1, le=500, description="events per page")] = 50,
     cursor: Cursor = None,
     include_none: Annotated[bool, Field(description="also the NONE events (an object seen unchanged)")] = False,
+    order: Annotated[Literal["oldest", "newest"], Field(description="oldest first, or newest first")] = "oldest",
 ) -> EventPage:
     """Delta memory: events (APPEAR, DISAPPEAR, MOVE, REAPPEAR, ALIGNMENT_FAILURE; NONE only with
-    `include_none` or in `types`), oldest first; pass `next_cursor` back as `cursor` for the next page."""
+    `include_none` or in `types`), oldest first (or newest: `order`, e.g. with `limit` 1 for the latest move);
+    pass `next_cursor` back as `cursor` for the next page."""
     snap = memory.snapshot(environment)
     track = memory.resolve(snap, object) if object is not None else None
     after = _offset(cursor, "e:") if cursor is not None else None
@@ -174,6 +176,7 @@ def list_events(
         session_to=session_to,
         after_id=after,
         limit=limit + 1,
+        newest_first=order == "newest",
     )
     more = len(events) > limit
     events = events[:limit]
