@@ -128,7 +128,10 @@ def _ask_router(memory: Memory, question: str, env: str) -> AskResult:
         assert why is not None
         return cannot_answer(question, why)
     if routed.type in NEEDS_OBJECT and routed.object is None:
-        labels = memory.snapshot(env).labels
+        snap = memory.snapshot(env)
+        if routed.unknown_object is not None:
+            raise memory.unknown(snap, routed.unknown_object)
+        labels = snap.labels
         raise NotFoundError(
             f"the question names no known object in environment '{env}'; known labels: " + ", ".join(labels[:25])
         )

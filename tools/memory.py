@@ -223,7 +223,7 @@ class Memory:
             return sorted(compatible, key=lambda t: t.track_id)
         hits = self._semantic_labels(snap, ref)
         if not hits:
-            raise self._unknown(snap, reference)
+            raise self.unknown(snap, reference)
         best_score = hits[0][1]
         close = [lab for lab, score in hits if score >= best_score - SEMANTIC_MARGIN]
         return sorted((t for lab in close for t in snap.by_key.get(q.label_key(lab), [])), key=lambda t: t.track_id)
@@ -235,7 +235,7 @@ class Memory:
         counted = (lab for per in self.label_counts(snap).values() for lab in per)
         if key in snap.by_key or any(q.label_key(lab) == key for lab in counted):
             return
-        raise self._unknown(snap, label)
+        raise self.unknown(snap, label)
 
     def _semantic_labels(self, snap: Snapshot, text: str) -> list[tuple[str, float]]:
         sims = self.label_similarity(snap, text)
@@ -253,7 +253,8 @@ class Memory:
             "pass one track_id as object"
         )
 
-    def _unknown(self, snap: Snapshot, reference: str) -> NotFoundError:
+    def unknown(self, snap: Snapshot, reference: str) -> NotFoundError:
+        """The error for a reference that names no object: what exists, with close matches."""
         labels = snap.labels[:MAX_LISTED]
         more = f" and {len(snap.labels) - MAX_LISTED} more" if len(snap.labels) > MAX_LISTED else ""
         close = difflib.get_close_matches(reference.strip().lower(), [lab.lower() for lab in snap.labels], n=3)

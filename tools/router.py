@@ -30,6 +30,12 @@ from ltmem.tools.router_data import ATTRIBUTES, CUES, ENGLISH, ORDINALS, PROTOTY
 CUE_BONUS = 0.05
 """Score added per unit of cue weight (capped at MAX_CUE_BONUS)."""
 MAX_CUE_BONUS = 0.3
+OBJECT_PENALTY = 0.3
+"""Taken off the types that need an object when the question names none, and off the others when it does."""
+UNKNOWN_OBJECT_MARGIN = 0.4
+"""How far a per-object reading (a phrase masked as the object) must beat the aggregate winner for the phrase to be
+taken for an unknown object: the object-fit penalty plus slack ("the highest number of moves" reads 0.36 better
+as move_count of "highest" than as most_moved; "where is the backpack" 0.69 better as a location)."""
 OBJECT_MIN_SCORE = 0.6
 """A phrase names a label when their similarity reaches this."""
 CONFIDENCE_MIN = 0.45
@@ -65,6 +71,8 @@ class Routed:
     bonus, before the object-fit penalty), which CONFIDENCE_MIN bounds."""
     narrow: str | None = None
     """The phrase that picks one of several objects of the label ("the other", "near the sofa", ...)."""
+    unknown_object: str | None = None
+    """A phrase in an object's place that names no known object (the question is then about it)."""
 
 
 def unsupported(question: str) -> UnsupportedValue | None:
@@ -218,9 +226,10 @@ def classify(
     n_sessions: int,
     embedder: TextEmbedder,
     span: tuple[int, int] | None = None,
-) -> tuple[str, float]:
-    """The query type and the confidence (see `Routed.score`); `has_object` None when the question names a label
-    shared by several tracks (a class of objects, e.g. "cars", fits both per-object and aggregate questions)."""
+) -> tuple[str, float, float]:
+    """The query type, the confidence (see `Routed.score`) and the type's own score; `has_object` None when the
+    question names a label shared by several tracks (a class of objects, e.g. "cars", fits both per-object and
+    aggregate questions)."""
     types, matrix = _prototype_matrix(id(embedder), embedder)
     masked = _masked(question, span)
     sims = matrix @ embedder.one(masked)
@@ -237,10 +246,10 @@ def classify(
         # how well the question's form is understood, whether or not it names a known object
         confidence = max(confidence, s)
         if has_object is not None and (t in NEEDS_OBJECT) != has_object:
-            s -= 0.3
+            s -= OBJECT_PENALTY
         scored[t] = s
     winner = max(scored, key=lambda t: scored[t])
-    return winner, confidence
+    return winner, confidence, scored[winner]
 
 
 def route(
@@ -273,8 +282,33 @@ def route(
             plain = re.findall(r"[a-z0-9]+", question.lower().replace("'s ", " "))
             span = next(((i, i + len(target)) for i in range(len(plain)) if plain[i : i + len(target)] == target), None)
     has_object = None if obj is not None and obj in (shared_labels or set()) else obj is not None
-    qtype, score = classify(question, has_object, len(sessions), embedder, span)
+    qtype, score, own = classify(question, has_object, len(sessions), embedder, span)
+    unknown = ids[0] if ids and obj is None else None  # a track id the memory does not hold
+    if obj is None and unknown is None and qtype not in NEEDS_OBJECT:
+        unknown, qtype = _unknown_object(question, len(sessions), embedder, qtype, own)
     if qtype == "session_diff" and len(sessions) == 1 and _SINCE.search(question) and last_session is not None:
         sessions = [sessions[0], last_session]  # "since S3": what changed after S3, up to now
     per_object = qtype in NEEDS_OBJECT
-    return Routed(qtype, obj if per_object else None, tuple(sessions), score, narrow if per_object else None)
+    return Routed(qtype, obj if per_object else None, tuple(sessions), score, narrow if per_object else None, unknown)
+
+
+def _unknown_object(
+    question: str, n_sessions: int, embedder: TextEmbedder, qtype: str, own: float
+) -> tuple[str | None, str]:
+    """A phrase in an object's place that names no known object ("Where is the backpack?" in a memory without
+    one): the question is about that object, not an aggregate question. A phrase is in an object's place when
+    masking it makes a per-object type beat the aggregate winner by UNKNOWN_OBJECT_MARGIN."""
+    words = re.findall(r"[a-z0-9]+", mask_sessions(question).lower().replace("'s ", " "))
+    best: tuple[float, str | None, str] = (own + UNKNOWN_OBJECT_MARGIN, None, qtype)
+    for i, j in _phrases(words, max_len=3):
+        if any(w in ENGLISH or w in ("n", "m") for w in words[i:j]):
+            continue
+        t, _, s = classify(question, True, n_sessions, embedder, _span_in(question, words[i:j]))
+        if t in NEEDS_OBJECT and s > best[0]:
+            best = (s, " ".join(words[i:j]), t)
+    return best[1], best[2]
+
+
+def _span_in(question: str, target: list[str]) -> tuple[int, int] | None:
+    plain = re.findall(r"[a-z0-9]+", question.lower().replace("'s ", " "))
+    return next(((i, i + len(target)) for i in range(len(plain)) if plain[i : i + len(target)] == target), None)

@@ -118,7 +118,9 @@ def _fill(text: str, ids: dict[str, str]) -> str:
 def _ask_cli(capsys: pytest.CaptureFixture[str], mem: Path, question: str, env: str | None) -> tuple[int, Any]:
     where = ["--environment", env] if env else []
     code = main(["ask", "--memory", str(mem), *where, "--json", question])
-    return code, json.loads(capsys.readouterr().out)
+    out = capsys.readouterr()
+    assert len(out.err.splitlines()) == (1 if code == 1 else 0), out.err  # an error is one line, never a traceback
+    return code, json.loads(out.out)
 
 
 def _tool_cli(capsys: pytest.CaptureFixture[str], mem: Path, name: str, args: dict[str, Any]) -> tuple[int, Any]:
@@ -339,3 +341,14 @@ def test_a_tie_for_the_busiest_session_is_stated_and_perception_metadata_stays_o
     assert [s["session"] for s in stats["sessions"]] == [2] and stats["next_cursor"] == "p:2"
     assert (stats["busiest_session"], stats["busiest_ties"], stats["total_sessions"]) == (2, [3], 3)
     assert "perception" not in stats["sessions"][0]["metadata"]
+
+
+@pytest.mark.parametrize(
+    ("question", "named"), [("Where is the backpack?", "backpack"), ("When did T0099 disappear?", "T0099")]
+)
+def test_a_question_about_an_unknown_object_is_not_turned_into_another_question(
+    capsys: pytest.CaptureFixture[str], question: str, named: str
+) -> None:
+    code, doc = _ask_cli(capsys, LAB, question, "lab")
+    assert code == 1 and doc["answer"] is None and doc["type"] is None
+    assert f"no object matches '{named}'" in doc["text"] and "known labels: robot dog" in doc["text"]
