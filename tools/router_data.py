@@ -186,7 +186,7 @@ CUES: dict[str, tuple[tuple[str, float], ...]] = {
         ("lost", 3), ("gone", 3),),
     "stable_set": (("never moved", 4), ("never been moved", 4), ("have never", 2), ("objects", 1), ("things", 1),
         ("items", 1), ("which things", 2), ("all the objects", 2), ("always", 2),),
-    "present_during": (("during", 2), ("throughout", 3), ("whole time", 3), ("the entire", 2), ("from session", 2),
+    "present_during": (("throughout", 3), ("whole time", 3), ("the entire", 2), ("from session", 2),
         ("–", 2), ("-s", 2), ("until", 2), ("through", 2), (" to s", 1),),
 }
 # fmt: on
