@@ -3,12 +3,12 @@
 
 The composer calls the query tools' functions (`ltmem.tools.queries`) directly, on typed results, and keeps
 each call and its compact JSON (what an agent would have read: `ltmem ask` counts its tokens). A description
-that fits several tracks is answered for each of them, unless a narrowing phrase picks some (`narrow`).
+that fits several tracks is answered for each of them, unless a narrowing phrase picks some (`narrow`,
+`ltmem.memory.candidates`).
 """
 
 from __future__ import annotations
 
-import re
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Annotated, Any
@@ -17,6 +17,7 @@ from pydantic import Field
 
 from ltmem.errors import InputError, NotFoundError
 from ltmem.memory import queries as q
+from ltmem.memory.candidates import Narrowing, narrowed, nearest_static, parse_narrowing, position
 from ltmem.models import (
     ANSWER_MODELS,
     ASK_TYPES,
@@ -71,39 +72,6 @@ RANKED = 3
 MAX_RANKED = 500
 
 Handler = Callable[["Composer", Any, list[int]], tuple[_Body, str]]
-
-
-@dataclass(frozen=True)
-class Narrowing:
-    """Which of several candidates a phrase picks: a track id, "the other", "near <anchor>", "the one that moved"."""
-
-    kind: str
-    """track, other, near or moved."""
-    phrase: str
-    anchor: str | None = None
-
-
-_NEAR = re.compile(r"\b(?:near|next to|beside|by|close to)\s+(?:the\s+)?([a-z][a-z ]{1,40}?)\s*[?.!,]?$", re.I)
-_TRACK = re.compile(r"\bT\d{3,}\b")
-
-
-def narrowing(phrase: str | None) -> Narrowing | None:
-    """The narrowing a phrase states, or None."""
-    if not phrase or not phrase.strip():
-        return None
-    text = phrase.strip()
-    if m := _TRACK.search(text):
-        return Narrowing("track", text, m.group(0))
-    if re.search(r"\bother\b", text, re.I):
-        return Narrowing("other", text)
-    if re.search(r"\b(?:moved|has moved|was moved|got moved|moves)\b", text, re.I):
-        return Narrowing("moved", text)
-    if m := _NEAR.search(text):
-        return Narrowing("near", text, m.group(1).strip())
-    raise InputError(
-        f"cannot narrow by {text!r}: use a track id, 'the other', 'near <object>' or 'the one that moved'",
-        field="narrow",
-    )
 
 
 def _name(label: str) -> str:
@@ -175,7 +143,7 @@ class Composer:
             body, text = handler(self, None, list(sessions))
             return model(type=qtype, answer=body, text=text)
         assert obj is not None
-        return self._per_object(model, handler, snap, obj, list(sessions), narrowing(narrow))
+        return self._per_object(model, handler, snap, obj, list(sessions), parse_narrowing(narrow))
 
     # -- several candidates -------------------------------------------------------------------
 
@@ -225,44 +193,26 @@ class Composer:
         )
 
     def _narrowed(self, snap: Snapshot, tracks: list[Any], narrow: Narrowing) -> list[Any]:
-        if narrow.kind == "track":
-            return [t for t in tracks if t.track_id == narrow.anchor]
-        if narrow.kind == "other":  # candidates in order of track id: "the other" is not the first one
-            return tracks[1:]
-        if narrow.kind == "moved":
-            return [t for t in tracks if t.move_count > 0]
-        anchors = [a for a in self.memory.candidates(snap, narrow.anchor or "") if a not in tracks]
-        placed = [a for a in anchors if _pos(a) is not None]
-        if not placed:
+        anchors = [a for a in self.memory.candidates(snap, narrow.anchor or "")] if narrow.kind == "near" else []
+        picked = narrowed(tracks, narrow, [a for a in anchors if a not in tracks])
+        if narrow.kind == "near" and not picked:
             raise NotFoundError(f"'{narrow.anchor}' has no known position to be near")
-        best = min(tracks, key=lambda t: _dist_to(t, placed))
-        return [best]
+        return picked
 
     def _candidate(self, snap: Snapshot, track: Any, chosen: bool) -> dict[str, Any]:
         """A `Candidate` (as its fields: the answer model validates it into its own body type)."""
+
+        def is_static(t: Any) -> bool:
+            stable = q.stability(t.volatility, self.memory.config.volatility) is Stability.STATIC
+            return Status(t.status) is Status.PRESENT and stable
+
         return {
             "track_id": track.track_id,
             "label": track.label,
-            "position": q.rounded(_pos(track)),
-            "near": self._landmark_near(snap, track),
+            "position": q.rounded(position(track)),
+            "near": nearest_static(track, snap.tracks, is_static),
             "chosen": chosen,
         }
-
-    def _landmark_near(self, snap: Snapshot, track: Any) -> str | None:
-        """The label of the stable object nearest to a track: how a person tells two backpacks apart."""
-        here = _pos(track)
-        if here is None:
-            return None
-        key = q.label_key(track.label)
-        stable = [
-            t
-            for t in snap.tracks
-            if q.label_key(t.label) != key
-            and Status(t.status) is Status.PRESENT
-            and q.stability(t.volatility, self.memory.config.volatility) is Stability.STATIC
-        ]
-        near = q.nearest(here, stable, _pos)
-        return None if near is None else str(near.label)
 
     # -- reads ----------------------------------------------------------------------------------
 
@@ -580,17 +530,6 @@ def _when(metadata: dict[str, Any] | None, recorded_at: str | None) -> str:
     if plain:
         return f" ({', '.join(plain[:3])})"
     return f" ({recorded_at})" if recorded_at else ""
-
-
-def _pos(track: Any) -> Sequence[float] | None:
-    return q.best_position(track.position, getattr(track, "hypotheses", None))
-
-
-def _dist_to(track: Any, anchors: Sequence[Any]) -> float:
-    here = _pos(track)
-    if here is None:
-        return float("inf")
-    return min(q.distance_m(here, p) for a in anchors if (p := _pos(a)) is not None)
 
 
 def answer_query(

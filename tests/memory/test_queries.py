@@ -64,3 +64,28 @@ def test_the_nearest_placed_record() -> None:
     others = [R(name="far", p=(9, 0, 0)), R(name="unplaced", p=None), R(name="near", p=(1, 1, 0))]
     assert q.nearest((0, 0, 0), others, lambda r: r.p).name == "near"
     assert q.nearest((0, 0, 0), [R(p=None)], lambda r: r.p) is None
+
+
+def test_a_phrase_narrows_several_candidates() -> None:
+    import pytest
+
+    from ltmem.errors import InputError
+    from ltmem.memory.candidates import narrowed, nearest_static, parse_narrowing
+
+    def track(tid: str, label: str, at: tuple[float, float, float] | None, moves: int = 0) -> R:
+        return R(track_id=tid, label=label, position=at, hypotheses=None, move_count=moves)
+
+    a, b = track("T0001", "bag", (0, 0, 0)), track("T0002", "bag", (9, 0, 0), moves=1)
+    sofa, desk = track("T3", "sofa", (1, 0, 0)), track("T4", "desk", (8, 1, 0))
+    assert narrowed([a, b], parse_narrowing("T0002")) == [b]  # type: ignore[arg-type]
+    assert narrowed([a, b], parse_narrowing("the other")) == [b]  # type: ignore[arg-type]
+    assert narrowed([a, b], parse_narrowing("the one that moved")) == [b]  # type: ignore[arg-type]
+    near = parse_narrowing("near the desk")
+    assert near is not None and near.anchor == "desk" and narrowed([a, b], near, [desk]) == [b]
+    assert narrowed([a, b], near, [track("T5", "desk", None)]) == []  # an anchor never placed
+    assert parse_narrowing(None) is None and parse_narrowing("  ") is None
+    with pytest.raises(InputError, match="cannot narrow by 'the blue one'"):
+        parse_narrowing("the blue one")
+    assert nearest_static(a, [a, b, sofa, desk], lambda t: True) == "sofa"  # another label, the nearest
+    assert nearest_static(b, [a, b, sofa, desk], lambda t: t.label != "desk") == "sofa"  # only static ones
+    assert nearest_static(track("T6", "bag", None), [sofa], lambda t: True) is None
