@@ -580,11 +580,12 @@ class SqliteStore:
                 tokens_prompt=r[12],
                 tokens_completion=r[13],
                 integrity=None if r[14] is None else json.loads(r[14]),
+                digest=r[15],
             )
             for r in self.conn.execute(
                 "SELECT idx, session_id, recorded_at, metadata_json, held, anchor_displacement_m, anchors,"
                 " n_observations, matches, new_tracks, holds, judge_calls, tokens_prompt, tokens_completion,"
-                " integrity_json FROM sessions WHERE environment = ? ORDER BY idx",
+                " integrity_json, digest FROM sessions WHERE environment = ? ORDER BY idx",
                 (env,),
             )
         ]
@@ -607,8 +608,10 @@ class SqliteStore:
         session_to: int | None = None,
         after_id: int | None = None,
         limit: int | None = None,
+        newest_first: bool = False,
     ) -> list[Event]:
-        """Delta memory in (session, track) order; `after_id` and `limit` page through it by event id."""
+        """Delta memory in (session, track) order; `after_id` and `limit` page through it by event id
+        (`newest_first`: in reverse, `after_id` then the id the page continues below)."""
         sql = [
             "SELECT id, session, track_id, type, observation_id, position_json, previous_position_json,"
             " displacement_m, decided_session, details_json FROM events WHERE environment = ?"
@@ -627,9 +630,9 @@ class SqliteStore:
             sql.append("AND session <= ?")
             args.append(session_to)
         if after_id is not None:
-            sql.append("AND id > ?")
+            sql.append("AND id < ?" if newest_first else "AND id > ?")
             args.append(after_id)
-        sql.append("ORDER BY id")
+        sql.append("ORDER BY id DESC" if newest_first else "ORDER BY id")
         if limit is not None:
             sql.append("LIMIT ?")
             args.append(limit)

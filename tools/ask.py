@@ -1,46 +1,39 @@
 """`ltmem ask`: question -> tool calls -> typed answer, by the deterministic router (no network) or by an LLM
-agent loop over the same tools. Either way the answer itself is computed from memory by `answers.Composer`;
-the LLM only routes (picks tools, the query type, the object and sessions) and the text is composed here.
+agent loop over the same tools (`tools.agent`). Either way the answer itself is computed from memory by
+`answers.Composer`; the LLM only routes (picks tools, the query type, the object and sessions) and the text is
+composed here. `ask_question` is the same as a query tool (MCP `ask`).
 """
 
 from __future__ import annotations
 
-import json
 import logging
 import re
-from typing import Any
+from typing import Annotated, Any
 
-import jsonschema
+from pydantic import Field
 
-from ltmem import prompts
-from ltmem.errors import AmbiguousError, InputError, LtMemError, NotFoundError
-from ltmem.models import AskResult, AskTokens, AskToolCall
-from ltmem.tools import registry
-from ltmem.tools.answers import ANSWER_SCHEMAS, NEEDS_OBJECT, Composer
-from ltmem.tools.llm import LlmClient, LlmError
+from ltmem.errors import AmbiguousError, InputError, NotFoundError
+from ltmem.models import ANSWER_MODELS, AskResult, AskTokens, UnsupportedValue
+from ltmem.tools.answers import NEEDS_OBJECT, Composer
 from ltmem.tools.memory import Memory
-from ltmem.tools.router import OBJECT_MIN_SCORE, find_object, mask_sessions, route
+from ltmem.tools.router import CONFIDENCE_MIN, OBJECT_MIN_SCORE, find_object, mask_sessions, route, unsupported
 
 log = logging.getLogger(__name__)
 
-MAX_TOOL_RESULT_CHARS = 6000
-"""Tool results fed back to the LLM are cut here (they are compact JSON and usually far smaller)."""
 
-SUBMIT_TOOL: dict[str, Any] = registry.openai_tools((registry.get("answer_query"),), drop=("environment",))[0]
-"""The finishing call of the agent loop: `answer_query` (the same tool MCP clients get)."""
-_SUBMIT_SCHEMA = registry.get("answer_query")
+def tool_output_tokens(outputs: list[str]) -> int:
+    """WordPiece tokens of the tool results an answer read (the counter of the evaluation's LLM figures)."""
+    from ltmem.evals.tokens import count_tokens
 
-AGENT_TOOLS = tuple(registry.get(n) for n in ("find_objects", "get_live", "list_events", "list_sessions"))
-"""The tools the agent loop offers besides answer_query: enough to resolve names and check facts, few enough
-to keep the tool schemas cheap (the answer itself is computed from memory after answer_query)."""
+    return sum(count_tokens(text) for text in outputs)
 
 
-_ANSWER_VALIDATORS = {t: jsonschema.Draft202012Validator(s) for t, s in ANSWER_SCHEMAS.items()}
-
-
-def _check_answer(qtype: str, answer: dict[str, Any]) -> None:
-    """Every answer leaves in its type's exact schema (a violation is a bug, so it raises)."""
-    _ANSWER_VALIDATORS[qtype].validate(answer)
+def cannot_answer(question: str, why: UnsupportedValue) -> AskResult:
+    """The `unsupported` answer: what the memory cannot answer, and why (no other type is forced onto it)."""
+    typed = ANSWER_MODELS["unsupported"](
+        type="unsupported", answer=why, text=f"cannot answer from memory: {why.detail}"
+    )
+    return AskResult.of(question, typed, [], AskTokens())
 
 
 def choose_environment(memory: Memory, question: str, environment: str | None) -> str:
@@ -82,7 +75,7 @@ def ask(
     *,
     environment: str | None = None,
     llm: str = "none",
-    client: LlmClient | None = None,
+    client: Any = None,
 ) -> AskResult:
     """Answer one question. Raises LtMemError (unknown object, session, environment; LLM failure)."""
     question = question.strip()
@@ -90,120 +83,78 @@ def ask(
         raise InputError("the question is empty", field="question")
     if len(question) > 2000:
         raise InputError("the question is longer than 2000 characters", field="question")
-    env = choose_environment(memory, question, environment)
+    if llm not in ("none", "openai"):
+        raise InputError(f"unknown --llm {llm!r}: none or openai", field="--llm")
+    if environment is not None:
+        memory.environment(environment)  # an unknown environment is an error before anything else
+    why = unsupported(question) if llm == "none" else None
+    if why is not None:
+        return cannot_answer(question, why)
+    try:
+        env = choose_environment(memory, question, environment)
+    except AmbiguousError:
+        # a question that no environment could answer is unsupported, whichever environment it meant
+        envs = memory.store.environments()
+        vague = [_not_understood(memory, question, e) for e in envs] if llm == "none" else [None]
+        if all(v is not None for v in vague) and vague[0] is not None:
+            return cannot_answer(question, vague[0])
+        raise
     if llm == "none":
         return _ask_router(memory, question, env)
-    if llm == "openai":
-        return _ask_agent(memory, question, env, client or LlmClient.from_env())
-    raise InputError(f"unknown --llm {llm!r}: none or openai", field="--llm")
+    from ltmem.tools.agent import ask_agent  # httpx and the tool registry only when an LLM is asked
+    from ltmem.tools.llm import LlmClient
+
+    return ask_agent(memory, question, env, client or LlmClient.from_env())
+
+
+def _routed(memory: Memory, question: str, env: str) -> Any:
+    snap = memory.snapshot(env)
+    shared = {tracks[0].label for tracks in snap.by_key.values() if len(tracks) > 1}
+    return route(question, snap.labels, snap.last_session, memory.embedder(), set(snap.by_id), shared)
+
+
+def _not_understood(memory: Memory, question: str, env: str) -> UnsupportedValue | None:
+    score = _routed(memory, question, env).score
+    if score >= CONFIDENCE_MIN:
+        return None
+    detail = f"the question fits none of the query types (routing score {score:.2f} < {CONFIDENCE_MIN:.2f})"
+    return UnsupportedValue(kind="not_understood", detail=detail)
 
 
 def _ask_router(memory: Memory, question: str, env: str) -> AskResult:
-    snap = memory.snapshot(env)
-    shared = {tracks[0].label for tracks in snap.by_key.values() if len(tracks) > 1}
-    routed = route(question, snap.labels, snap.last_session, memory.embedder(), set(snap.by_id), shared)
+    routed = _routed(memory, question, env)
+    if routed.score < CONFIDENCE_MIN:
+        why = _not_understood(memory, question, env)
+        assert why is not None
+        return cannot_answer(question, why)
     if routed.type in NEEDS_OBJECT and routed.object is None:
+        snap = memory.snapshot(env)
+        if routed.unknown_object is not None:
+            raise memory.unknown(snap, routed.unknown_object)
+        labels = snap.labels
         raise NotFoundError(
-            f"the question names no known object in environment '{env}'; known labels: " + ", ".join(snap.labels[:25])
+            f"the question names no known object in environment '{env}'; known labels: " + ", ".join(labels[:25])
         )
     composer = Composer(memory, env)
-    answer, text = composer.answer(routed.type, routed.object, routed.sessions)
-    _check_answer(routed.type, answer)
-    return AskResult(
-        question=question, type=routed.type, answer=answer, text=text, tool_calls=composer.calls, tokens=AskTokens()
-    )
+    typed = composer.answer(routed.type, routed.object, routed.sessions, routed.narrow)
+    tokens = AskTokens(tool_output=tool_output_tokens(composer.outputs))
+    return AskResult.of(question, typed, composer.calls, tokens)
 
 
-def _ask_agent(memory: Memory, question: str, env: str, client: LlmClient, max_turns: int = 6) -> AskResult:
-    snap = memory.snapshot(env)
-    system = prompts.load("agent") + (
-        f"\n\nEnvironment: {json.dumps(env)}; sessions {snap.session_indices[:1]}..{snap.session_indices[-1:]}; "
-        f"{len(snap.tracks)} objects."
-    )
-    messages: list[dict[str, Any]] = [{"role": "system", "content": system}, {"role": "user", "content": question}]
-    tools = [*registry.openai_tools(AGENT_TOOLS, drop=("environment",)), SUBMIT_TOOL]
-    calls: list[AskToolCall] = []
-    tokens = AskTokens()
-    retried = False
-    for _ in range(max_turns):
-        reply = _chat_with_retry(client, messages, tools)
-        tokens.prompt += reply.tokens_prompt
-        tokens.completion += reply.tokens_completion
-        if not reply.tool_calls:
-            if retried:
-                raise LlmError("the LLM answered without calling answer_query")
-            retried = True
-            messages.append({"role": "assistant", "content": reply.content or ""})
-            messages.append({"role": "user", "content": "Call answer_query with the type, object and sessions."})
-            continue
-        messages.append({**reply.raw_message, "role": "assistant"})
-        for call in reply.tool_calls:
-            try:
-                args = json.loads(call.arguments or "{}")
-                if not isinstance(args, dict):
-                    raise ValueError("arguments are not an object")
-            except ValueError as exc:
-                messages.append(_tool_msg(call.id, f"error: arguments are not a JSON object ({exc})"))
-                continue
-            if call.name == "answer_query":
-                result = _submit(memory, env, question, args, calls, tokens)
-                if result is not None:
-                    return result
-                messages.append(_tool_msg(call.id, "error: invalid answer_query arguments"))
-                continue
-            calls.append(AskToolCall(name=call.name, args=args))
-            try:
-                spec = registry.get(call.name)
-                args.setdefault("environment", env)
-                content = registry.compact_json(spec.run(memory, spec.validate(args)))
-            except LtMemError as exc:
-                content = f"error: {exc}"
-            messages.append(_tool_msg(call.id, content[:MAX_TOOL_RESULT_CHARS]))
-    raise LlmError(f"the LLM did not finish within {max_turns} turns")
+def ask_question(
+    memory: Memory,
+    question: Annotated[str, Field(min_length=1, max_length=2000, description="a question in English")],
+    environment: Annotated[str | None, Field(description="environment; omit when there is one", max_length=200)] = None,
+) -> AskResult:
+    """Answer a question in words with the deterministic router, as `ltmem ask` does: the typed answer, its
+    text, the tool calls behind it and their tokens; `type` "unsupported" for what the memory cannot answer."""
+    return ask(memory, question, environment=environment)
 
 
-def _chat_with_retry(client: LlmClient, messages: list[dict[str, Any]], tools: list[dict[str, Any]]) -> Any:
-    """One chat turn; a failing, late or malformed reply is retried once, then it is a clear failure."""
-    try:
-        return client.chat(messages, tools=tools, max_tokens=400)
-    except LlmError as first:
-        log.info("LLM turn failed, retrying once: %s", first)
-    try:
-        return client.chat(messages, tools=tools, max_tokens=400)
-    except LlmError as exc:
-        raise LlmError(f"the LLM endpoint failed: {exc}") from exc
+def __getattr__(name: str) -> Any:
+    # the agent loop's tool lists, for callers that read them here (loaded with the registry on first use)
+    if name in ("AGENT_TOOLS", "SUBMIT_TOOL"):
+        from ltmem.tools import agent
 
-
-def _submit(
-    memory: Memory, env: str, question: str, args: dict[str, Any], calls: list[AskToolCall], tokens: AskTokens
-) -> AskResult | None:
-    try:
-        args = _SUBMIT_SCHEMA.validate(args)
-    except InputError:
-        return None
-    composer = Composer(memory, env)
-    try:
-        answer, text = composer.answer(args["type"], args.get("object"), args.get("sessions") or [])
-    except LtMemError as exc:
-        log.info("answer_query failed: %s", exc)
-        return AskResult(
-            question=question,
-            type=args["type"],
-            answer=None,
-            text=f"error: {exc}",
-            tool_calls=[*calls, *composer.calls],
-            tokens=tokens,
-        )
-    _check_answer(args["type"], answer)
-    return AskResult(
-        question=question,
-        type=args["type"],
-        answer=answer,
-        text=text,
-        tool_calls=[*calls, *composer.calls],
-        tokens=tokens,
-    )
-
-
-def _tool_msg(call_id: str, content: str) -> dict[str, Any]:
-    return {"role": "tool", "tool_call_id": call_id, "content": content}
+        return getattr(agent, name)
+    raise AttributeError(name)

@@ -7,6 +7,7 @@ resolution (exact id, unique label, then semantic match).
 from __future__ import annotations
 
 import difflib
+import json
 import logging
 import re
 import threading
@@ -55,6 +56,7 @@ class StoreReader(Protocol):
         session_to: int | None = None,
         after_id: int | None = None,
         limit: int | None = None,
+        newest_first: bool = False,
     ) -> list[Any]: ...
     def label_counts(self, environment: str) -> dict[int, dict[str, int]]: ...
     def config(self, environment: str) -> Config | None: ...
@@ -116,15 +118,14 @@ class Memory:
 
     def snapshot(self, environment: str | None) -> Snapshot:
         env = self.environment(environment)
-        sessions = sorted(self.store.sessions(env), key=lambda s: s.index)
-        signature = tuple((s.index, s.id, s.held, s.observations, s.recorded_at) for s in sessions)
+        signature = _signature(self.store.sessions(env))
         snap = self._snapshots.get(env)
         if snap is not None and snap.signature == signature:
             return snap
         with self._read_transaction():
             # sessions and tracks from one committed state, even while another process ingests
             sessions = sorted(self.store.sessions(env), key=lambda s: s.index)
-            signature = tuple((s.index, s.id, s.held, s.observations, s.recorded_at) for s in sessions)
+            signature = _signature(sessions)
             tracks = sorted(self.store.tracks(env), key=lambda t: t.track_id)
             # Meta counts in the same read transaction, so they never run ahead of the sessions above.
             counts = self.store.label_counts(env)
@@ -202,35 +203,36 @@ class Memory:
 
     def resolve(self, snap: Snapshot, reference: str) -> Any:
         """The one track a reference names: exact track id, then unique label, then semantic match."""
+        tracks = self.candidates(snap, reference)
+        if len(tracks) == 1:
+            return tracks[0]
+        raise self._ambiguous(snap, reference, tracks)
+
+    def candidates(self, snap: Snapshot, reference: str) -> list[Any]:
+        """Every track a reference may name (one for a track id or a unique label; several when a label or
+        description fits several equally), by track id; NotFoundError when none does."""
         ref = reference.strip()
         if not ref:
             raise InputError("object must not be empty", field="object")
         track = snap.by_id.get(ref) or snap.by_id.get(ref.upper())
         if track is not None:
-            return track
+            return [track]
         if not snap.tracks:
             raise NotFoundError(f"environment '{snap.environment}' has no objects yet")
         exact = snap.by_key.get(q.label_key(ref))
         if exact:
-            if len(exact) == 1:
-                return exact[0]
-            raise self._ambiguous(snap, reference, exact)
+            return list(exact)
         # The labels re-identification would take for this one (ltmem.memory.labels: "couch" for a sofa).
         matcher = self.labels()
         compatible = [t for lab in snap.labels if matcher.compatible(ref, lab) for t in snap.by_key[q.label_key(lab)]]
         if compatible:
-            if len(compatible) == 1:
-                return compatible[0]
-            raise self._ambiguous(snap, reference, compatible)
+            return sorted(compatible, key=lambda t: t.track_id)
         hits = self._semantic_labels(snap, ref)
         if not hits:
-            raise self._unknown(snap, reference)
-        best_label, best_score = hits[0]
+            raise self.unknown(snap, reference)
+        best_score = hits[0][1]
         close = [lab for lab, score in hits if score >= best_score - SEMANTIC_MARGIN]
-        pool = [t for lab in close for t in snap.by_key.get(q.label_key(lab), [])]
-        if len(pool) == 1:
-            return pool[0]
-        raise self._ambiguous(snap, reference, pool)
+        return sorted((t for lab in close for t in snap.by_key.get(q.label_key(lab), [])), key=lambda t: t.track_id)
 
     def check_label(self, snap: Snapshot, label: str) -> None:
         """A label filter must name a label the environment holds: a typo is the same not-found error as an
@@ -239,7 +241,7 @@ class Memory:
         counted = (lab for per in self.label_counts(snap).values() for lab in per)
         if key in snap.by_key or any(q.label_key(lab) == key for lab in counted):
             return
-        raise self._unknown(snap, label)
+        raise self.unknown(snap, label)
 
     def _semantic_labels(self, snap: Snapshot, text: str) -> list[tuple[str, float]]:
         sims = self.label_similarity(snap, text)
@@ -257,7 +259,8 @@ class Memory:
             "pass one track_id as object"
         )
 
-    def _unknown(self, snap: Snapshot, reference: str) -> NotFoundError:
+    def unknown(self, snap: Snapshot, reference: str) -> NotFoundError:
+        """The error for a reference that names no object: what exists, with close matches."""
         labels = snap.labels[:MAX_LISTED]
         more = f" and {len(snap.labels) - MAX_LISTED} more" if len(snap.labels) > MAX_LISTED else ""
         close = difflib.get_close_matches(reference.strip().lower(), [lab.lower() for lab in snap.labels], n=3)
@@ -323,6 +326,15 @@ class Memory:
         if key not in snap._rankings:
             snap._rankings[key] = q.rank_tracks(snap.tracks, by=by, most=most)
         return snap._rankings[key]
+
+
+def _signature(sessions: Sequence[SessionRecord]) -> tuple[Any, ...]:
+    """What a snapshot is valid for: each session's content digest (a replaced session has another) and what
+    ingesting decided of it (held, realigned)."""
+    return tuple(
+        (s.index, s.id, s.digest, s.held, s.observations, json.dumps(s.integrity, sort_keys=True))
+        for s in sorted(sessions, key=lambda s: s.index)
+    )
 
 
 _RELATION = re.compile(r"\s+(?:near|next to|beside|by|close to|around|at|in front of|behind)\s+(?:the\s+)?", re.I)
