@@ -2,7 +2,7 @@
 
 A scenario is a folder with `sessions/*.json` (`ltmem.session/v1`) and `ground_truth.json`
 (`ltmem.groundtruth/v1`). Every method builds a fresh memory per scenario in a work folder and is scored with
-`ltmem.evals.metrics`: Event F1 / precision / recall, QA-Event, QA-Freq (plus QA-Live and QA-Stats), identity
+`ltmem.evals.metrics`: Event F1 / precision / recall, QA-Event, QA-Freq (plus QA-Live, QA-More and QA-Stats), identity
 purity and fragmentation, LLM tokens and wall seconds. Figures over several scenarios are pooled: event counts
 (true positives, predicted, actual) and question counts are summed before the ratios are taken.
 """
@@ -168,7 +168,10 @@ def _answer_questions(store: Any, items: list[dict[str, Any]], environment: str)
             log.debug("%s: %s", item["id"], exc)
             answers[item["id"]] = None
             continue
-        answers[item["id"]] = result.answer
+        doc = result.model_dump(mode="json")
+        candidates = doc.get("candidates")
+        # a label several tracks share is answered per candidate: scored as the set of their answers
+        answers[item["id"]] = {"candidates": [c.get("answer") for c in candidates]} if candidates else doc["answer"]
         tokens += result.tokens.prompt + result.tokens.completion
     return answers, tokens
 
@@ -545,13 +548,14 @@ def format_tables(evaluation: Evaluation) -> str:
                     f"counted by {llm['tokens_counted_by']}."]
         out += ["", "Ablation", ""]
         out += list(_rows(headers[:7], [row(m)[:7] for m in ablation])) if ablation else ["(no ablation method run)"]
-    extra_headers = ["Method", "Precision", "Recall", "QA-Live", "QA-Stats", "Purity", "Tracks/object"]
+    extra_headers = ["Method", "Precision", "Recall", "QA-Live", "QA-More", "QA-Stats", "Purity", "Tracks/object"]
     extra = [
         [
             evaluation.label(m),
             _fmt(figures[m]["precision"]),
             _fmt(figures[m]["recall"]),
             _fmt(figures[m]["qa_live"]),
+            _fmt(figures[m]["qa_more"]),
             _fmt(figures[m]["qa_stats"]),
             _fmt(figures[m]["purity"]),
             _fmt(figures[m]["fragmentation"], 2),

@@ -98,11 +98,14 @@ QA_LIVE_TYPES = ("current_location", "landmark")
 """Current-state questions (Live memory), reported as QA-Live."""
 QA_STATS_TYPES = ("busiest_session", "quietest_session")
 """Spatial-statistics questions (per-session counts), reported as QA-Stats."""
+QA_MORE_TYPES = ("session_diff", "inventory", "disappearance", "stable_set", "present_during")
+"""Questions beyond the paper's taxonomy that people also ask, reported as QA-More (not compared with the paper)."""
 QA_CATEGORIES: dict[str, tuple[str, ...]] = {
     "qa_event": QA_EVENT_TYPES,
     "qa_freq": QA_FREQ_TYPES,
     "qa_live": QA_LIVE_TYPES,
     "qa_stats": QA_STATS_TYPES,
+    "qa_more": QA_MORE_TYPES,
 }
 POSITION_TOLERANCE_M = 0.3
 """Two positions match when their Euclidean distance is at most this."""
@@ -127,8 +130,10 @@ def _is_position(value: Any) -> bool:
 
 
 def values_match(got: Any, expected: Any, tolerance_m: float = POSITION_TOLERANCE_M) -> bool:
-    """Exact structural match, except that [x, y, z] positions match within `tolerance_m` (Euclidean) and
-    `track_id` fields are not compared. Booleans never equal numbers; ints and floats compare by value."""
+    """Structural match of an answer against the expected one: every field the expected answer holds must match
+    (fields it does not hold are not asked about; `track_id` is never compared); [x, y, z] positions match within
+    `tolerance_m` (Euclidean); a list of records (candidates, tied objects, changes) matches as a set, one record
+    to one; other lists match in order. Booleans never equal numbers; ints and floats compare by value."""
     if _is_position(expected):
         if not _is_position(got):
             return False
@@ -136,22 +141,52 @@ def values_match(got: Any, expected: Any, tolerance_m: float = POSITION_TOLERANC
     if isinstance(expected, dict):
         if not isinstance(got, dict):
             return False
-        keys = (set(expected) | set(got)) - IGNORED_KEYS
-        return all(k in got and k in expected and values_match(got[k], expected[k], tolerance_m) for k in keys)
+        keys = set(expected) - IGNORED_KEYS
+        return all(k in got and values_match(got[k], expected[k], tolerance_m) for k in keys)
     if isinstance(expected, list):
-        return (
-            isinstance(got, list)
-            and len(got) == len(expected)
-            and all(values_match(g, e, tolerance_m) for g, e in zip(got, expected, strict=True))
-        )
+        if not isinstance(got, list) or len(got) != len(expected):
+            return False
+        if expected and all(isinstance(e, dict) for e in expected):
+            return _same_records(got, expected, tolerance_m)
+        return all(values_match(g, e, tolerance_m) for g, e in zip(got, expected, strict=True))
     if isinstance(expected, bool) or isinstance(got, bool):
         return type(got) is type(expected) and got == expected
     return bool(got == expected)
 
 
+def _same_records(got: list[Any], expected: list[Any], tolerance_m: float) -> bool:
+    """One-to-one: every expected record matched by a distinct answer record (small lists: a search is cheap)."""
+    used = [False] * len(got)
+
+    def place(i: int) -> bool:
+        if i == len(expected):
+            return True
+        for j, g in enumerate(got):
+            if not used[j] and values_match(g, expected[i], tolerance_m):
+                used[j] = True
+                if place(i + 1):
+                    return True
+                used[j] = False
+        return False
+
+    return place(0)
+
+
+def _leaders(got: Any) -> set[Any]:
+    """A ranking answer's leader and the ties it states (labels, or session indices)."""
+    if not isinstance(got, dict):
+        return set()
+    first = got.get("object", got.get("session"))
+    ties = [t.get("object") if isinstance(t, dict) else t for t in got.get("ties") or []]
+    return {first, *ties}
+
+
 def answer_correct(got: Any, item: dict[str, Any], tolerance_m: float = POSITION_TOLERANCE_M) -> bool:
-    """Whether an answer matches a ground-truth QA item's `answer` or any answer in its `accept` list."""
+    """Whether an answer matches a ground-truth QA item's `answer` or any answer in its `accept` list; a ranking
+    with tied leaders (`tied`) must state every one of them, and no other."""
     if got is None:
+        return False
+    if item.get("tied") and _leaders(got) != set(item["tied"]):
         return False
     return any(values_match(got, a, tolerance_m) for a in [item["answer"], *item.get("accept", [])])
 

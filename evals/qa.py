@@ -104,6 +104,31 @@ TEMPLATES: dict[str, tuple[str, ...]] = {
         "Where was the {obj} in each of the sessions?",
         "Give the complete record of the {obj}'s positions through time.",
     ),
+    "session_diff": (
+        "Between Session {a} and Session {b}, which objects were added, taken away or shifted?",
+        "Tell me every alteration to the room from S{a} up to S{b}.",
+        "Which objects came, went or changed place after S{a} and by S{b}?",
+    ),
+    "inventory": (
+        "How many things does the memory count in the room at present?",
+        "Give me a tally of the items around at the latest visit.",
+        "What does the room contain as of the newest session?",
+    ),
+    "disappearance": (
+        "At which visits was the {obj} no longer to be found?",
+        "When did the {obj} vanish?",
+        "In what sessions did the {obj} drop out of sight for good or for a while?",
+    ),
+    "stable_set": (
+        "Which objects stayed put through every session?",
+        "List the items that nobody ever shifted.",
+        "Name everything that kept exactly the same place the whole time.",
+    ),
+    "present_during": (
+        "Was the {obj} around for all of Sessions {a} to {b}?",
+        "From S{a} through S{b}, was the {obj} there at every visit?",
+        "Did the {obj} stay in the room without a break between Session {a} and Session {b}?",
+    ),
     "busiest_session": (
         "When was the car park at its busiest?",
         "Which session was the busiest one for the car park?",
@@ -137,7 +162,20 @@ QUOTAS: dict[str, int] = {
     "last_move": 3,
     "current_location": 3,
     "trajectory": 3,
+    "session_diff": 3,
+    "inventory": 1,
+    "disappearance": 3,
+    "stable_set": 1,
+    "present_during": 3,
 }
+SINCE_WORDING = "Since Session {a}, what has been added, removed or shifted?"
+"""A session diff up to the last session ("since")."""
+HELD_PER_SESSION = 2
+"""Questions naming each misaligned (held) session: did an object move then (by the truth's convention a change
+there is dated to the next verified session, so no), and was an object there."""
+TWIN_QUESTIONS = 2
+"""Questions about a label that several objects share, answered per candidate (where each is, how often each
+moved)."""
 
 
 def r2(p: Vec3 | None) -> list[float] | None:
@@ -222,13 +260,22 @@ def lab_questions(
         o.id for o in scene.objects if catalog.position_sigma_m(o.size_m, noise) <= catalog.POSITION_QA_SIGMA_M
     }
 
-    def ask(qtype: str, answer: dict[str, Any], accept: list[dict[str, Any]] | None = None, **slots: Any) -> None:
-        wording = TEMPLATES[qtype][int(rng.integers(len(TEMPLATES[qtype])))]
+    def ask(
+        qtype: str,
+        answer: dict[str, Any],
+        accept: list[dict[str, Any]] | None = None,
+        wording: str | None = None,
+        tied: list[str] | None = None,
+        **slots: Any,
+    ) -> None:
+        wording = wording or TEMPLATES[qtype][int(rng.integers(len(TEMPLATES[qtype])))]
         if "obj" in slots:
             slots["obj"] = f.label[slots["obj"]]
         item: dict[str, Any] = {"id": "", "question": wording.format(**slots), "type": qtype, "answer": answer}
         if accept:
             item["accept"] = accept
+        if tied:
+            item["tied"] = tied
         out.append(item)
 
     U = f.unique
@@ -321,9 +368,10 @@ def lab_questions(
 
     counts = {o.id: len(f.moves(o.id)) for o in scene.objects}
     top = max(counts.values(), default=0)
-    leaders = [o for o, c in counts.items() if c == top]
-    if top > 0 and len(leaders) == 1 and leaders[0] in U:
-        ask("most_moved", {"object": f.label[leaders[0]], "track_id": None, "count": top})
+    leaders = list(dict.fromkeys(f.label[o] for o, c in counts.items() if c == top))
+    if top > 0:  # a tie is asked too: any leader answers, and every tied one must be stated (`tied`)
+        answers = [{"object": label, "track_id": None, "count": top} for label in leaders]
+        ask("most_moved", answers[0], accept=answers[1:], tied=leaders if len(leaders) > 1 else None)
 
     now = [o.id for o in scene.objects if f.pos[o.id][last] is not None]
     if now:
@@ -332,7 +380,7 @@ def lab_questions(
         winners = sorted((o for o in now if f.changes(o) == fewest), key=lambda o: (rank[f.cls[o]], f.label[o]))
         labels = list(dict.fromkeys(f.label[o] for o in winners))
         answers = [{"object": label, "track_id": None, "count": fewest} for label in labels]
-        ask("most_stable", answers[0], accept=answers[1:])
+        ask("most_stable", answers[0], accept=answers[1:], tied=labels if len(labels) > 1 else None)
 
     for o in _pick(rng, movers, QUOTAS["last_move"] - 1) + _pick(rng, still, 1):
         ask("last_move", {"session": max(f.moves(o), default=None)}, obj=o)
@@ -358,10 +406,111 @@ def lab_questions(
             rows.append({"session": t, "present": known[0], "position": r2(known[1])})
         ask("trajectory", {"positions": rows}, obj=o)
 
+    _more_questions(rng, f, ask, precise)
     for i, item in enumerate(out, start=1):
         item["id"] = f"q{i:03d}"
     return out
 
+
+def _more_questions(rng: np.random.Generator, f: _Facts, ask: Callable[..., None], precise: set[str]) -> None:
+    """Beyond the paper's taxonomy and its easy cases: the types people also ask (session diff, inventory,
+    disappearance, stable set, presence over a range), sessions the integrity check held, and labels that
+    several objects share."""
+    U, last = f.unique, f.T
+    regular = f.regular
+
+    # session diff: every state change after Sa up to Sb, grouped by type (labels and places, no track ids)
+    spans = [(a, b) for i, a in enumerate(regular) for b in regular[i + 1 : i + 4]]
+    spans += [(a, last) for a in regular[-4:-1] if (a, last) not in spans]
+    for a, b in _pick(rng, spans, QUOTAS["session_diff"]):
+        changes: dict[str, list[dict[str, Any]]] = {}
+        for o in f.scene.objects:
+            for e in f.by_object[o.id]:
+                if a < e["session"] <= b:
+                    where = e["position"] if e["type"] != "DISAPPEAR" else e["previous_position"]
+                    row = {"label": o.label, "session": e["session"], "position": r2(where)}
+                    changes.setdefault(e["type"], []).append(row)
+        total = sum(len(v) for v in changes.values())
+        since = b == last and rng.random() < 0.5  # "since Sa": up to the last session
+        ask(
+            "session_diff",
+            {"session_from": a, "session_to": b, "total": total, "changes": changes},
+            wording=SINCE_WORDING.format(a=a) if since else None,
+            a=a,
+            b=b,
+        )
+
+    # inventory: how many objects are there as of the last session (the memory's last known state of each)
+    known_now = [o.id for o in f.scene.objects if _last_known(f, o.id, last)[0]]
+    for _ in range(QUOTAS["inventory"]):
+        ask("inventory", {"as_of_session": last, "count": len(known_now)})
+
+    # disappearance: the sessions an object went missing in (half of the objects asked about never did)
+    gone = [o for o in U if any(e["type"] == "DISAPPEAR" for e in f.by_object[o])]
+    kept = [o for o in U if o not in gone and f.first(o) is not None]
+    for o in _balanced(rng, gone, kept, QUOTAS["disappearance"]):
+        sessions = [e["session"] for e in f.by_object[o] if e["type"] == "DISAPPEAR"]
+        back = [e["session"] for e in f.by_object[o] if e["type"] == "REAPPEAR"]
+        ask(
+            "disappearance",
+            {"sessions": sessions, "reappeared": back, "present_now": _last_known(f, o, last)[0]},
+            obj=o,
+        )
+
+    # stable set: every object with the fewest moves (all of them, tied)
+    seen_once = [o.id for o in f.scene.objects if f.first(o.id) is not None]
+    if seen_once:
+        fewest = min(len(f.moves(o)) for o in seen_once)
+        tied = [{"object": f.label[o], "track_id": None} for o in seen_once if len(f.moves(o)) == fewest]
+        for _ in range(QUOTAS["stable_set"]):
+            ask("stable_set", {"moves": fewest, "objects": tied})
+
+    # presence over a range of sessions the robot could see the object in
+    ranges = [
+        (o, a, b)
+        for o in U
+        for i, a in enumerate(regular)
+        for b in regular[i + 2 : i + 5]
+        if all(f.askable(o, t) for t in range(a, b + 1))
+    ]
+    there = [r for r in ranges if all(f.pos[r[0]][t] is not None for t in range(r[1], r[2] + 1))]
+    for o, a, b in _balanced(rng, there, [r for r in ranges if r not in there], QUOTAS["present_during"]):
+        value = all(f.pos[o][t] is not None for t in range(a, b + 1))
+        ask("present_during", {"session_from": a, "session_to": b, "value": value}, obj=o, a=a, b=b)
+
+    # held sessions: nothing is dated to a misaligned session; whether an object was there is still known
+    for t in sorted(f.misaligned):
+        known = [o for o in U if f.first(o) is not None and f.first(o) < t]  # type: ignore[operator]
+        for o in _pick(rng, known, HELD_PER_SESSION // 2):
+            ask("moved_at", {"value": False}, obj=o, t=t)
+        for o in _pick(rng, known, HELD_PER_SESSION - HELD_PER_SESSION // 2):
+            ask("present_at", {"value": f.pos[o][t] is not None}, obj=o, t=t)
+
+    # shared labels (twins, repeated classes): the answer is one per candidate
+    by_label: dict[str, list[str]] = {}
+    for o in f.scene.objects:
+        if f.first(o.id) is not None:
+            by_label.setdefault(o.label, []).append(o.id)
+    shared = [ids for ids in by_label.values() if len(ids) > 1]
+    for ids in _pick(rng, shared, TWIN_QUESTIONS):
+        if all(o in precise and any(f.seen[o].values()) for o in ids) and rng.random() < 0.5:
+            rows = []
+            for o in ids:
+                as_of = max(t for t, seen in f.seen[o].items() if seen)
+                rows.append({"position": r2(f.pos[o][as_of]), "as_of_session": as_of})
+            ask("current_location", {"candidates": rows}, obj=ids[0])
+        else:
+            ask("move_count", {"candidates": [{"count": len(f.moves(o))} for o in ids]}, obj=ids[0])
+
+
+def _last_known(f: _Facts, oid: str, t: int) -> tuple[bool, Vec3 | None]:
+    """Whether the object was there, as of session t, by what the robot last saw of it (or of its place)."""
+    for s in range(t, 0, -1):
+        if f.seen[oid].get(s):
+            return True, f.pos[oid][s]
+        if s in f.regular and f.pos[oid][s] is None and f.first(oid) is not None and f.first(oid) <= s:  # type: ignore[operator]
+            return False, None
+    return False, None
 
 def parking_questions(rng: np.random.Generator, scene: Scene) -> list[dict[str, Any]]:
     """Spatial statistics: the busiest and the quietest session, each in several wordings."""
@@ -374,12 +523,16 @@ def parking_questions(rng: np.random.Generator, scene: Scene) -> list[dict[str, 
         "quietest_session": lambda: min(counts, key=lambda t: (counts[t], t)),
     }
     for qtype, best in pick.items():
-        values = sorted(counts.values(), reverse=qtype == "busiest_session")
-        if len(values) > 1 and values[0] == values[1]:
-            continue  # no unique answer
+        top = counts[best()]
+        tied = sorted(t for t, c in counts.items() if c == top)  # a tie is asked too: every tied session stated
         wordings = TEMPLATES[qtype]
         for i in rng.permutation(len(wordings)):
-            out.append({"id": "", "question": wordings[int(i)], "type": qtype, "answer": {"session": best()}})
+            answer = {"session": best()}
+            item: dict[str, Any] = {"id": "", "question": wordings[int(i)], "type": qtype, "answer": answer}
+            if len(tied) > 1:
+                item["accept"] = [{"session": t} for t in tied if t != best()]
+                item["tied"] = tied
+            out.append(item)
     for i, item in enumerate(out, start=1):
         item["id"] = f"q{i:03d}"
     return out
