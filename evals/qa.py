@@ -29,9 +29,9 @@ import numpy as np
 from ltmem.evals import catalog
 from ltmem.evals.groundtruth import observed, placements_by_object
 from ltmem.evals.scene import Scene, Vec3
-from ltmem.models import QUERY_TYPES
+from ltmem.models import ASK_TYPES
 
-QA_TYPES = QUERY_TYPES
+QA_TYPES = ASK_TYPES
 
 TEMPLATES: dict[str, tuple[str, ...]] = {
     "first_appearance": (
@@ -106,27 +106,27 @@ TEMPLATES: dict[str, tuple[str, ...]] = {
     ),
     "session_diff": (
         "Between Session {a} and Session {b}, which objects were added, taken away or shifted?",
-        "Tell me every alteration to the room from S{a} up to S{b}.",
-        "Which objects came, went or changed place after S{a} and by S{b}?",
+        "List every alteration in the room between S{a} and S{b}.",
+        "Which objects arrived, left or were shifted after S{a} and by S{b}?",
     ),
     "inventory": (
-        "How many things does the memory count in the room at present?",
-        "Give me a tally of the items around at the latest visit.",
+        "What number of items does the room hold right now?",
+        "Give me a tally of the items around on the newest visit.",
         "What does the room contain as of the newest session?",
     ),
     "disappearance": (
-        "At which visits was the {obj} no longer to be found?",
-        "When did the {obj} vanish?",
+        "At which visits was the {obj} nowhere to be seen?",
+        "When did the {obj} go astray?",
         "In what sessions did the {obj} drop out of sight for good or for a while?",
     ),
     "stable_set": (
-        "Which objects stayed put through every session?",
+        "Which objects stayed put from the first visit to the last?",
         "List the items that nobody ever shifted.",
-        "Name everything that kept exactly the same place the whole time.",
+        "Name the items that kept exactly the same place from start to finish.",
     ),
     "present_during": (
         "Was the {obj} around for all of Sessions {a} to {b}?",
-        "From S{a} through S{b}, was the {obj} there at every visit?",
+        "From S{a} through S{b}, could the {obj} be seen at every visit?",
         "Did the {obj} stay in the room without a break between Session {a} and Session {b}?",
     ),
     "busiest_session": (

@@ -210,7 +210,16 @@ class Memory:
 
     def candidates(self, snap: Snapshot, reference: str) -> list[Any]:
         """Every track a reference may name (one for a track id or a unique label; several when a label or
-        description fits several equally), by track id; NotFoundError when none does."""
+        description fits several equally), by track id; NotFoundError when none does.
+
+        A memory built without re-identification (`use_reid` off in its configuration) keeps one track per
+        sighting, so it answers a label as that method would: with the label's latest sighting."""
+        found = self._matching(snap, reference)
+        if len(found) > 1 and not snap.config.use_reid and reference.strip() not in snap.by_id:
+            return [max(found, key=lambda t: (t.last_seen_session or 0, t.created_session, t.track_id))]
+        return found
+
+    def _matching(self, snap: Snapshot, reference: str) -> list[Any]:
         ref = reference.strip()
         if not ref:
             raise InputError("object must not be empty", field="object")

@@ -11,7 +11,7 @@ import pytest
 
 from ltmem.evals.qa import TEMPLATES
 from ltmem.evals.simulate import simulate
-from ltmem.models import QUERY_TYPES
+from ltmem.models import ASK_TYPES
 from ltmem.tools import router
 
 SEEDS = (1, 2, 3)
@@ -48,7 +48,7 @@ def test_normalising_makes_a_filled_prototype_equal_its_prototype() -> None:
 
 
 def test_no_generated_question_equals_a_router_prototype(generated: list[tuple[dict[str, Any], list[str]]]) -> None:
-    assert {item["type"] for item, _ in generated} == set(QUERY_TYPES)  # every query type was generated
+    assert {item["type"] for item, _ in generated} == set(ASK_TYPES)  # every query type was generated
     equal = [item["question"] for item, labels in generated if normalised(item["question"], labels) in PROTOTYPES]
     assert equal == []
 
@@ -64,7 +64,7 @@ def test_no_template_equals_a_router_prototype_once_filled() -> None:
 
 
 def test_every_query_type_has_at_least_three_distinct_wordings() -> None:
-    assert set(TEMPLATES) == set(QUERY_TYPES)
+    assert set(TEMPLATES) == set(ASK_TYPES)
     for qtype, wordings in TEMPLATES.items():
         assert len({normalised(w) for w in wordings}) >= 3, qtype
 

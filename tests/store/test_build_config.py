@@ -80,3 +80,19 @@ def test_the_export_shows_the_configuration_and_an_older_memory_reads_with_the_d
             conn.execute("UPDATE environments SET config_json = NULL")
         assert store.export().configs == [{"environment": "room", "config": None}]
         assert Memory(store).snapshot("room").config == DEFAULT_CONFIG
+
+
+def test_a_memory_without_reidentification_answers_a_label_with_its_latest_sighting(tmp_path: Path) -> None:
+    mem = build(tmp_path, replace(DEFAULT_CONFIG, use_reid=False))
+    with SqliteStore(mem, read_only=True) as store:
+        memory = Memory(store)
+        snap = memory.snapshot("room")
+        assert len(snap.by_key["mug"]) == 4  # one track per sighting
+        (latest,) = memory.candidates(snap, "mug")
+        assert latest.last_seen_session == 4 and latest.position[0] == 1.7
+        (obj,) = queries.get_live(memory, object="mug").objects
+        assert obj.track_id == latest.track_id
+        # the full method's memory has one mug track, whatever the sightings
+    full = build(tmp_path / "full", DEFAULT_CONFIG)
+    with SqliteStore(full, read_only=True) as store:
+        assert len(Memory(store).snapshot("room").by_key["mug"]) == 1
