@@ -60,11 +60,11 @@ def test_fixed_threshold_methods_run_at_the_best_setting_of_their_sweep(evaluati
 
 def test_full_answers_event_and_frequency_questions_at_least_as_well_as_no_reid(evaluation: Evaluation) -> None:
     """Gates on the router-independent wordings, on a scene whose moves straddle the tolerances (seed 1 measured
-    0.865 / 0.500 when the simulator began to do so); no-reid is never above full."""
+    0.872 / 0.571 with the questions about ties, twins and held sessions); no-reid is never above full."""
     figures = evaluation.figures()
     full = figures["full"]
     assert full["qa_event"] >= 0.8
-    assert full["qa_freq"] >= 0.45
+    assert full["qa_freq"] >= 0.5
     ours = figures["no-reid"]
     assert ours["qa_event"] <= full["qa_event"] and ours["qa_freq"] <= full["qa_freq"]
     assert ours["qa_event"] < full["qa_event"] or ours["qa_freq"] < full["qa_freq"]

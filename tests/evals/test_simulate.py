@@ -286,6 +286,10 @@ def _check_answer_shape(qtype: str, answer: dict[str, Any], sessions: int) -> No
             assert vec(answer["from"]) and vec(answer["to"])
     elif qtype in ("moved_at", "present_at", "reappeared_at", "stayed_at", "same_location", "landmark"):
         assert set(answer) == {"value"} and isinstance(answer["value"], bool)
+    elif "candidates" in answer:  # a shared label: one answer per object
+        assert qtype in ("move_count", "current_location") and len(answer["candidates"]) >= 2
+        for each in answer["candidates"]:
+            _check_answer_shape(qtype, each, sessions)
     elif qtype == "move_count":
         assert set(answer) == {"count"} and isinstance(answer["count"], int)
     elif qtype in ("most_moved", "most_stable"):
@@ -296,6 +300,22 @@ def _check_answer_shape(qtype: str, answer: dict[str, Any], sessions: int) -> No
         rows = answer["positions"]
         assert [r["session"] for r in rows] == list(range(1, sessions + 1))
         assert all(r["present"] == (r["position"] is not None) for r in rows)
+    elif qtype == "session_diff":
+        assert set(answer) == {"session_from", "session_to", "total", "changes"}
+        assert 1 <= answer["session_from"] < answer["session_to"] <= sessions
+        assert answer["total"] == sum(len(v) for v in answer["changes"].values())
+        assert set(answer["changes"]) <= {"APPEAR", "DISAPPEAR", "MOVE", "REAPPEAR"}
+        assert all(answer["session_from"] < c["session"] <= answer["session_to"] for v in answer["changes"].values()
+                   for c in v)  # fmt: skip
+    elif qtype == "inventory":
+        assert set(answer) == {"as_of_session", "count"} and answer["as_of_session"] == sessions
+    elif qtype == "disappearance":
+        assert set(answer) == {"sessions", "reappeared", "present_now"} and isinstance(answer["present_now"], bool)
+    elif qtype == "stable_set":
+        assert set(answer) == {"moves", "objects"} and answer["objects"]
+    elif qtype == "present_during":
+        assert set(answer) == {"session_from", "session_to", "value"}
+        assert answer["session_from"] < answer["session_to"] and isinstance(answer["value"], bool)
     else:
         raise AssertionError(qtype)
 
@@ -310,18 +330,27 @@ def test_qa_answers_agree_with_the_ground_truth(labs: list[SimulationResult]) ->
         object_moves = Counter(e["object"] for e in gt["events"] if e["type"] == "MOVE")
         for q in gt["qa"]:
             named = [label for label in unique if f"the {label}" in q["question"]]
-            if q["type"] not in ("most_moved", "most_stable"):
+            if "candidates" in q["answer"]:  # a label several objects share, answered per object
+                shared = [label for label in set(label_of.values()) - unique if f"the {label}" in q["question"]]
+                assert shared and len(q["answer"]["candidates"]) == Counter(label_of.values())[max(shared, key=len)]
+                continue
+            if q["type"] not in ("most_moved", "most_stable", "session_diff", "inventory", "stable_set"):
                 assert named, f"asks about an object with a unique label: {q['question']}"
-            assert not set(_sessions_in(q["question"])) & set(gt["misaligned_sessions"])
+            held = set(_sessions_in(q["question"])) & set(gt["misaligned_sessions"])
+            if held:  # a held session: nothing is dated to it, but presence is known
+                assert q["type"] in ("moved_at", "present_at"), q["question"]
+                assert q["type"] == "present_at" or q["answer"] == {"value": False}
+                continue
             if q["type"] == "moved_at":
                 label, t = max(named, key=len), _sessions_in(q["question"])[0]
                 assert q["answer"]["value"] == (events.get((label, t)) == "MOVE")
             if q["type"] == "move_count":
                 assert q["answer"]["count"] == moves[max(named, key=len)]
             if q["type"] == "most_moved":
-                top = object_moves.most_common(2)
-                assert q["answer"] == {"object": label_of[top[0][0]], "track_id": None, "count": top[0][1]}
-                assert len(top) == 1 or top[1][1] < top[0][1]
+                top = object_moves.most_common(1)[0][1]
+                leaders = {label_of[o] for o, n in object_moves.items() if n == top}
+                assert q["answer"]["count"] == top and q["answer"]["object"] in leaders
+                assert set(q.get("tied", [q["answer"]["object"]])) == leaders  # a tie names every leader
 
 
 def test_answers_with_positions_concern_only_objects_located_within_the_tolerance(
