@@ -26,7 +26,7 @@ from ltmem.memory.labels import LabelSimilarity
 from ltmem.memory.reid import ExactRetriever
 from ltmem.memory.state import EnvironmentState
 from ltmem.sessionio import LoadedSession, load_session, session_from_document
-from ltmem.store.sqlite import SqliteStore
+from ltmem.store.base import SqlStore
 
 log = logging.getLogger(__name__)
 
@@ -144,11 +144,12 @@ def _embeddings_for(loaded: LoadedSession, computed: dict[str, np.ndarray]) -> l
 
 
 class Ingestor:
-    """Ingest into one memory folder; `index` is the vector index (None: exact search, nothing persisted)."""
+    """Ingest into one memory (SQLite or PostgreSQL); `index` is the vector index (None: exact search, nothing
+    persisted)."""
 
     def __init__(
         self,
-        store: SqliteStore,
+        store: SqlStore,
         *,
         index: Any | None = None,
         config: Config = DEFAULT_CONFIG,
@@ -166,15 +167,22 @@ class Ingestor:
         self.label_similarity = label_similarity or _text_label_similarity
 
     def ensure_index(self, env: str) -> None:
-        """Repair the vector index when a crash left it behind SQLite (or it was deleted)."""
+        """Repair the vector index when a crash left it behind the store (or it was deleted)."""
+        if self.index is None:
+            return
+        with self.store.transaction(env) as conn:
+            self._repair_index(conn, env)
+
+    def _repair_index(self, conn: Any, env: str) -> None:
+        """Inside the environment's write transaction: no other writer touches its collection meanwhile."""
         if self.index is None:
             return
         last, indexed = self.store.index_status(env)
-        items = self.store.appearances(env)
-        if indexed != last or self.index.count(env) != len(items):
-            log.warning("vector index of %s is behind the store; rebuilding it from SQLite", env)
+        if indexed != last or self.index.count(env) != self.store.appearance_count(env):
+            log.warning("vector index of %s is behind the store; rebuilding it from the store", env)
+            items = self.store.appearances(env)
             self.index.rebuild(env, items)
-            self.store.record_indexed(env, items, last, replace_all=True)
+            self.store.write_indexed(conn, env, items, last, replace_all=True)
 
     def _index_changes(self, env: str, outcome: SessionOutcome) -> None:
         """Index new tracks, and tracks whose appearance drifted from their indexed vector.
@@ -184,18 +192,23 @@ class Ingestor:
         """
         if self.index is None:
             return
-        indexed = self.store.indexed_vectors(env)
-        floor = self.config.reid.reindex_below_cosine
-        items = []
-        for tid in sorted(outcome.changed_tracks):
-            t = outcome.state.tracks.get(tid)
-            if t is None or t.appearance is None:
-                continue
-            old = indexed.get(tid)
-            if old is None or float(np.dot(old, t.appearance)) < floor:
-                items.append((t.track_id, t.label, t.appearance))
-        self.index.upsert(env, items)
-        self.store.record_indexed(env, items, outcome.state.last_session)
+        # In a second transaction of the environment: Chroma is written only under the environment's lock. If
+        # another writer got in first (PostgreSQL), it found the index behind and rebuilt it: nothing to do.
+        with self.store.transaction(env) as conn:
+            if self.store.index_status(env)[0] != outcome.state.last_session:
+                return
+            indexed = self.store.indexed_vectors(env)
+            floor = self.config.reid.reindex_below_cosine
+            items = []
+            for tid in sorted(outcome.changed_tracks):
+                t = outcome.state.tracks.get(tid)
+                if t is None or t.appearance is None:
+                    continue
+                old = indexed.get(tid)
+                if old is None or float(np.dot(old, t.appearance)) < floor:
+                    items.append((t.track_id, t.label, t.appearance))
+            self.index.upsert(env, items)
+            self.store.write_indexed(conn, env, items, outcome.state.last_session)
 
     def ingest(
         self,
@@ -221,29 +234,31 @@ class Ingestor:
                         field="session.index",
                     )
                 seen[ls.session.index] = ls
-            state = self.store.load_state(env)
-            fresh: list[LoadedSession] = []
-            unchanged: list[LoadedSession] = []
-            rederive = False
-            for ls in seen.values():
-                digest = self.store.session_digest(env, ls.session.index)
-                if digest == ls.digest:
-                    unchanged.append(ls)
-                    continue
-                if digest is not None or ls.session.index <= state.last_session:
-                    if not replace:
-                        what = (
-                            "is already in memory with other content"
-                            if digest
-                            else "comes before sessions already in memory"
-                        )
-                        raise ConflictError(
-                            f"{ls.shown}: session index {ls.session.index} of {env!r} {what}; "
-                            "pass --replace to replace it and re-derive the sessions after it"
-                        )
-                    rederive = True
-                fresh.append(ls)
-            _check_observation_ids(self.store, env, fresh)
+            # One snapshot: what another process commits meanwhile is seen by `_one`, under the lock.
+            with self.store.snapshot():
+                state = self.store.load_state(env)
+                fresh: list[LoadedSession] = []
+                unchanged: list[LoadedSession] = []
+                rederive = False
+                for ls in seen.values():
+                    digest = self.store.session_digest(env, ls.session.index)
+                    if digest == ls.digest:
+                        unchanged.append(ls)
+                        continue
+                    if digest is not None or ls.session.index <= state.last_session:
+                        if not replace:
+                            what = (
+                                "is already in memory with other content"
+                                if digest
+                                else "comes before sessions already in memory"
+                            )
+                            raise ConflictError(
+                                f"{ls.shown}: session index {ls.session.index} of {env!r} {what}; "
+                                "pass --replace to replace it and re-derive the sessions after it"
+                            )
+                        rederive = True
+                    fresh.append(ls)
+                _check_observation_ids(self.store, env, fresh)
             dim = state.embedding_dim
             prepared = []
             for ls in fresh:
@@ -262,7 +277,6 @@ class Ingestor:
             if rederive:
                 summaries += self._rederive(env, prepared, on_session)
                 continue
-            self.ensure_index(env)
             steps = progress(prepared) if progress and len(prepared) > 3 else prepared
             for ls, computed in steps:
                 s = self._one(env, ls, computed)
@@ -300,15 +314,20 @@ class Ingestor:
             )
 
     def _one(self, env: str, ls: LoadedSession, computed: dict[str, np.ndarray]) -> SessionSummary:
-        state = self.store.load_state(env)
-        if ls.session.index <= state.last_session:  # only when another process got here first
-            raise ConflictError(
-                f"session index {ls.session.index} of {env!r} was ingested by another process meanwhile;"
-                " run the ingest again"
-            )
-        outcome = self._run(state, ls, computed, exact=False)
-        with self.store.transaction() as conn:
-            self._still_at(env, state.last_session)
+        """Read the state, decide and write the session in one transaction of the environment: a writer of the
+        same environment in another process waits for it, then finds the session in memory or builds on it."""
+        with self.store.transaction(env) as conn:
+            digest = self.store.session_digest(env, ls.session.index)
+            if digest == ls.digest:  # another process ingested this very file meanwhile
+                return SessionSummary(env, ls.session.index, ls.session.session_id, "unchanged")
+            state = self.store.load_state(env)
+            if digest is not None or ls.session.index <= state.last_session:
+                raise ConflictError(
+                    f"session index {ls.session.index} of {env!r} was ingested by another process meanwhile"
+                    f" {'with other content' if digest else 'after a later session'}; run the ingest again"
+                )
+            self._repair_index(conn, env)
+            outcome = self._run(state, ls, computed, exact=False)
             self.store.apply(
                 conn, outcome, ls.document, ls.digest, str(ls.path) if ls.path else None, computed, config=self.config
             )
@@ -333,7 +352,7 @@ class Ingestor:
             docs[ls.session.index] = (ls, computed)
         state = EnvironmentState(env)
         summaries = []
-        with self.store.transaction() as conn:
+        with self.store.transaction(env) as conn:
             self._still_at(env, last)
             self.store.delete_environment(conn, env)
             for idx in sorted(docs):
@@ -351,9 +370,7 @@ class Ingestor:
                 state = outcome.state
                 summaries.append(_summary(env, ls, outcome, "ingested" if idx in replaced else "re-derived"))
         if self.index is not None:
-            items = self.store.appearances(env)
-            self.index.rebuild(env, items)
-            self.store.record_indexed(env, items, state.last_session, replace_all=True)
+            self.ensure_index(env)  # the re-derivation left it behind
         for s in summaries:
             if on_session:
                 on_session(s)
@@ -378,7 +395,7 @@ def _summary(env: str, ls: LoadedSession, outcome: SessionOutcome, status: str) 
     )
 
 
-def _check_observation_ids(store: SqliteStore, env: str, fresh: Sequence[LoadedSession]) -> None:
+def _check_observation_ids(store: SqlStore, env: str, fresh: Sequence[LoadedSession]) -> None:
     """Observation ids are unique within an environment: a repeat, in another new file or in a session in memory
     (other than one being replaced), is refused naming both files."""
     seen: dict[str, LoadedSession] = {}
