@@ -5,19 +5,25 @@ from __future__ import annotations
 import argparse
 import os
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from ltmem.store.location import PgLocation
 
 DEFAULT_MEMORY = os.environ.get("LTMEM_MEMORY", ".ltmem")
 
 
 def add_memory(parser: argparse.ArgumentParser) -> None:
+    from ltmem.store.location import parse_location
+
     parser.add_argument(
         "--memory",
         "-m",
-        type=Path,
-        default=Path(DEFAULT_MEMORY),
-        metavar="DIR",
-        help=f"memory folder (SQLite file and vector index); default $LTMEM_MEMORY or {DEFAULT_MEMORY}",
+        type=parse_location,
+        default=DEFAULT_MEMORY,
+        metavar="DIR|URL",
+        help="memory folder (SQLite file and vector index) or PostgreSQL URL (postgresql://USER@HOST:PORT/DB);"
+        f" default $LTMEM_MEMORY or {DEFAULT_MEMORY}",
     )
 
 
@@ -36,18 +42,24 @@ def add_vector_index(parser: argparse.ArgumentParser) -> None:
 
 
 def open_index(args: argparse.Namespace) -> Any:
+    """The vector index: embedded in a memory folder, or a Chroma server. A PostgreSQL memory has no folder:
+    without a server it is ingested with exact search (None)."""
+    from ltmem.store.location import PgLocation
     from ltmem.store.vectors import ChromaIndex
 
-    return ChromaIndex(args.memory, url=getattr(args, "chroma_url", None))
+    url = getattr(args, "chroma_url", None)
+    if isinstance(args.memory, PgLocation):
+        return ChromaIndex(url=url) if url else None
+    return ChromaIndex(args.memory, url=url)
 
 
-def check_memory_opens(memory: Path) -> None:
+def check_memory_opens(memory: Path | PgLocation) -> None:
     """Open the store read-only and close it: a missing or damaged memory is one line before any server starts
     (inside a server's lifespan it would be a traceback)."""
     from ltmem.errors import NotFoundError
-    from ltmem.store.sqlite import SqliteStore
+    from ltmem.store.location import open_store
 
-    if not memory.exists():
+    if isinstance(memory, Path) and not memory.exists():
         raise NotFoundError(f"no memory at {memory}: run `ltmem ingest --memory {memory} ...` first")
-    with SqliteStore(memory, read_only=True) as store:
+    with open_store(memory, read_only=True) as store:
         store.environments()

@@ -26,15 +26,14 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ltmem.errors import LtMemError, NotFoundError
+    from ltmem.commands._common import check_memory_opens
+    from ltmem.errors import LtMemError
+    from ltmem.store.location import open_store
     from ltmem.tools.ask import ask
     from ltmem.tools.memory import Memory
 
-    if not args.memory.exists():
-        raise NotFoundError(f"no memory at {args.memory}: run `ltmem ingest --memory {args.memory} ...` first")
-    from ltmem.store.sqlite import SqliteStore
-
-    store = SqliteStore(args.memory, read_only=True)
+    check_memory_opens(args.memory)
+    store = open_store(args.memory, read_only=True)
     try:
         try:
             result = ask(Memory(store), args.question, environment=args.environment, llm=args.llm)

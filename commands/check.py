@@ -16,12 +16,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from ltmem.errors import DamagedStoreError
     from ltmem.store.check import check_store
-    from ltmem.store.sqlite import SqliteStore
+    from ltmem.store.location import open_store
 
     try:
-        with SqliteStore(args.memory, read_only=True) as store:
+        with open_store(args.memory, read_only=True) as store:
             report = check_store(store)
-            path = store.db_path
+            path = getattr(store, "db_path", store.where)
     except DamagedStoreError as exc:
         raise DamagedStoreError(exc.path, exc.reason, suggest_check=False) from None
     for note in report.notes:

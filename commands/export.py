@@ -44,11 +44,11 @@ def write_atomically(path: Path, text: str) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from ltmem.models import EXPORT_SCHEMA
-    from ltmem.store.sqlite import SqliteStore
+    from ltmem.store.location import open_store
 
     if args.out:
         check_export_target(args.out, option="--out", schema=EXPORT_SCHEMA)
-    with SqliteStore(args.memory, read_only=True) as store:
+    with open_store(args.memory, read_only=True) as store:
         text = store.export(args.environment).model_dump_json(by_alias=True, indent=1)
     if args.out:
         write_atomically(args.out, text + "\n")

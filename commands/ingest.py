@@ -45,7 +45,7 @@ def run(args: argparse.Namespace) -> int:
 
     from ltmem.config import DEFAULT_CONFIG
     from ltmem.ingest import Ingestor, SessionSummary, load_all
-    from ltmem.store.sqlite import SqliteStore
+    from ltmem.store.location import open_store
 
     loaded = load_all(args.files)
     judge = prior = None
@@ -59,7 +59,7 @@ def run(args: argparse.Namespace) -> int:
     config = DEFAULT_CONFIG
     if args.realign:
         config = replace(config, alignment=replace(config.alignment, realign=True))
-    with SqliteStore(args.memory) as store:
+    with open_store(args.memory) as store:
         ingestor = Ingestor(store, index=open_index(args), config=config, judge=judge, prior=prior)
 
         def report(s: SessionSummary) -> None:

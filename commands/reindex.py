@@ -10,7 +10,7 @@ from typing import Any
 
 from ltmem.commands._common import add_environment, add_memory, add_vector_index, open_index
 
-HELP = "rebuild the vector index (Chroma) from the SQLite store, the source of truth"
+HELP = "rebuild the vector index (Chroma) from the store (SQLite or PostgreSQL), the source of truth"
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -21,9 +21,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def _rebuild(store: Any, envs: list[str], index: Any) -> None:
     for env in envs:
-        items = store.appearances(env)
-        index.rebuild(env, items)
-        store.record_indexed(env, items, store.index_status(env)[0], replace_all=True)
+        with store.transaction(env) as conn:  # no ingest of `env` writes its collection meanwhile
+            items = store.appearances(env)
+            index.rebuild(env, items)
+            store.write_indexed(conn, env, items, store.index_status(env)[0], replace_all=True)
         print(f"{env}: {len(items)} track vectors indexed")
 
 
@@ -39,10 +40,15 @@ def _move_aside(folder: Path) -> Path:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ltmem.errors import VectorIndexError
-    from ltmem.store.sqlite import SqliteStore
+    from ltmem.errors import InputError, VectorIndexError
+    from ltmem.store.location import PgLocation, open_store
 
-    with SqliteStore(args.memory) as store:
+    if isinstance(args.memory, PgLocation) and not args.chroma_url:
+        raise InputError(
+            "a PostgreSQL memory's vector index is a Chroma server: name it (e.g. http://127.0.0.1:8000)",
+            field="--chroma-url",
+        )
+    with open_store(args.memory) as store:
         envs = [store.resolve_environment(args.environment)] if args.environment else store.environments()
         try:
             _rebuild(store, envs, open_index(args))

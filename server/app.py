@@ -28,6 +28,7 @@ from mcp_types import CallToolResult, TextContent, ToolAnnotations
 from ltmem import __version__, prompts
 from ltmem.config import Config
 from ltmem.errors import LtMemError
+from ltmem.store.location import Location, parse_location
 from ltmem.tools import registry
 from ltmem.tools.embedding import TextEmbedder, get_embedder
 from ltmem.tools.memory import Memory, StoreReader
@@ -53,16 +54,16 @@ class AppState:
     store: Any
 
 
-def _open_sqlite(memory_dir: Path) -> Any:
-    from ltmem.store.sqlite import SqliteStore
+def _open_store(memory: Location) -> Any:
+    from ltmem.store.location import open_store
 
-    return SqliteStore(memory_dir, read_only=True)
+    return open_store(memory, read_only=True)
 
 
 def build_server(
-    memory_dir: str | Path,
+    memory_dir: str | Location,
     *,
-    store_factory: Callable[[Path], StoreReader] | None = None,
+    store_factory: Callable[[Any], StoreReader] | None = None,
     config: Config | None = None,
     embedder: Callable[[], TextEmbedder] = get_embedder,
     tools: tuple[ToolSpec, ...] = registry.TOOLS,
@@ -71,8 +72,8 @@ def build_server(
     """A new MCP server over the memory in `memory_dir` (opened read-only when the server starts).
     `preload_embedder` loads the sentence model in a background thread at start, so that the first semantic
     lookup does not wait for it."""
-    path = Path(memory_dir)
-    factory = store_factory or _open_sqlite
+    path = parse_location(memory_dir)  # a folder, or a PostgreSQL URL
+    factory = store_factory or _open_store
 
     @asynccontextmanager
     async def lifespan(app: MCPServer[AppState]) -> AsyncIterator[AppState]:

@@ -1,4 +1,4 @@
-"""`ltmem check`: SQLite's own integrity check, then the store's invariants, read in one snapshot.
+"""`ltmem check`: SQLite's own integrity check (on SQLite), then the store's invariants, read in one snapshot.
 
 Each problem is one line; an empty list means the memory is sound. A damaged file raises DamagedStoreError.
 """
@@ -8,6 +8,7 @@ from __future__ import annotations
 import sqlite3
 from dataclasses import dataclass, field
 
+from ltmem.store.base import SqlStore
 from ltmem.store.sqlite import SqliteStore, damaged, is_damage
 
 MAX_REPORTED = 20
@@ -23,7 +24,8 @@ INVARIANTS: tuple[tuple[str, str], ...] = (
     (
         "each session holds as many observations as it records",
         "SELECT s.environment, s.idx, s.n_observations, (SELECT COUNT(*) FROM observations o WHERE"
-        " o.environment = s.environment AND o.session = s.idx) AS n FROM sessions s WHERE n != s.n_observations",
+        " o.environment = s.environment AND o.session = s.idx) AS n FROM sessions s WHERE (SELECT COUNT(*) FROM"
+        " observations o WHERE o.environment = s.environment AND o.session = s.idx) != s.n_observations",
     ),
     (
         "events belong to a session in memory",
@@ -81,18 +83,19 @@ class CheckReport:
     """Not faults: e.g. a vector index behind SQLite, which the next ingest rebuilds."""
 
 
-def check_store(store: SqliteStore) -> CheckReport:
+def check_store(store: SqlStore) -> CheckReport:
     report = CheckReport()
     conn = store.conn
     try:
-        rows = [r[0] for r in conn.execute(f"PRAGMA integrity_check({MAX_REPORTED})")]
-        report.checks += 1
-        if rows != ["ok"]:
-            report.problems += [f"SQLite integrity check: {r}" for r in rows]
-            return report  # the invariants would read damaged pages
-        tables = {r[0] for r in conn.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
-        if "sessions" not in tables:
-            return report  # never ingested into: nothing more to hold
+        if isinstance(store, SqliteStore):  # PostgreSQL checks its own pages (and opened only a migrated memory)
+            rows = [r[0] for r in store.conn.execute(f"PRAGMA integrity_check({MAX_REPORTED})")]
+            report.checks += 1
+            if rows != ["ok"]:
+                report.problems += [f"SQLite integrity check: {r}" for r in rows]
+                return report  # the invariants would read damaged pages
+            tables = {r[0] for r in store.conn.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
+            if "sessions" not in tables:
+                return report  # never ingested into: nothing more to hold
         with store.snapshot():
             report.environments = conn.execute("SELECT COUNT(*) FROM environments").fetchone()[0]
             report.sessions = conn.execute("SELECT COUNT(*) FROM sessions").fetchone()[0]
@@ -107,7 +110,7 @@ def check_store(store: SqliteStore) -> CheckReport:
                         "the next ingest (or `ltmem reindex`) rebuilds it"
                     )
     except sqlite3.DatabaseError as exc:
-        if is_damage(exc):
+        if is_damage(exc) and isinstance(store, SqliteStore):
             raise damaged(store.db_path, exc) from None
         raise
     return report

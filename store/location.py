@@ -51,8 +51,10 @@ def _shown(params: dict[str, Any]) -> str:
     return f"postgresql://{netloc}/{params.get('dbname') or ''}{query}"
 
 
-def parse_location(text: str | Path) -> Location:
+def parse_location(text: str | Location) -> Location:
     """A folder path, or a postgresql:// URL (checked for syntax only; nothing is opened)."""
+    if isinstance(text, PgLocation):
+        return text
     if isinstance(text, Path) or not text.startswith(SCHEMES):
         return Path(text)
     from psycopg import ProgrammingError
@@ -70,7 +72,7 @@ def parse_location(text: str | Path) -> Location:
 
 def open_store(location: Location | str, *, read_only: bool = False) -> SqlStore:
     """The store at `location`: PostgreSQL for a URL, SQLite in a folder otherwise."""
-    where = parse_location(location) if isinstance(location, str) else location
+    where = parse_location(location)
     if isinstance(where, PgLocation):
         from ltmem.store.postgres import PostgresStore
 

@@ -22,7 +22,7 @@ from psycopg.conninfo import conninfo_to_dict
 from ltmem.errors import NotFoundError, StoreError
 from ltmem.store.base import SqlStore
 from ltmem.store.location import PgLocation
-from ltmem.store.schema import SCHEMA_VERSION, migrate_postgres
+from ltmem.store.schema import check_version, migrate_postgres
 
 CONNECT_TIMEOUT_S = 10
 """Unless the URL says otherwise: a server that does not answer is an error, not a hang."""
@@ -81,6 +81,8 @@ class PostgresStore(SqlStore):
     """Open (migrating unless read_only) the memory in the PostgreSQL database at `location`; the database
     must exist (`createdb`), its tables are created on the first write."""
 
+    conn: PgConnection
+
     def __init__(self, location: PgLocation, *, read_only: bool = False) -> None:
         self.location = location
         self.where = str(location)
@@ -112,11 +114,7 @@ class PostgresStore(SqlStore):
             raise NotFoundError(
                 f"no LT-Mem memory in {self.where} (it holds no ltmem tables); run `ltmem ingest` first"
             )
-        version = self.conn.execute("SELECT COALESCE(MAX(version), 0) FROM schema_migrations").fetchone()[0]
-        if version > SCHEMA_VERSION:
-            raise StoreError(
-                f"the memory has schema version {version}; this ltmem knows up to {SCHEMA_VERSION}: upgrade ltmem"
-            )
+        check_version(self.conn.execute("SELECT COALESCE(MAX(version), 0) FROM schema_migrations").fetchone()[0])
 
     def close(self) -> None:
         self.conn.raw.close()

@@ -168,29 +168,42 @@ MIGRATIONS: list[tuple[str, str]] = [
 SCHEMA_VERSION = len(MIGRATIONS)
 
 
-def migrate(conn: sqlite3.Connection) -> None:
-    """Bring the database to SCHEMA_VERSION, each migration in its own transaction."""
-    conn.execute(
-        "CREATE TABLE IF NOT EXISTS schema_migrations"
-        " (version INTEGER PRIMARY KEY, name TEXT NOT NULL, applied_at TEXT NOT NULL)"
-    )
-    current = conn.execute("SELECT COALESCE(MAX(version), 0) FROM schema_migrations").fetchone()[0]
+CREATE_MIGRATIONS_TABLE = (
+    "CREATE TABLE IF NOT EXISTS schema_migrations"
+    " (version INTEGER PRIMARY KEY, name TEXT NOT NULL, applied_at TEXT NOT NULL)"
+)
+RECORD_MIGRATION = "INSERT INTO schema_migrations (version, name, applied_at) VALUES (?, ?, ?)"
+
+
+def check_version(current: int) -> None:
+    """A memory written by a newer ltmem is refused, never downgraded."""
     if current > SCHEMA_VERSION:
         raise StoreError(
             f"the memory has schema version {current}; this ltmem knows up to {SCHEMA_VERSION}: upgrade ltmem"
         )
-    for version, (name, sql) in enumerate(MIGRATIONS, start=1):
-        if version <= current:
-            continue
+
+
+def pending(current: int) -> list[tuple[list[str], tuple[int, str, str]]]:
+    """The migrations after version `current`: each one's statements and its `schema_migrations` row."""
+    check_version(current)
+    now = datetime.now(UTC).isoformat(timespec="seconds")
+    return [
+        ([s for s in sql.split(";") if s.strip()], (version, name, now))
+        for version, (name, sql) in enumerate(MIGRATIONS, start=1)
+        if version > current
+    ]
+
+
+def migrate(conn: sqlite3.Connection) -> None:
+    """Bring the database to SCHEMA_VERSION, each migration in its own transaction."""
+    conn.execute(CREATE_MIGRATIONS_TABLE)
+    current = conn.execute("SELECT COALESCE(MAX(version), 0) FROM schema_migrations").fetchone()[0]
+    for statements, row in pending(current):
         with conn:
             conn.execute("BEGIN IMMEDIATE")
-            for statement in sql.split(";"):
-                if statement.strip():
-                    conn.execute(statement)
-            conn.execute(
-                "INSERT INTO schema_migrations (version, name, applied_at) VALUES (?, ?, ?)",
-                (version, name, datetime.now(UTC).isoformat(timespec="seconds")),
-            )
+            for statement in statements:
+                conn.execute(statement)
+            conn.execute(RECORD_MIGRATION, row)
 
 
 # -- PostgreSQL: the same migrations, their DDL translated --------------------------------------------------
@@ -221,22 +234,9 @@ def migrate_postgres(conn: Any) -> None:
     under an advisory lock. `conn` is an autocommit psycopg connection."""
     with conn.transaction():
         conn.execute("SELECT pg_advisory_xact_lock(%s)", (MIGRATION_LOCK,))
-        conn.execute(
-            "CREATE TABLE IF NOT EXISTS schema_migrations"
-            " (version BIGINT PRIMARY KEY, name TEXT NOT NULL, applied_at TEXT NOT NULL)"
-        )
+        conn.execute(postgres_ddl(CREATE_MIGRATIONS_TABLE))
         current = conn.execute("SELECT COALESCE(MAX(version), 0) FROM schema_migrations").fetchone()[0]
-        if current > SCHEMA_VERSION:
-            raise StoreError(
-                f"the memory has schema version {current}; this ltmem knows up to {SCHEMA_VERSION}: upgrade ltmem"
-            )
-        for version, (name, sql) in enumerate(MIGRATIONS, start=1):
-            if version <= current:
-                continue
-            for statement in postgres_ddl(sql).split(";"):
-                if statement.strip():
-                    conn.execute(statement)
-            conn.execute(
-                "INSERT INTO schema_migrations (version, name, applied_at) VALUES (%s, %s, %s)",
-                (version, name, datetime.now(UTC).isoformat(timespec="seconds")),
-            )
+        for statements, row in pending(current):
+            for statement in statements:
+                conn.execute(postgres_ddl(statement))
+            conn.execute(RECORD_MIGRATION.replace("?", "%s"), row)

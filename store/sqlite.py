@@ -56,6 +56,8 @@ class SqliteStore(SqlStore):
     Read-only opening also works on a read-only file system (e.g. a memory mounted read-only) when the last
     writer closed cleanly."""
 
+    conn: sqlite3.Connection
+
     def __init__(self, memory_dir: str | Path, *, read_only: bool = False, timeout_s: float = 60.0) -> None:
         self.memory_dir = Path(memory_dir)
         self.where = str(self.memory_dir)

@@ -1,4 +1,5 @@
-"""Ingest into a real SQLite store and Chroma collection; bad input leaves the memory exactly as it was."""
+"""Ingest into a real store (SQLite with its Chroma collection, and PostgreSQL); bad input leaves the memory exactly
+as it was."""
 
 from __future__ import annotations
 
@@ -6,6 +7,7 @@ import json
 from pathlib import Path
 
 import pytest
+from support.backends import Backend
 from support.scenes import look, obs, session_doc
 
 from ltmem.cli import main
@@ -46,11 +48,10 @@ def ingest(mem: Path, paths: list[Path], **kw) -> list:  # type: ignore[no-untyp
         return Ingestor(store, index=ChromaIndex(mem)).ingest(load_all(paths), **kw)
 
 
-def test_ingest_writes_tri_memory_and_the_vector_index(tmp_path: Path) -> None:
-    mem = tmp_path / "mem"
-    summaries = ingest(mem, write(tmp_path / "in", scene()))
+def test_ingest_writes_tri_memory_and_the_vector_index(tmp_path: Path, backend: Backend) -> None:
+    summaries = backend.ingest(write(tmp_path / "in", scene()))
     assert [s.status for s in summaries] == ["ingested"] * 3
-    with SqliteStore(mem, read_only=True) as st:
+    with backend.open(read_only=True) as st:
         ex = st.export()
         tracks = {t.label: t for t in ex.tracks}
         assert tracks["mug"].observation_ids == ["1/a", "2/a"]
@@ -61,47 +62,48 @@ def test_ingest_writes_tri_memory_and_the_vector_index(tmp_path: Path) -> None:
         hist = st.volatility_history("room")[tracks["mug"].track_id]
         assert [s for s, _ in hist] == [1, 2, 3] and hist[1][1] > hist[0][1]
         assert st.conn.execute("SELECT MAX(version) FROM schema_migrations").fetchone()[0] == SCHEMA_VERSION
-    assert ChromaIndex(mem).count("room") == 3
+    if backend.name == "sqlite":
+        assert ChromaIndex(backend.memory).count("room") == 3
 
 
-def test_reingesting_identical_sessions_changes_nothing(tmp_path: Path) -> None:
-    mem = tmp_path / "mem"
+def test_reingesting_identical_sessions_changes_nothing(tmp_path: Path, backend: Backend) -> None:
     paths = write(tmp_path / "in", scene())
-    ingest(mem, paths)
-    before = export(mem)
-    assert [s.status for s in ingest(mem, paths)] == ["unchanged"] * 3
-    assert export(mem) == before
+    backend.ingest(paths)
+    before = backend.export()
+    assert [s.status for s in backend.ingest(paths)] == ["unchanged"] * 3
+    assert backend.export() == before
 
 
-def test_a_different_file_with_a_used_index_is_refused_then_replaced_on_request(tmp_path: Path) -> None:
-    mem = tmp_path / "mem"
+def test_a_different_file_with_a_used_index_is_refused_then_replaced_on_request(
+    tmp_path: Path, backend: Backend
+) -> None:
     docs = scene()
-    ingest(mem, write(tmp_path / "in", docs))
-    before = export(mem)
+    backend.ingest(write(tmp_path / "in", docs))
+    before = backend.export()
     changed = json.loads(json.dumps(docs[1]))
     changed["observations"][0]["centroid"] = [0.02, 0, 0]  # the mug did not move after all
     path = write(tmp_path / "fix", [changed])
     with pytest.raises(ConflictError, match="--replace"):
-        ingest(mem, path)
-    assert export(mem) == before
-    summaries = ingest(mem, path, replace=True)
+        backend.ingest(path)
+    assert backend.export() == before
+    summaries = backend.ingest(path, replace=True)
     assert [s.status for s in summaries] == ["re-derived", "ingested", "re-derived"]
-    with SqliteStore(mem, read_only=True) as st:
+    with backend.open(read_only=True) as st:
         mug = next(t for t in st.export().tracks if t.label == "mug")
         assert mug.move_count == 0
-    assert ChromaIndex(mem).count("room") == 3
+    if backend.name == "sqlite":
+        assert ChromaIndex(backend.memory).count("room") == 3
 
 
-def test_an_earlier_session_is_inserted_only_with_replace(tmp_path: Path) -> None:
-    mem = tmp_path / "mem"
+def test_an_earlier_session_is_inserted_only_with_replace(tmp_path: Path, backend: Backend) -> None:
     docs = scene()
-    ingest(mem, write(tmp_path / "a", [docs[0], docs[2]]))
+    backend.ingest(write(tmp_path / "a", [docs[0], docs[2]]))
     with pytest.raises(ConflictError, match="comes before"):
-        ingest(mem, write(tmp_path / "b", [docs[1]]))
-    ingest(mem, write(tmp_path / "b", [docs[1]]), replace=True)
+        backend.ingest(write(tmp_path / "b", [docs[1]]))
+    backend.ingest(write(tmp_path / "b", [docs[1]]), replace=True)
     fresh = tmp_path / "fresh"
     ingest(fresh, write(tmp_path / "all", docs))
-    assert export(mem) == export(fresh)
+    assert backend.export() == Backend("sqlite", fresh).export()
 
 
 BAD = {
@@ -124,19 +126,20 @@ BAD = {
 
 
 @pytest.mark.parametrize("name", sorted(BAD))
-def test_bad_input_is_a_clear_error_naming_the_file_and_leaves_memory_unchanged(tmp_path: Path, name: str) -> None:
-    mem = tmp_path / "mem"
-    ingest(mem, write(tmp_path / "in", scene()[:2]))
-    before = export(mem)
+def test_bad_input_is_a_clear_error_naming_the_file_and_leaves_memory_unchanged(
+    tmp_path: Path, name: str, backend: Backend
+) -> None:
+    backend.ingest(write(tmp_path / "in", scene()[:2]))
+    before = backend.export()
     bad = tmp_path / name
     doc = scene()[2]
     bad.write_text(BAD[name](doc))
     assert bad.read_text() != json.dumps(doc)
     good_next = write(tmp_path / "later", [scene()[2]])[0]
     with pytest.raises(InputError) as err:
-        ingest(mem, [good_next, bad])
+        backend.ingest([good_next, bad])
     assert str(bad) in str(err.value)
-    assert export(mem) == before
+    assert backend.export() == before
 
 
 def test_an_embedding_dimension_change_against_memory_names_the_field(tmp_path: Path) -> None:
@@ -147,13 +150,14 @@ def test_an_embedding_dimension_change_against_memory_names_the_field(tmp_path: 
         ingest(mem, write(tmp_path / "x", [doc]))
 
 
-def test_cli_ingest_and_export_round_trip(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    mem = tmp_path / "mem"
+def test_cli_ingest_and_export_round_trip(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], backend: Backend
+) -> None:
     paths = [str(p) for p in write(tmp_path / "in", scene())]
-    assert main(["ingest", "--memory", str(mem), *paths]) == 0
+    assert main(["ingest", "--memory", backend.arg, *paths]) == 0
     out = capsys.readouterr().out
     assert "room S2 (index 2): 2 observations, 2 matches, 0 new tracks; events MOVE=1 NONE=1" in out
-    assert main(["export", "--memory", str(mem)]) == 0
+    assert main(["export", "--memory", backend.arg]) == 0
     doc = json.loads(capsys.readouterr().out)
     assert doc["schema"] == "ltmem.export/v1"
     assert {"environment", "index", "id", "recorded_at", "held", "integrity"} == set(doc["sessions"][0])
