@@ -25,6 +25,7 @@ COMMANDS: tuple[str, ...] = (
     "export",
     "reindex",
     "check",
+    "migrate",
     "serve",
     "tools",
     "tool",

@@ -141,6 +141,8 @@ class SqlStore:
     """The store's read and write API over a backend's connection (see the module docstring)."""
 
     conn: Connection
+    dialect: str
+    """"sqlite" or "postgresql"."""
     read_only: bool
     where: str
     """The memory as the user named it, for messages (a folder, or a URL without its password)."""

@@ -82,6 +82,7 @@ class PostgresStore(SqlStore):
     must exist (`createdb`), its tables are created on the first write."""
 
     conn: PgConnection
+    dialect = "postgresql"
 
     def __init__(self, location: PgLocation, *, read_only: bool = False) -> None:
         self.location = location

@@ -57,6 +57,7 @@ class SqliteStore(SqlStore):
     writer closed cleanly."""
 
     conn: sqlite3.Connection
+    dialect = "sqlite"
 
     def __init__(self, memory_dir: str | Path, *, read_only: bool = False, timeout_s: float = 60.0) -> None:
         self.memory_dir = Path(memory_dir)

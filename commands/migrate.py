@@ -1,0 +1,36 @@
+"""`ltmem migrate --from SOURCE --to TARGET`: copy a whole memory between a folder (SQLite) and PostgreSQL."""
+
+from __future__ import annotations
+
+import argparse
+
+from ltmem.store.location import parse_location
+
+HELP = "copy a whole memory from SOURCE to an empty TARGET (a folder or a postgresql:// URL), verified by export"
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--from", dest="source", required=True, type=parse_location, metavar="SOURCE",
+                        help="the memory to copy (a folder or a PostgreSQL URL); read only")
+    parser.add_argument("--to", dest="target", required=True, type=parse_location, metavar="TARGET",
+                        help="an empty memory: a new folder, or an empty PostgreSQL database (created with createdb)")
+
+
+def run(args: argparse.Namespace) -> int:
+    from ltmem.commands._common import check_memory_opens
+    from ltmem.errors import InputError
+    from ltmem.store.copy import copy_memory
+    from ltmem.store.location import open_store
+
+    if str(args.source) == str(args.target):
+        raise InputError("is the same memory as --from", field="--to")
+    check_memory_opens(args.source)
+    with open_store(args.source, read_only=True) as source, open_store(args.target) as target:
+        report = copy_memory(source, target)
+    total = sum(report.rows.values())
+    print(
+        f"copied {report.rows['environments']} environment(s), {report.rows['sessions']} session(s) ({total} rows)"
+        f" from {args.source} to {args.target}; exports identical ({report.export_bytes} bytes). The vector index"
+        " is rebuilt by the next ingest or `ltmem reindex`."
+    )
+    return 0
