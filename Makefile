@@ -6,7 +6,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test lint typecheck bench clean
+.PHONY: demo test lint typecheck bench clean postgresql
 
 $(STAMP): pyproject.toml
 	@# open3d links against libusb; install it when missing and we are allowed to.
@@ -23,8 +23,14 @@ $(STAMP): pyproject.toml
 demo: $(STAMP)
 	$(BIN)/ltmem demo --force
 
-test: $(STAMP) typecheck
+test: $(STAMP) postgresql typecheck
 	$(BIN)/python -m pytest
+
+# The tests start a throwaway PostgreSQL server (initdb, postgres); install Debian's when it is missing.
+postgresql:
+	@if ! [ -x "$$(pg_config --bindir 2>/dev/null)/initdb" ] && ! ls /usr/lib/postgresql/*/bin/initdb >/dev/null 2>&1; then \
+	  if [ "$$(id -u)" = 0 ]; then (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq postgresql) >/dev/null; \
+	  else echo "the tests need PostgreSQL's server: sudo apt-get install postgresql" >&2; exit 1; fi; fi
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

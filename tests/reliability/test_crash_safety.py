@@ -1,6 +1,7 @@
-"""`ltmem ingest` killed with SIGKILL at random points: after every kill the memory opens, holds whole
-sessions only (its export is exactly the uninterrupted run's export after that many sessions), the vector
-index agrees with SQLite or is repaired, and re-running the ingest ends with the uninterrupted run's export."""
+"""`ltmem ingest` killed with SIGKILL at random points, into SQLite and into PostgreSQL: after every kill the memory
+opens, holds whole sessions only (its export is exactly the uninterrupted run's export after that many sessions),
+the vector index agrees with SQLite or is repaired, and re-running the ingest ends with the uninterrupted run's
+export (the reference is always ingested into SQLite: PostgreSQL must give the very same memory)."""
 
 from __future__ import annotations
 
@@ -18,6 +19,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from reliability._helpers import PYTHON, check_consistent, child_env, clear_chroma_cache, reference_exports
+from support.postgres import PostgresServer
 
 from ltmem.cli import main
 from ltmem.evals.simulate import simulate, write_simulation
@@ -27,12 +29,13 @@ from ltmem.store.vectors import ChromaIndex
 
 SEED = 20261212
 SESSIONS = 14
-MIN_KILLS = 22
+MIN_KILLS = {"sqlite": 22, "postgresql": 10}
+"""Fewer on PostgreSQL: its transactions are PostgreSQL's own; the kills check that ours are whole sessions."""
 REPLACE_KILLS = 3
 RUN_TIMEOUT_S = 60.0
 
 
-def start_ingest(mem: Path, files: list[Path]) -> subprocess.Popen[bytes]:
+def start_ingest(mem: Path | str, files: list[Path]) -> subprocess.Popen[bytes]:
     return subprocess.Popen(
         [PYTHON, "-m", "ltmem", "ingest", "--memory", str(mem), *map(str, files)],
         stdout=subprocess.PIPE,
@@ -105,9 +108,11 @@ def check_index(mem: Path, env: str) -> str:
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("backend", ["sqlite", "postgresql"])
 def test_sigkilled_ingest_leaves_whole_sessions_and_resumes_to_the_uninterrupted_export(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], request: pytest.FixtureRequest, backend: str
 ) -> None:
+    server: PostgresServer | None = request.getfixturevalue("postgres_server") if backend == "postgresql" else None
     result = simulate(SEED, sessions=SESSIONS)
     write_simulation(result, tmp_path / "scene")
     files = sorted((tmp_path / "scene" / "sessions").glob("*.json"))
@@ -120,9 +125,11 @@ def test_sigkilled_ingest_leaves_whole_sessions_and_resumes_to_the_uninterrupted
     kills = episodes = 0
     held_at: list[int] = []
     index_states: dict[str, int] = {}
-    while kills < MIN_KILLS:
+    while kills < MIN_KILLS[backend]:
         episodes += 1
-        mem = tmp_path / f"episode{episodes}" / "mem"
+        (tmp_path / f"episode{episodes}").mkdir()
+        mem: Path | str = tmp_path / f"episode{episodes}" / "mem" if server is None else server.new_database()
+        shown = tmp_path / f"episode{episodes}"  # where exports are written
         for _attempt in range(4 * SESSIONS):
             # mostly: after 1-2 newly ingested sessions, within the next ones' work and commits; sometimes
             # at any time from the start (start-up, opening and migrating the store, repairing the index)
@@ -138,14 +145,14 @@ def test_sigkilled_ingest_leaves_whole_sessions_and_resumes_to_the_uninterrupted
             k = check_consistent(mem)
             held_at.append(k)
             if k:
-                assert main(["export", "--memory", str(mem), "--out", str(mem.parent / "export.json")]) == 0
-                exported = (mem.parent / "export.json").read_text(encoding="utf-8").rstrip("\n")
+                assert main(["export", "--memory", str(mem), "--out", str(shown / "export.json")]) == 0
+                exported = (shown / "export.json").read_text(encoding="utf-8").rstrip("\n")
                 assert exported == reference[k], f"after kill {kills} the memory is not the first {k} sessions"
-            state = check_index(mem, env)
+            state = check_index(mem, env) if isinstance(mem, Path) else "none (exact search)"
             index_states[state] = index_states.get(state, 0) + 1
         else:
             pytest.fail("ingest never finished")
-        if kills >= MIN_KILLS:  # the last episode's export through a real `ltmem export` process
+        if kills >= MIN_KILLS[backend]:  # the last episode's export through a real `ltmem export` process
             final = subprocess.run(
                 [PYTHON, "-m", "ltmem", "export", "--memory", str(mem)],
                 capture_output=True,
@@ -155,32 +162,47 @@ def test_sigkilled_ingest_leaves_whole_sessions_and_resumes_to_the_uninterrupted
             )
             text = final.stdout.decode()
         else:
-            assert main(["export", "--memory", str(mem), "--out", str(mem.parent / "export.json")]) == 0
-            text = (mem.parent / "export.json").read_text(encoding="utf-8")
+            assert main(["export", "--memory", str(mem), "--out", str(shown / "export.json")]) == 0
+            text = (shown / "export.json").read_text(encoding="utf-8")
         assert text.rstrip("\n") == reference[-1], f"episode {episodes} ended elsewhere"
-    replace_kills, replace_seen = replace_phase(tmp_path, mem, files, reference[-1], rng)
+    replace_kills, replace_seen = replace_phase(tmp_path, mem, env, files, reference[-1], rng)
     with capsys.disabled():
         print(
-            f"\ncrash safety: {kills} SIGKILLs over {episodes} resumed ingests of {SESSIONS} sessions;"
+            f"\ncrash safety ({backend}): {kills} SIGKILLs over {episodes} resumed ingests of {SESSIONS} sessions;"
             f" sessions held at kill: {sorted(held_at)}; index after kill: {index_states};"
             f" {replace_kills} SIGKILLs of `ingest --replace` (memory after each: {replace_seen})"
         )
 
 
-def kill_inside_write(proc: subprocess.Popen[bytes], db: Path, delay_s: float) -> bool:
-    """SIGKILL `proc` `delay_s` after it holds SQLite's write lock (probed with BEGIN IMMEDIATE, no wait);
-    False if it finished first."""
+def write_locked(mem: Path | str, env: str) -> bool:
+    """Does a writer hold the memory's write lock: SQLite's (probed with BEGIN IMMEDIATE, no wait) or the
+    environment's advisory lock on PostgreSQL (probed with pg_try_advisory_lock)?"""
+    if isinstance(mem, str):
+        import psycopg
+
+        from ltmem.store.postgres import environment_lock_key
+
+        with psycopg.connect(mem, autocommit=True) as probe:
+            free = probe.execute("SELECT pg_try_advisory_lock(%s)", (environment_lock_key(env),)).fetchone()[0]
+            return not free  # the session ends with the connection, and the probe's lock with it
+    probe = sqlite3.connect(mem / DB_NAME, timeout=0, isolation_level=None)
+    try:
+        probe.execute("BEGIN IMMEDIATE")
+        probe.execute("ROLLBACK")
+        return False
+    except sqlite3.OperationalError:  # locked: the re-derivation's transaction is running
+        return True
+    finally:
+        probe.close()
+
+
+def kill_inside_write(proc: subprocess.Popen[bytes], mem: Path | str, env: str, delay_s: float) -> bool:
+    """SIGKILL `proc` `delay_s` after it holds the write lock; False if it finished first."""
     deadline = time.monotonic() + RUN_TIMEOUT_S
     while proc.poll() is None and time.monotonic() < deadline:
-        probe = sqlite3.connect(db, timeout=0, isolation_level=None)
-        try:
-            probe.execute("BEGIN IMMEDIATE")
-            probe.execute("ROLLBACK")
-        except sqlite3.OperationalError:  # locked: the re-derivation's transaction is running
+        if write_locked(mem, env):
             time.sleep(delay_s)
             break
-        finally:
-            probe.close()
         time.sleep(0.005)
     if proc.poll() is not None:
         proc.wait(RUN_TIMEOUT_S)
@@ -191,7 +213,7 @@ def kill_inside_write(proc: subprocess.Popen[bytes], db: Path, delay_s: float) -
 
 
 def replace_phase(
-    tmp_path: Path, mem: Path, files: list[Path], before: str, rng: random.Random
+    tmp_path: Path, mem: Path | str, env: str, files: list[Path], before: str, rng: random.Random
 ) -> tuple[int, list[str]]:
     """`ingest --replace` re-derives every session in one transaction: killed, the memory is all old or all new.
 
@@ -216,7 +238,7 @@ def replace_phase(
             stderr=subprocess.DEVNULL,
             env=child_env(),
         )
-        killed = kill_inside_write(proc, mem / DB_NAME, rng.uniform(0.0, 0.06))
+        killed = kill_inside_write(proc, mem, env, rng.uniform(0.0, 0.06))
         assert killed or proc.returncode == 0
         assert check_consistent(mem) == SESSIONS
         assert main(["export", "--memory", str(mem), "--out", str(out)]) == 0

@@ -49,11 +49,19 @@ class PostgresServer:
         self.proc: subprocess.Popen[bytes] | None = None
         self._databases = 0
 
-    def _as_server_user(self) -> list[str]:
+    @staticmethod
+    def _server_user() -> str | None:
+        """None when the tests do not run as root; else postgres (Debian's package creates it) or nobody."""
         if os.geteuid() != 0:
-            return []
-        pwd.getpwnam("postgres")  # created by Debian's package
-        return ["runuser", "-u", "postgres", "--"]
+            return None
+        try:
+            return pwd.getpwnam("postgres").pw_name
+        except KeyError:
+            return "nobody"
+
+    def _as_server_user(self) -> list[str]:
+        user = self._server_user()
+        return [] if user is None else ["runuser", "-u", user, "--"]
 
     def start(self) -> None:
         bin_ = bindir()
@@ -62,8 +70,9 @@ class PostgresServer:
         sockets.mkdir()
         pwfile = self.root / "pwfile"
         pwfile.write_text(self.password + "\n")
-        if wrap:
-            entry = pwd.getpwnam("postgres")
+        user = self._server_user()
+        if user is not None:
+            entry = pwd.getpwnam(user)
             os.chmod(self.root, 0o700)
             for p in (self.root, sockets, pwfile):
                 os.chown(p, entry.pw_uid, entry.pw_gid)
