@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from ltmem.store.location import parse_location
+
 HELP = "benchmark ingest: time and peak memory per session at 100 / 1,000 / 10,000 observations, top-k vs exhaustive"
 
 
@@ -22,15 +24,31 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--sizes",
         type=_sizes,
-        default=[100, 1000, 10000],
         metavar="N,N,...",
-        help="observations per session (default 100,1000,10000)",
+        help="observations per session (default 100,1000,10000; with --memory, 1000)",
     )
     parser.add_argument("--json", type=Path, metavar="OUT", help="also write the figures as JSON")
+    parser.add_argument(
+        "--memory",
+        type=parse_location,
+        metavar="URL",
+        help="instead: SQLite beside the PostgreSQL database at URL (per-session ingest, tool p50, four environments"
+        " in parallel over serial), at the first --sizes value (default 1000); writes only into schemas it drops",
+    )
+    parser.add_argument("--tracks", type=int, default=2000, help="with --memory: tracks of the tool benchmark's memory")
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.memory is not None:
+        from ltmem.errors import InputError
+        from ltmem.evals.bench_backends import main as compare
+        from ltmem.store.location import PgLocation
+
+        if not isinstance(args.memory, PgLocation):
+            raise InputError("must be a PostgreSQL URL (postgresql://USER@HOST:PORT/DB)", field="--memory")
+        compare(args.memory, (args.sizes or [1000])[0], 10, args.tracks, 50, args.json)
+        return 0
     from ltmem.evals.bench import main
 
-    main(args.sizes, args.json)
+    main(args.sizes or [100, 1000, 10000], args.json)
     return 0

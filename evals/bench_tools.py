@@ -17,9 +17,12 @@ import sys
 import tempfile
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from ltmem.store.location import PgLocation
 
 COLOURS = ("red", "green", "blue", "white", "black", "brown", "grey", "yellow", "orange", "purple")
 NOUNS = (
@@ -136,12 +139,12 @@ def tool_name(case: str) -> str:
     return case.split("(")[0]
 
 
-def bench_in_process(mem: Path, repeat: int) -> dict[str, tuple[float, float]]:
-    from ltmem.store.sqlite import SqliteStore
+def bench_in_process(mem: Path | PgLocation, repeat: int) -> dict[str, tuple[float, float]]:
+    from ltmem.store.location import open_store
     from ltmem.tools import registry
     from ltmem.tools.memory import Memory
 
-    store = SqliteStore(mem, read_only=True)
+    store = open_store(mem, read_only=True)
     memory = Memory(store)
     out = {}
     for case, args in cases(memory).items():
