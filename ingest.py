@@ -2,8 +2,10 @@
 
 Everything that can be checked is checked before the first write (schema, numbers, ids, embedding
 dimensions, index conflicts, images), so bad input changes nothing. Each session is then one
-transaction; the vector index is refreshed after the commit and repaired on the next open if a crash
-left it behind.
+transaction of its environment, from reading the state to the commit, so that writers of one environment
+take turns (SQLite: one writer per file; PostgreSQL: an advisory lock per environment). The vector index
+is refreshed after the commit, under the environment's lock again, and repaired first if a crash left it
+behind.
 """
 
 from __future__ import annotations

@@ -13,13 +13,22 @@ if TYPE_CHECKING:
 DEFAULT_MEMORY = os.environ.get("LTMEM_MEMORY", ".ltmem")
 
 
-def add_memory(parser: argparse.ArgumentParser) -> None:
+def location(text: str) -> Path | PgLocation:
+    """argparse's type for a memory: a folder, or a PostgreSQL URL (a malformed one is argparse's one-line error)."""
+    from ltmem.errors import InputError
     from ltmem.store.location import parse_location
 
+    try:
+        return parse_location(text)
+    except InputError as exc:
+        raise argparse.ArgumentTypeError(exc.detail) from None
+
+
+def add_memory(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--memory",
         "-m",
-        type=parse_location,
+        type=location,
         default=DEFAULT_MEMORY,
         metavar="DIR|URL",
         help="memory folder (SQLite file and vector index) or PostgreSQL URL (postgresql://USER@HOST:PORT/DB);"

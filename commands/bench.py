@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ltmem.store.location import parse_location
+from ltmem.commands._common import location
 
 HELP = "benchmark ingest: time and peak memory per session at 100 / 1,000 / 10,000 observations, top-k vs exhaustive"
 
@@ -30,7 +30,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", type=Path, metavar="OUT", help="also write the figures as JSON")
     parser.add_argument(
         "--memory",
-        type=parse_location,
+        type=location,
         metavar="URL",
         help="instead: SQLite beside the PostgreSQL database at URL (per-session ingest, tool p50, four environments"
         " in parallel over serial), at the first --sizes value (default 1000); writes only into schemas it drops",

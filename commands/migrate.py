@@ -3,16 +3,17 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
-from ltmem.store.location import parse_location
+from ltmem.commands._common import location
 
 HELP = "copy a whole memory from SOURCE to an empty TARGET (a folder or a postgresql:// URL), verified by export"
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--from", dest="source", required=True, type=parse_location, metavar="SOURCE",
+    parser.add_argument("--from", dest="source", required=True, type=location, metavar="SOURCE",
                         help="the memory to copy (a folder or a PostgreSQL URL); read only")
-    parser.add_argument("--to", dest="target", required=True, type=parse_location, metavar="TARGET",
+    parser.add_argument("--to", dest="target", required=True, type=location, metavar="TARGET",
                         help="an empty memory: a new folder, or an empty PostgreSQL database (created with createdb)")
 
 
@@ -21,10 +22,18 @@ def run(args: argparse.Namespace) -> int:
     from ltmem.errors import InputError
     from ltmem.store.copy import copy_memory
     from ltmem.store.location import open_store
+    from ltmem.store.sqlite import DB_NAME
 
     if str(args.source) == str(args.target):
         raise InputError("is the same memory as --from", field="--to")
     check_memory_opens(args.source)
+    if isinstance(args.target, Path) and args.target.exists():
+        if not args.target.is_dir():
+            raise InputError(f"{args.target} is a file, not a memory folder", field="--to")
+        if any(args.target.iterdir()) and not (args.target / DB_NAME).exists():
+            raise InputError(
+                f"{args.target} holds files that are not a memory: name a new or empty folder", field="--to"
+            )
     with open_store(args.source, read_only=True) as source, open_store(args.target) as target:
         report = copy_memory(source, target)
     total = sum(report.rows.values())

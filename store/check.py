@@ -62,8 +62,8 @@ INVARIANTS: tuple[tuple[str, str], ...] = (
     ),
     (
         "an environment's last session is its highest session",
-        "SELECT name, last_session, (SELECT COALESCE(MAX(idx), 0) FROM sessions s WHERE s.environment = e.name)"
-        " AS top FROM environments e WHERE last_session != top",
+        "SELECT name, last_session, top FROM (SELECT name, last_session, (SELECT COALESCE(MAX(idx), 0) FROM sessions s"
+        " WHERE s.environment = e.name) AS top FROM environments e) AS t WHERE last_session != top",
     ),
     (
         "sessions belong to a known environment",

@@ -64,9 +64,7 @@ def parse_location(text: str | Location) -> Location:
         params = conninfo_to_dict(text)
     except ProgrammingError:
         # libpq's message may quote the URL, password included: say what is wrong without it
-        raise InputError(
-            "not a valid PostgreSQL URL (postgresql://USER@HOST:PORT/DATABASE)", field="--memory"
-        ) from None
+        raise InputError("not a valid PostgreSQL URL (postgresql://USER@HOST:PORT/DATABASE)") from None
     return PgLocation(text, _shown(params))
 
 

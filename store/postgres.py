@@ -28,6 +28,11 @@ CONNECT_TIMEOUT_S = 10
 """Unless the URL says otherwise: a server that does not answer is an error, not a hang."""
 
 
+MIN_SCRUBBED = 4
+"""A password this long or longer is cut out of any message quoting it (shorter ones would mangle words; servers
+do not quote passwords anyway)."""
+
+
 @lru_cache(maxsize=256)
 def _dialect(sql: str) -> str:
     """The shared SQL's `?` placeholders as psycopg's `%s` (the shared SQL holds no literal `?` or `%`)."""
@@ -72,7 +77,7 @@ def pg_error(location: PgLocation, exc: BaseException, doing: str = "") -> Store
     """One line naming the database (never its password, even if a server message were to quote it)."""
     text = " ".join(str(exc).split()) or type(exc).__name__
     secret = location.password
-    if secret:
+    if secret and len(secret) >= MIN_SCRUBBED:
         text = text.replace(secret, "***")
     return StoreError(f"PostgreSQL memory {location}{doing}: {text}")
 

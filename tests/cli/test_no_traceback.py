@@ -41,7 +41,10 @@ CASES: dict[str, list[str]] = {
                  "{user} --out {user}"],
     "eval": ["", "{user}", "{missing}", "--simulate a-b", "--simulate 1 --workdir {user}",
              "--simulate 1 --plots {user}", "--ltmem-demo {missing}"],
-    "bench": ["--sizes abc", "--sizes 0", "--sizes -5"],
+    "migrate": ["--from {missing} --to {missing}", "--from {good} --to {good}", "--from {damaged} --to {missing}",
+                "--from {good} --to {user}", "--from {good} --to {badjson}",
+                "--from {good} --to postgresql://ltmem:secret@127.0.0.1:1/db", "--from {good} --to 'postgresql://a b'"],
+    "bench": ["--sizes abc", "--sizes 0", "--sizes -5", "--memory {good}"],
 }  # fmt: skip
 
 

@@ -56,6 +56,10 @@ def test_the_same_sessions_give_byte_identical_exports_on_sqlite_and_postgresql(
     sqlite_export = exported(tmp_path / "mem", tmp_path / "sqlite.json")
     assert len(json.loads(sqlite_export)["sessions"]) == len(files)
     assert exported(pg_url, tmp_path / "pg.json") == sqlite_export
+    assert main(["check", "--memory", pg_url]) == 0  # the store's invariants hold on PostgreSQL too
+    with psycopg.connect(pg_url, autocommit=True) as conn:
+        conn.execute("DELETE FROM observations WHERE session = 2")
+    assert main(["check", "--memory", pg_url]) == 1  # and are checked there
 
 
 def test_migrate_copies_a_memory_to_postgresql_and_back_with_identical_exports(
