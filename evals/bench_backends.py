@@ -5,7 +5,8 @@
 - Tools: the tool benchmark's synthetic memory (`bench_tools.build_memory`), built in SQLite and copied to
   PostgreSQL with `ltmem migrate`'s copy: p50 per tool, in-process.
 - Parallel environments: four environments ingested by one process one after another, then by four processes at
-  once (each loads the text model before a common start), exact search: wall time serial / parallel.
+  once (each loads the text model before a common start; one compute thread per process), exact search: wall
+  time serial / parallel, and how often a PostgreSQL writer was seen waiting for a lock.
 
 Everything written to PostgreSQL goes into schemas of this run (`ltmem_bench_<pid>_*`, via search_path), dropped at
 the end: the database's own data is never touched.
@@ -15,6 +16,7 @@ from __future__ import annotations
 
 import json
 import multiprocessing as mp
+import os
 import statistics
 import sys
 import tempfile
@@ -23,6 +25,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import replace
 from pathlib import Path
+from queue import Empty
 from typing import Any
 
 from ltmem.evals.bench import synthetic_sessions
@@ -93,32 +96,79 @@ def environment_docs(n: int, sessions: int) -> list[list[dict[str, Any]]]:
     return out
 
 
-def _worker(memory: Path | PgLocation, jobs: list[list[dict[str, Any]]], start: Any, queue: Any) -> None:
+Jobs = list[list[dict[str, Any]]]
+"""Each environment's session documents, in the order one process ingests them."""
+
+
+def _worker(memory: Path | PgLocation, jobs: Jobs, start: Any, queue: Any) -> None:
     """Ingest each environment's sessions in turn (exact search); report (start, end) wall-clock times."""
+    import torch
+
     from ltmem.ingest import Ingestor
     from ltmem.sessionio import session_from_document
     from ltmem.store.location import open_store
 
+    torch.set_num_threads(1)
     _warm_text_model()
     with open_store(memory) as store:
         ingestor = Ingestor(store)
         start.wait()
-        t0 = time.time()
+        t0, cpu0 = time.time(), time.process_time()
         for docs in jobs:
             ingestor.ingest([session_from_document(d) for d in docs])
-        queue.put((t0, time.time()))
+        queue.put((t0, time.time(), time.process_time() - cpu0))
 
 
-def wall_seconds(memory: Path | PgLocation, jobs_per_process: list[list[list[dict[str, Any]]]]) -> float:
+SINGLE_THREADED = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+"""Each writer process computes on one thread, so that serial work uses one core and parallel work may use more."""
+
+
+def wall_seconds(memory: Path | PgLocation, jobs_per_process: list[Jobs]) -> tuple[float, float, int, int]:
+    """Wall time from the first process's start to the last one's end, the processes' CPU seconds in that time, and,
+    on PostgreSQL, how many samples of the writers' connections (every 50 ms) found one waiting for a lock, of how
+    many samples of a writer mid-transaction."""
     ctx = mp.get_context("spawn")
     queue, start = ctx.Queue(), ctx.Barrier(len(jobs_per_process))
-    procs = [ctx.Process(target=_worker, args=(memory, jobs, start, queue)) for jobs in jobs_per_process]
-    for p in procs:
-        p.start()
-    spans = [queue.get(timeout=3600) for _ in procs]
+    saved = {k: os.environ.get(k) for k in SINGLE_THREADED}
+    os.environ.update(SINGLE_THREADED)  # inherited by the spawned processes
+    try:
+        procs = [ctx.Process(target=_worker, args=(memory, jobs, start, queue)) for jobs in jobs_per_process]
+        for p in procs:
+            p.start()
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+    waits = busy = 0
+    spans: list[tuple[float, float, float]] = []
+    sampler = None
+    if isinstance(memory, PgLocation):
+        import psycopg
+
+        sampler = psycopg.connect(memory.url, autocommit=True)
+    try:
+        while len(spans) < len(procs):
+            try:
+                spans.append(queue.get(timeout=0.05))
+            except Empty:
+                pass
+            if sampler is not None:
+                for event_type, state in sampler.execute(
+                    "SELECT wait_event_type, state FROM pg_stat_activity WHERE application_name = 'ltmem'"
+                    " AND pid <> pg_backend_pid()"
+                ):
+                    if state in ("active", "idle in transaction"):
+                        busy += 1
+                        waits += event_type == "Lock"
+    finally:
+        if sampler is not None:
+            sampler.close()
     for p in procs:
         p.join(timeout=60)
-    return max(e for _, e in spans) - min(s for s, _ in spans)
+    wall = max(e for _, e, _ in spans) - min(s for s, _, _ in spans)
+    return wall, sum(c for _, _, c in spans), waits, busy
 
 
 def main(location: PgLocation, n: int, sessions: int, tracks: int, repeat: int, out_json: Path | None) -> dict:
@@ -157,12 +207,20 @@ def main(location: PgLocation, n: int, sessions: int, tracks: int, repeat: int, 
     for case in tools["sqlite"]:
         print(f"{case:<22}{tools['sqlite'][case][0]:>10.2f}{tools['postgresql'][case][0]:>12.2f}")
     print(f"\n{ENVIRONMENTS} environments x {sessions} sessions of {n} observations, wall seconds:")
-    for name, (serial, par) in parallel.items():
-        print(f"{name:>12}: serial {serial:.1f}, {ENVIRONMENTS} processes in parallel {par:.1f}: {serial / par:.2f}x")
+    for name, ((serial, serial_cpu, _, _), (par, par_cpu, waits, busy)) in parallel.items():
+        locks = f"; writers waiting on a lock in {waits} of {busy} samples" if busy else ""
+        print(
+            f"{name:>12}: serial {serial:.1f}, {ENVIRONMENTS} processes in parallel {par:.1f}: {serial / par:.2f}x"
+            f" (CPU seconds {serial_cpu:.1f} and {par_cpu:.1f}){locks}"
+        )
     report.update(
         ingest_seconds=ingest,
         tool_p50_ms={k: {c: v[0] for c, v in t.items()} for k, t in tools.items()},
-        parallel_wall_seconds={k: {"serial": s, "parallel": p} for k, (s, p) in parallel.items()},
+        parallel={
+            k: {"serial_s": s[0], "parallel_s": p[0], "serial_cpu_s": s[1], "parallel_cpu_s": p[1],
+                "lock_wait_samples": p[2], "busy_samples": p[3]}
+            for k, (s, p) in parallel.items()
+        },
     )
     if out_json:
         out_json.write_text(json.dumps(report, indent=1))
