@@ -1,6 +1,6 @@
 """The vector index on a real Chroma server (`chroma run` on 127.0.0.1): ingest, retrieval and reindex through
-it give the same memory as the embedded index; one collection per environment; a server that is down is a
-clear one-line error that leaves the memory unchanged."""
+it give the same memory as the embedded index, for a memory folder and for PostgreSQL; one collection per
+environment; a server that is down is a clear one-line error that leaves the memory unchanged."""
 
 from __future__ import annotations
 
@@ -20,6 +20,7 @@ from ltmem.cli import main
 from ltmem.errors import StoreError
 from ltmem.evals.simulate import simulate, write_simulation
 from ltmem.ingest import Ingestor, load_all
+from ltmem.store.location import open_store
 from ltmem.store.sqlite import SqliteStore
 from ltmem.store.vectors import ChromaIndex, collection_name
 
@@ -184,3 +185,25 @@ def test_a_chroma_server_that_is_down_is_one_clear_error_and_changes_nothing(tmp
     with SqliteStore(mem) as store, pytest.raises(StoreError, match="vector index"):
         Ingestor(store, index=live).ingest(load_all(scene))
     assert export_text(mem) == before
+
+
+def test_a_postgresql_memory_indexes_through_the_server_and_reindex_rebuilds_it_from_postgresql(
+    tmp_path: Path, chroma_url: str, scene: list[Path], pg_url: str
+) -> None:
+    files = []
+    for f in scene[:5]:  # an environment of its own: no other test's memory shares its collection
+        files.append(tmp_path / "in" / f.name)
+        files[-1].parent.mkdir(exist_ok=True)
+        files[-1].write_text(f.read_text().replace('"lab-sim"', '"pg-lab"'), encoding="utf-8")
+    embedded = tmp_path / "embedded"
+    assert main(["ingest", "-q", "--memory", str(embedded), *map(str, files)]) == 0
+    assert main(["ingest", "-q", "--memory", pg_url, "--chroma-url", chroma_url, *map(str, files)]) == 0
+    assert export_text(pg_url) == export_text(embedded)
+    index = ChromaIndex(url=chroma_url)
+    with open_store(pg_url, read_only=True) as store:
+        tracks = len(store.appearances("pg-lab"))
+        assert store.index_status("pg-lab") == (5, 5)
+    assert tracks > 0 and index.count("pg-lab") == tracks
+    index.drop("pg-lab")  # the server lost the collection
+    assert main(["reindex", "--memory", pg_url, "--chroma-url", chroma_url]) == 0
+    assert ChromaIndex(url=chroma_url).count("pg-lab") == tracks
