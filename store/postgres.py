@@ -11,7 +11,7 @@ fleet whose robots and agents share one source of truth.
 from __future__ import annotations
 
 import hashlib
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from functools import lru_cache
 from typing import Any
@@ -47,18 +47,38 @@ def environment_lock_key(env: str) -> int:
 
 
 class PgConnection:
-    """A psycopg connection behind the shared SQL's interface; psycopg errors become one-line StoreErrors."""
+    """A psycopg connection behind the shared SQL's interface; psycopg errors become one-line StoreErrors.
 
-    def __init__(self, raw: psycopg.Connection[Any], location: PgLocation) -> None:
+    With `reopen` (a read-only store: an MCP server may run for months), a connection the server dropped (a restart,
+    an idle timeout) is opened again once, outside a transaction, and the statement retried."""
+
+    def __init__(
+        self,
+        raw: psycopg.Connection[Any],
+        location: PgLocation,
+        reopen: Callable[[], psycopg.Connection[Any]] | None = None,
+    ) -> None:
         self.raw = raw
         self.location = location
+        self.reopen = reopen
+        self.in_transaction = False
 
     def error(self, exc: BaseException, doing: str = "") -> StoreError:
         return pg_error(self.location, exc, doing)
 
     def execute(self, sql: str, args: Sequence[Any] = (), /) -> Any:
+        query, params = _dialect(sql), (args if args else None)
         try:
-            return self.raw.execute(_dialect(sql), args if args else None)  # type: ignore[arg-type]
+            return self.raw.execute(query, params)  # type: ignore[arg-type]
+        except psycopg.OperationalError as exc:
+            if self.reopen is None or self.in_transaction or not self.raw.broken:
+                raise self.error(exc) from None
+        except psycopg.Error as exc:
+            raise self.error(exc) from None
+        self.raw.close()
+        self.raw = self.reopen()
+        try:
+            return self.raw.execute(query, params)  # type: ignore[arg-type]
         except psycopg.Error as exc:
             raise self.error(exc) from None
 
@@ -93,18 +113,10 @@ class PostgresStore(SqlStore):
         self.location = location
         self.where = str(location)
         self.read_only = read_only
-        self._in_transaction = False
-        options: dict[str, Any] = {"autocommit": True, "application_name": "ltmem"}
-        if "connect_timeout" not in conninfo_to_dict(location.url):
-            options["connect_timeout"] = CONNECT_TIMEOUT_S
-        try:
-            raw = psycopg.connect(location.url, **options)
-        except psycopg.Error as exc:
-            raise pg_error(location, exc, ": cannot connect") from None
-        self.conn = PgConnection(raw, location)
+        raw = self._connect()
+        self.conn = PgConnection(raw, location, self._connect if read_only else None)
         try:
             if read_only:
-                self.conn.execute("SET default_transaction_read_only = on")
                 self._check_readable()
             else:
                 try:
@@ -114,6 +126,18 @@ class PostgresStore(SqlStore):
         except BaseException:
             raw.close()
             raise
+
+    def _connect(self) -> psycopg.Connection[Any]:
+        options: dict[str, Any] = {"autocommit": True, "application_name": "ltmem"}
+        if "connect_timeout" not in conninfo_to_dict(self.location.url):
+            options["connect_timeout"] = CONNECT_TIMEOUT_S
+        try:
+            raw = psycopg.connect(self.location.url, **options)
+            if self.read_only:
+                raw.execute("SET default_transaction_read_only = on")
+            return raw
+        except psycopg.Error as exc:
+            raise pg_error(self.location, exc, ": cannot connect") from None
 
     def _check_readable(self) -> None:
         if self.conn.execute("SELECT to_regclass('schema_migrations')").fetchone()[0] is None:
@@ -127,28 +151,24 @@ class PostgresStore(SqlStore):
 
     @contextmanager
     def _begin(self, begin: str, doing: str) -> Iterator[PgConnection]:
-        if self._in_transaction:
+        conn = self.conn
+        if conn.in_transaction:
             raise StoreError(f"{self.where}: nested transaction")  # a bug, not a user error
-        raw = self.conn.raw
-        self._in_transaction = True
+        conn.execute(begin)  # (a reader whose connection was dropped reconnects here)
+        conn.in_transaction = True
         try:
+            yield conn
+            conn.raw.execute("COMMIT")
+        except BaseException as exc:
             try:
-                raw.execute(begin)
-            except psycopg.Error as exc:
-                raise pg_error(self.location, exc, doing) from None
-            try:
-                yield self.conn
-                raw.execute("COMMIT")
-            except BaseException as exc:
-                try:
-                    raw.execute("ROLLBACK")
-                except psycopg.Error:
-                    pass  # the connection is gone: the server rolls back by itself
-                if isinstance(exc, psycopg.Error):
-                    raise pg_error(self.location, exc, f"{doing} (nothing was changed)") from None
-                raise
+                conn.raw.execute("ROLLBACK")
+            except psycopg.Error:
+                pass  # the connection is gone: the server rolls back by itself
+            if isinstance(exc, psycopg.Error):
+                raise pg_error(self.location, exc, f"{doing} (nothing was changed)") from None
+            raise
         finally:
-            self._in_transaction = False
+            conn.in_transaction = False
 
     @contextmanager
     def transaction(self, environment: str | None = None) -> Iterator[PgConnection]:

@@ -153,6 +153,23 @@ def test_a_read_only_store_cannot_write_and_a_missing_memory_is_one_line(pg_url:
             reader.conn.execute("INSERT INTO calibration VALUES ('x', '[]')")
 
 
+def test_a_reader_whose_connection_the_server_dropped_reconnects(pg_url: str) -> None:
+    open_store(pg_url).close()
+    with open_store(pg_url, read_only=True) as reader, psycopg.connect(pg_url, autocommit=True) as admin:
+
+        def drop_connection() -> int:
+            pid = int(reader.conn.execute("SELECT pg_backend_pid()").fetchone()[0])
+            assert admin.execute("SELECT pg_terminate_backend(%s, 10000)", (pid,)).fetchone()[0]
+            return pid
+
+        dropped = drop_connection()
+        assert reader.environments() == []  # a plain read
+        dropped_again = drop_connection()
+        assert dropped_again != dropped
+        assert reader.export().sessions == []  # a snapshot
+        assert reader.conn.execute("SELECT pg_backend_pid()").fetchone()[0] != dropped_again
+
+
 def test_postgresql_holds_the_same_named_migrations_and_refuses_a_newer_memory(pg_url: str) -> None:
     with open_store(pg_url) as store:
         rows = store.conn.execute("SELECT version, name FROM schema_migrations ORDER BY version").fetchall()
