@@ -43,7 +43,8 @@ PAPER: dict[str, tuple[float | None, float | None, float | None]] = {
 
 SCRIPTED = "scripted endpoint (plumbing check)"
 """What the `full+llm` row is without `--llm-base-url`: the scripted endpoint copies the deterministic judge's
-thresholds, so it equals `full` by construction and measures only the plumbing and the token count."""
+score thresholds (with an older E3 condition, so it is close to `full`, not a model's judgement) and measures the
+plumbing and the token count."""
 
 QA_METHODS = frozenset({"full", "no-reid", "no-volatility", "no-multi-hypothesis", "full+llm"})
 """Methods whose memory answers questions; the geometric baseline keeps no event log (N/A)."""
