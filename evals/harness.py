@@ -169,10 +169,7 @@ def _answer_questions(store: Any, items: list[dict[str, Any]], environment: str)
             log.debug("%s: %s", item["id"], exc)
             answers[item["id"]] = None
             continue
-        doc = result.model_dump(mode="json")
-        candidates = doc.get("candidates")
-        # a label several tracks share is answered per candidate: scored as the set of their answers
-        answers[item["id"]] = {"candidates": [c.get("answer") for c in candidates]} if candidates else doc["answer"]
+        answers[item["id"]] = metrics.scored_answer(result)
         tokens += result.tokens.prompt + result.tokens.completion
     return answers, tokens
 

@@ -182,6 +182,14 @@ def _leaders(got: Any) -> set[Any]:
     return {first, *ties}
 
 
+def scored_answer(result: Any) -> Any:
+    """What an `ltmem ask` result is scored as: its answer, or, for a label several tracks share, the set of
+    the candidates' answers (`{"candidates": [...]}`)."""
+    doc = result.model_dump(mode="json") if hasattr(result, "model_dump") else dict(result)
+    candidates = doc.get("candidates")
+    return {"candidates": [c.get("answer") for c in candidates]} if candidates else doc.get("answer")
+
+
 def answer_correct(got: Any, item: dict[str, Any], tolerance_m: float = POSITION_TOLERANCE_M) -> bool:
     """Whether an answer matches a ground-truth QA item's `answer` or any answer in its `accept` list; a ranking
     with tied leaders (`tied`) must state every one of them, and no other."""

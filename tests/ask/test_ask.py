@@ -252,13 +252,14 @@ def test_ground_truth_questions_on_simulated_memories(
             except LtMemError as exc:
                 misses.append((item["question"], str(exc)))
                 continue
-            if result.type == item["type"] and metrics.answer_correct(result.answer, item):
+            if result.type == item["type"] and metrics.answer_correct(metrics.scored_answer(result), item):
                 right += 1
             else:
                 misses.append((item["question"], result.type, result.answer))
     record_property("ground_truth_accuracy", f"{right}/{total}")
     assert total >= 40
-    # 52 of 59 on the router-independent wordings when they were introduced (lab seed 7 and parking seed 3)
+    # 52 of 59 on the router-independent wordings when they were introduced (lab seed 7 and parking seed 3); the
+    # questions about new types, shared labels, ties and held sessions came later (60 of 74 then)
     assert right / total >= 0.8, misses
 
 
