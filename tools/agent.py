@@ -10,7 +10,7 @@ from typing import Any
 
 from ltmem import prompts
 from ltmem.errors import InputError, LtMemError
-from ltmem.models import AskResult, AskTokens, AskToolCall
+from ltmem.models import ANSWER_MODELS, AskResult, AskTokens, AskToolCall, UnsupportedValue
 from ltmem.tools import registry
 from ltmem.tools.answers import Composer
 from ltmem.tools.ask import tool_output_tokens
@@ -26,6 +26,23 @@ SUBMIT_TOOL: dict[str, Any] = registry.openai_tools((registry.get("answer_query"
 """The finishing call of the agent loop: `answer_query` (the same tool MCP clients get)."""
 _SUBMIT_SCHEMA = registry.get("answer_query")
 
+DECLINE_TOOL: dict[str, Any] = {
+    "type": "function",
+    "function": {
+        "name": "cannot_answer",
+        "description": "Finish without an answer when the memory cannot answer the question: it asks for something "
+        "the memory does not hold (colour, owner, what an object is for) or is not about the objects, places, "
+        "sessions and events it records. Give the reason in one sentence.",
+        "parameters": {
+            "type": "object",
+            "properties": {"reason": {"type": "string", "maxLength": 300}},
+            "required": ["reason"],
+            "additionalProperties": False,
+        },
+    },
+}
+"""The other way to finish: the `unsupported` answer (exit code 2), never another type forced onto the question."""
+
 AGENT_TOOLS = tuple(registry.get(n) for n in ("find_objects", "get_live", "list_events", "list_sessions"))
 """The tools the agent loop offers besides answer_query: enough to resolve names and check facts, few enough
 to keep the tool schemas cheap (the answer itself is computed from memory after answer_query)."""
@@ -38,7 +55,7 @@ def ask_agent(memory: Memory, question: str, env: str, client: LlmClient, max_tu
         f"{len(snap.tracks)} objects."
     )
     messages: list[dict[str, Any]] = [{"role": "system", "content": system}, {"role": "user", "content": question}]
-    tools = [*registry.openai_tools(AGENT_TOOLS, drop=("environment",)), SUBMIT_TOOL]
+    tools = [*registry.openai_tools(AGENT_TOOLS, drop=("environment",)), SUBMIT_TOOL, DECLINE_TOOL]
     calls: list[AskToolCall] = []
     outputs: list[str] = []
     tokens = AskTokens()
@@ -63,6 +80,14 @@ def ask_agent(memory: Memory, question: str, env: str, client: LlmClient, max_tu
             except ValueError as exc:
                 messages.append(_tool_msg(call.id, f"error: arguments are not a JSON object ({exc})"))
                 continue
+            if call.name == "cannot_answer":
+                reason = str(args.get("reason") or "").strip()[:300] or "the question is not one the memory can answer"
+                why = UnsupportedValue(kind="not_understood", detail=reason)
+                typed = ANSWER_MODELS["unsupported"](
+                    type="unsupported", answer=why, text=f"cannot answer from memory: {reason}"
+                )
+                tokens.tool_output = tool_output_tokens(outputs)
+                return AskResult.of(question, typed, calls, tokens)
             if call.name == "answer_query":
                 result = _submit(memory, env, question, args, calls, tokens, outputs)
                 if result is not None:

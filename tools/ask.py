@@ -87,7 +87,8 @@ def ask(
         raise InputError(f"unknown --llm {llm!r}: none or openai", field="--llm")
     if environment is not None:
         memory.environment(environment)  # an unknown environment is an error before anything else
-    why = unsupported(question) if llm == "none" else None
+    # An attribute the memory does not hold is unanswerable whoever routes; another language only for the router.
+    why = unsupported(question, language=llm == "none")
     if why is not None:
         return cannot_answer(question, why)
     try:

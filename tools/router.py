@@ -75,13 +75,13 @@ class Routed:
     """A phrase in an object's place that names no known object (the question is then about it)."""
 
 
-def unsupported(question: str) -> UnsupportedValue | None:
-    """Why a question cannot be answered from memory before routing it: another language, or an attribute the
-    memory does not hold."""
+def unsupported(question: str, *, language: bool = True) -> UnsupportedValue | None:
+    """Why a question cannot be answered from memory before routing it: another language (when `language`: the
+    router reads English only; an LLM agent reads others), or an attribute the memory does not hold."""
     letters = _LETTER.findall(question)
     latin = sum(1 for c in letters if c.isascii())
     words = set(re.findall(r"[a-z']+", question.lower()))
-    if letters and (latin < len(letters) / 2 or not words & ENGLISH):
+    if language and letters and (latin < len(letters) / 2 or not words & ENGLISH):
         return UnsupportedValue(kind="language", detail="the router understands English questions only")
     for pattern, what in ATTRIBUTES:
         if re.search(pattern, question, re.I):

@@ -379,3 +379,21 @@ def test_cli_llm_openai_reads_the_endpoint_from_the_environment(
     assert doc["type"] == "move_count" and doc["answer"] == item["answer"]
     assert (doc["tokens"]["prompt"], doc["tokens"]["completion"]) == (1100, 25) and doc["tokens"]["tool_output"] > 0
     assert stub.requests[0]["model"] == "scripted"
+
+
+def test_the_agent_can_decline_and_an_attribute_question_never_reaches_the_llm(
+    memory: Memory, stub: OpenAIStub
+) -> None:
+    stub.push(Reply.call("cannot_answer", {"reason": "the memory records where things are, not who uses them"}))
+    result = ask(memory, "Who uses the robot dog on weekends?", environment="lab", llm="openai", client=_client(stub))
+    assert result.type == "unsupported" and result.answer["kind"] == "not_understood"  # type: ignore[index]
+    assert result.text == "cannot answer from memory: the memory records where things are, not who uses them"
+    assert "cannot_answer" in {t["function"]["name"] for t in stub.requests[0]["tools"]}
+    asked = len(stub.requests)
+    colour = ask(memory, "What colour is the robot dog?", environment="lab", llm="openai", client=_client(stub))
+    assert colour.type == "unsupported" and colour.answer["kind"] == "attribute"  # type: ignore[index]
+    assert len(stub.requests) == asked  # refused before any LLM call
+    # another language is the router's limit, not the agent's: the question goes to the LLM
+    stub.push(Reply.call("answer_query", {"type": "move_count", "object": "robot dog"}))
+    other = ask(memory, "¿Cuántas veces se movió el perro robot?", environment="lab", llm="openai", client=_client(stub))
+    assert other.type == "move_count" and other.answer == {"count": 2}
