@@ -12,19 +12,21 @@ from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, Protocol
 
-from ltmem.config import ChangeConfig, VolatilityConfig
+from ltmem.config import ChangeConfig
 
 # Re-exported: the query side names labels through here, with the one key of ltmem.memory.labels.
 from ltmem.memory.labels import label_key as label_key
 from ltmem.memory.labels import normalise as normalise
 from ltmem.memory.labels import singular as singular
 from ltmem.memory.labels import squash as squash
-from ltmem.models import EventType, Stability
+from ltmem.memory.volatility import stability as stability
+from ltmem.models import STATE_CHANGES, EventType
 
 Vec3 = tuple[float, float, float]
 
 PLACING_EVENTS = (EventType.APPEAR, EventType.REAPPEAR, EventType.MOVE)
-STATE_CHANGE_EVENTS = (EventType.APPEAR, EventType.DISAPPEAR, EventType.MOVE, EventType.REAPPEAR)
+STATE_CHANGE_EVENTS = STATE_CHANGES
+"""The event types that change an object's state (one home: ltmem.models.STATE_CHANGES)."""
 
 
 class EventLike(Protocol):
@@ -65,15 +67,6 @@ def rounded(position: Sequence[float] | None, digits: int = 2) -> list[float] | 
 
 def distance_m(a: Sequence[float], b: Sequence[float]) -> float:
     return math.sqrt(sum((float(x) - float(y)) ** 2 for x, y in zip(a, b, strict=True)))
-
-
-def stability(volatility: float, config: VolatilityConfig | None = None) -> Stability:
-    config = config or VolatilityConfig()
-    if volatility < config.static_below:
-        return Stability.STATIC
-    if volatility > config.volatile_above:
-        return Stability.VOLATILE
-    return Stability.SEMI_STATIC
 
 
 CHI3_MEDIAN = 1.5382

@@ -395,5 +395,6 @@ def test_the_agent_can_decline_and_an_attribute_question_never_reaches_the_llm(
     assert len(stub.requests) == asked  # refused before any LLM call
     # another language is the router's limit, not the agent's: the question goes to the LLM
     stub.push(Reply.call("answer_query", {"type": "move_count", "object": "robot dog"}))
-    other = ask(memory, "¿Cuántas veces se movió el perro robot?", environment="lab", llm="openai", client=_client(stub))
+    spanish = "¿Cuántas veces se movió el perro robot?"
+    other = ask(memory, spanish, environment="lab", llm="openai", client=_client(stub))
     assert other.type == "move_count" and other.answer == {"count": 2}
