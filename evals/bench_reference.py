@@ -40,7 +40,9 @@ class Timing:
 
 def scene_memory(root: Path, objects: int) -> Path:
     """The simulated lab with `objects` objects over 10 sessions, ingested once into `root` and reused."""
-    folder = root / f"lab-{objects}-seed{SEED}"
+    from ltmem.store.schema import SCHEMA_VERSION
+
+    folder = root / f"lab-{objects}-seed{SEED}-schema{SCHEMA_VERSION}"  # a newer ltmem builds its own
     mem = folder / "memory"
     if (folder / "done").is_file():
         return mem

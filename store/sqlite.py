@@ -16,7 +16,7 @@ from pathlib import Path
 from ltmem.errors import DamagedStoreError, NotFoundError, StoreError
 from ltmem.models import SessionRecord
 from ltmem.store.base import SqlStore, TrackRecord, _j
-from ltmem.store.schema import migrate
+from ltmem.store.schema import SCHEMA_VERSION, migrate
 
 __all__ = ["DB_NAME", "SqliteStore", "TrackRecord", "damaged", "is_damage"]
 
@@ -79,6 +79,7 @@ class SqliteStore(SqlStore):
                 migrate(self.conn)
             else:
                 self.conn.execute("SELECT COUNT(*) FROM sqlite_master").fetchone()  # opens the WAL index now
+                self._check_readable_version()
         except sqlite3.OperationalError as exc:
             if not (read_only and _read_only_file_system(self.memory_dir) and not _has_wal(path)):
                 why = " (the memory folder or its file system is read-only)" if _read_only(self.memory_dir) else ""
@@ -98,6 +99,27 @@ class SqliteStore(SqlStore):
             raise damaged(path, exc) from None
         except OSError as exc:  # creating the folder: permission denied, read-only file system, disk full
             raise StoreError(f"cannot open the memory at {path}: {exc.strerror}") from None
+
+    def _check_readable_version(self) -> None:
+        """A reader cannot migrate: a memory written by an older ltmem is named, with the command that upgrades it
+        in place (any writing command migrates it forward and keeps every session), instead of failing on a column
+        it lacks."""
+        try:
+            (version,) = self.conn.execute("SELECT COALESCE(MAX(version), 0) FROM schema_migrations").fetchone()
+        except sqlite3.OperationalError:
+            return  # never migrated: it holds nothing yet, and readers see it empty
+        if 0 < version < SCHEMA_VERSION:
+            self.conn.close()
+            raise StoreError(
+                f"the memory at {self.db_path} has schema version {version} and this ltmem reads version"
+                f" {SCHEMA_VERSION}: upgrade it in place with `ltmem reindex --memory {self.memory_dir}`"
+                " (it keeps every session), then ask again"
+            )
+        if version > SCHEMA_VERSION:
+            self.conn.close()
+            raise StoreError(
+                f"the memory has schema version {version}; this ltmem knows up to {SCHEMA_VERSION}: upgrade ltmem"
+            )
 
     @staticmethod
     def _connect(uri: str, timeout_s: float) -> sqlite3.Connection:

@@ -35,3 +35,31 @@ def test_a_memory_from_a_newer_ltmem_is_refused(tmp_path: Path) -> None:
     conn.close()
     with pytest.raises(StoreError, match="schema version 99"):
         SqliteStore(tmp_path)
+
+
+def test_a_reader_names_an_older_memory_and_the_command_that_upgrades_it(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import json
+
+    from ltmem.cli import main
+
+    doc = {"schema": "ltmem.session/v1", "environment": "room", "session": {"index": 1},
+           "observations": [{"id": "a", "label": "mug", "centroid": [1, 2, 0.5]}]}  # fmt: skip
+    (tmp_path / "s1.json").write_text(json.dumps(doc))
+    mem = tmp_path / "mem"
+    assert main(["ingest", "--memory", str(mem), str(tmp_path / "s1.json")]) == 0
+    conn = sqlite3.connect(mem / DB_NAME)  # as the ltmem before the last migration left it
+    conn.execute("ALTER TABLE environments DROP COLUMN config_json")
+    conn.execute("DELETE FROM schema_migrations WHERE version = ?", (schema.SCHEMA_VERSION,))
+    conn.commit()
+    conn.close()
+    capsys.readouterr()
+    assert main(["ask", "--memory", str(mem), "Where is the mug?"]) == 1
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "Traceback" not in err
+    assert f"schema version {len(schema.MIGRATIONS) - 1}" in err and f"ltmem reindex --memory {mem}" in err
+    assert main(["reindex", "--memory", str(mem)]) == 0  # upgrades in place, keeping the session
+    capsys.readouterr()
+    assert main(["ask", "--memory", str(mem), "--json", "Where is the mug?"]) == 0
+    assert json.loads(capsys.readouterr().out)["answer"]["position"] == [1.0, 2.0, 0.5]
