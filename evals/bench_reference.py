@@ -46,6 +46,11 @@ def scene_memory(root: Path, objects: int) -> Path:
     mem = folder / "memory"
     if (folder / "done").is_file():
         return mem
+    # An unfinished build of ours holds only what we write there; anything else is not ours to remove.
+    if folder.is_symlink() or (folder.exists() and {p.name for p in folder.iterdir()} - {"scene", "memory"}):
+        from ltmem.errors import InputError
+
+        raise InputError(f"{folder} holds files the benchmark did not write: move them away or remove it yourself")
     shutil.rmtree(folder, ignore_errors=True)
     from ltmem.evals.simulate import simulate, write_simulation
     from ltmem.ingest import Ingestor, load_all

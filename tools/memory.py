@@ -82,6 +82,13 @@ class Snapshot:
     _event_counts: dict[str, int] | None = field(default=None, repr=False)
     _arrays: tuple[np.ndarray, np.ndarray, np.ndarray] | None = field(default=None, repr=False)
     _rankings: dict[tuple[str, bool], list[Any]] = field(default_factory=dict, repr=False)
+    _noise: tuple[float | None] | None = field(default=None, repr=False)
+
+    def environment_sigma_m(self) -> float | None:
+        """The environment's typical position noise (the motion tolerance's prior), computed once per snapshot."""
+        if self._noise is None:
+            self._noise = (q.environment_sigma_m(t.residuals_m for t in self.tracks),)
+        return self._noise[0]
     _summary: dict[str, Any] | None = field(default=None, repr=False)
 
     @property
@@ -215,7 +222,7 @@ class Memory:
         A memory built without re-identification (`use_reid` off in its configuration) keeps one track per
         sighting, so it answers a label as that method would: with the label's latest sighting."""
         found = self._matching(snap, reference)
-        if len(found) > 1 and not snap.config.use_reid and reference.strip() not in snap.by_id:
+        if len(found) > 1 and not snap.config.use_reid:  # a track id always names one
             return [max(found, key=lambda t: (t.last_seen_session or 0, t.created_session, t.track_id))]
         return found
 

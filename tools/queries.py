@@ -277,8 +277,7 @@ def compare_sessions(
     track = memory.resolve(snap, object)
     events = memory.store.events(snap.environment, track_id=track.track_id)
     a, b = q.state_at(events, session_a), q.state_at(events, session_b)
-    env_sigma = q.environment_sigma_m(t.residuals_m for t in snap.tracks)
-    tolerance = tolerance_m(snap.config, track.volatility, track.residuals_m, env_sigma)
+    tolerance = tolerance_m(snap.config, track.volatility, track.residuals_m, snap.environment_sigma_m())
     distance = None
     if a.present and b.present and a.position is not None and b.position is not None:
         distance = q.distance_m(a.position, b.position)

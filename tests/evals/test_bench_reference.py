@@ -52,3 +52,16 @@ def test_a_peak_memory_figure_is_the_child_s_own_not_the_benchmark_s() -> None:
     assert code == 3 and wall > 0
     assert rss_mb < 100, rss_mb
     del ballast
+
+
+def test_the_scene_cache_removes_only_an_unfinished_build_of_its_own(tmp_path: Path) -> None:
+    from ltmem.errors import InputError
+    from ltmem.evals.bench_reference import scene_memory
+    from ltmem.store.schema import SCHEMA_VERSION
+
+    folder = tmp_path / f"lab-12-seed1-schema{SCHEMA_VERSION}"
+    folder.mkdir()
+    (folder / "notes.txt").write_text("a user's file")
+    with pytest.raises(InputError, match="did not write"):
+        scene_memory(tmp_path, 12)
+    assert (folder / "notes.txt").read_text() == "a user's file"
