@@ -96,11 +96,18 @@ class AlignmentConfig:
     """An estimated yaw holds the session when it moves the farthest anchor by more than this."""
     z: float = 3.5
     """...and only when shift or yaw exceeds this many standard errors of the fit (noise measured in the session)."""
+    tau_reach_se: float = 2.0
+    """A significant shift (yaw) is compared with tau_align (tau_rotation) after adding this many standard errors:
+    the session is held when its frame error may plausibly reach the threshold, so a true error of exactly tau is
+    caught rather than missed half the time."""
     z_inlier: float = 3.0
     """After the robust fit, anchors farther than this many robust deviations are left out of the final fit
     (they moved, or their place is poorly known)."""
     noise_floor_m: float = 0.01
     """Per-anchor noise assumed at least this large, so that noise-free data cannot make a tiny error significant."""
+    noise_prior_residuals: float = 2.0
+    """An anchor's own noise is shrunk toward the environment's typical anchor noise with the weight of this many
+    residuals (few sightings measure a noise poorly)."""
     anchor_max_volatility: float = 1.0
     """Tracks at or below this volatility, with a committed place and not seen gone, serve as anchors."""
     inlier_radius_m: float = 0.3

@@ -28,6 +28,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from scipy.stats import chi2
 from scipy.stats import norm as normal
 from scipy.stats import t as student_t
 
@@ -69,6 +70,9 @@ class IntegrityCheck:
     shift_m: float | None = None
     """How far the estimated frame error moves the anchors' centroid."""
     yaw_deg: float | None = None
+    detectable_shift_m: float | None = None
+    """The check's sensitivity in this session: the smallest shift, and yaw, it would have held."""
+    detectable_yaw_deg: float | None = None
     correction: RigidCorrection | None = None
     anchor_ids: tuple[str, ...] = ()
     reason: str = ""
@@ -88,6 +92,10 @@ class IntegrityCheck:
             out["shift_m"] = round(self.shift_m, 4)
         if self.yaw_deg is not None:
             out["yaw_deg"] = round(self.yaw_deg, 3)
+        if self.status == IntegrityStatus.VERIFIED and self.detectable_shift_m is not None:
+            out["detectable_shift_m"] = round(self.detectable_shift_m, 3)
+            if self.detectable_yaw_deg is not None and math.isfinite(self.detectable_yaw_deg):
+                out["detectable_yaw_deg"] = round(self.detectable_yaw_deg, 2)
         if self.correction is not None and self.status != IntegrityStatus.VERIFIED:
             out["translation_m"] = [round(v, 4) for v in self.correction.translation_m]
         if self.reason:
@@ -107,31 +115,20 @@ def _fit(p: np.ndarray, q: np.ndarray, w: np.ndarray | None = None) -> RigidCorr
     return RigidCorrection(yaw, (float(t[0]), float(t[1]), float(t[2])))
 
 
-def _repeated_median(p: np.ndarray, q: np.ndarray) -> RigidCorrection:
-    """Siegel's repeated median of the pairwise yaws (pairs at least a metre apart horizontally), then the
-    median shift: half of the correspondences may be wrong and the fit holds."""
-    dp = p[None, :, :2] - p[:, None, :2]
-    dq = q[None, :, :2] - q[:, None, :2]
-    cross = dp[..., 0] * dq[..., 1] - dp[..., 1] * dq[..., 0]
-    dot = np.sum(dp * dq, axis=2)
-    angles = np.arctan2(cross, dot)
-    valid = np.linalg.norm(dp, axis=2) >= 1.0
-    per_anchor = [float(np.median(angles[i][valid[i]])) for i in range(len(p)) if valid[i].any()]
-    yaw = float(np.median(per_anchor)) if per_anchor else 0.0
-    c, s = math.cos(yaw), math.sin(yaw)
-    rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-    t = np.median(q - p @ rot.T, axis=0)
-    return RigidCorrection(yaw, (float(t[0]), float(t[1]), float(t[2])))
-
-
 def _inliers(
-    corr: RigidCorrection | None, p: np.ndarray, q: np.ndarray, oi: np.ndarray, ti: np.ndarray, radius: float
+    corr: RigidCorrection | None,
+    p: np.ndarray,
+    q: np.ndarray,
+    oi: np.ndarray,
+    ti: np.ndarray,
+    sigma: np.ndarray,
+    cutoff: float,
 ) -> tuple[np.ndarray, float]:
-    """Indices of correspondences explained within `radius`, one per observation and per track (closest
-    first), and their summed squared residual."""
+    """Correspondences explained within `cutoff` of their own noise `sigma` (one per observation and per track,
+    best first), and their summed squared normalised residual."""
     pred = p if corr is None else corr.apply(p)
-    res = np.sqrt(np.einsum("ij,ij->i", pred - q, pred - q))
-    cand = np.flatnonzero(res <= radius)
+    res = np.sqrt(np.einsum("ij,ij->i", pred - q, pred - q)) / sigma
+    cand = np.flatnonzero(res <= cutoff)
     cand = cand[np.argsort(res[cand], kind="stable")]
     used_o: set[int] = set()
     used_t: set[int] = set()
@@ -193,6 +190,9 @@ class _Test:
     rms_m: float
     shifted: bool
     rotated: bool
+    detectable_shift_m: float
+    """The smallest shift (yaw) this fit would have held: its sensitivity."""
+    detectable_yaw_rad: float
 
 
 def _test(p: np.ndarray, q: np.ndarray, w: np.ndarray, samples: int, config: AlignmentConfig) -> _Test:
@@ -212,20 +212,31 @@ def _test(p: np.ndarray, q: np.ndarray, w: np.ndarray, samples: int, config: Ali
     se_shift = inflation / math.sqrt(float(w.sum()))
     moment = float(np.sum(w * radii**2))
     se_yaw = inflation / math.sqrt(moment) if moment > 0 else math.inf
-    shifted = shift > config.tau_align_m and shift > critical * se_shift
+    # Significant, and tau within reach: a true error of exactly tau is caught, not left to a coin flip.
+    reach = config.tau_reach_se
+    shifted = shift + reach * se_shift > config.tau_align_m and shift > critical * se_shift
     # A yaw needs an anchor beyond the two that fix it: three points always fit some rotation well.
     rotated = (
         n > config.min_anchors
-        and abs(yaw) * float(np.max(radii)) > config.tau_rotation_m
+        and (abs(yaw) + reach * se_yaw) * float(np.max(radii)) > config.tau_rotation_m
         and abs(yaw) > critical * se_yaw
     )
     rms = math.sqrt(float(np.mean(np.sum(res**2, axis=1))))
-    return _Test(corr, shift, yaw, rms, shifted, rotated)
+    min_shift = max(config.tau_align_m - reach * se_shift, critical * se_shift)
+    reach_yaw = config.tau_rotation_m / float(np.max(radii)) - reach * se_yaw if np.max(radii) > 0 else math.inf
+    min_yaw = max(reach_yaw, critical * se_yaw) if n > config.min_anchors else math.inf
+    return _Test(corr, shift, yaw, rms, shifted, rotated, min_shift, min_yaw)
 
 
-def _anchor_noise(tracks: Sequence[Any], fallback: float, floor: float) -> tuple[np.ndarray, int]:
-    """Per-axis position noise of each anchor from its residual history (median), and how many residuals
-    that rests on; tracks with fewer than two residuals take the median noise of the others (or `fallback`)."""
+def _cutoff(z: float) -> float:
+    """The norm of a 3-D normal deviation as rare as a two-sided `z`-sigma event of a 1-D one."""
+    return math.sqrt(float(chi2.ppf(1.0 - 2.0 * normal.sf(z), 3)))
+
+
+def _anchor_noise(tracks: Sequence[Any], fallback: float, floor: float, prior: float) -> tuple[np.ndarray, int]:
+    """Per-axis position noise of each anchor, and how many residuals that rests on. An anchor's own residual
+    history (median) is shrunk toward the typical noise of the anchors with a history (or `fallback`), with the
+    weight of `prior` residuals: two lucky sightings must not make one anchor outweigh all the others."""
     own = [
         max(float(np.median(t.residuals_m)) / CHI3_MEDIAN, floor) if len(t.residuals_m) >= 2 else None
         for t in tracks
@@ -233,7 +244,11 @@ def _anchor_noise(tracks: Sequence[Any], fallback: float, floor: float) -> tuple
     known = [x for x in own if x is not None]
     typical = float(np.median(known)) if known else max(fallback, floor)
     samples = sum(len(t.residuals_m) for t, x in zip(tracks, own, strict=True) if x is not None)
-    return np.array([typical if x is None else x for x in own]), samples
+
+    def shrunk(x: float | None, n: int) -> float:
+        return typical if x is None else math.sqrt((n * x**2 + prior * typical**2) / (n + prior))
+
+    return np.array([shrunk(x, len(t.residuals_m)) for t, x in zip(tracks, own, strict=True)]), samples
 
 
 def _stable(state: EnvironmentState, config: AlignmentConfig) -> list[Any]:
@@ -297,23 +312,32 @@ def check(
     t_count = np.bincount(ti, minlength=len(anchors))
     unique = (o_count[oi] == 1) & (t_count[ti] == 1)
 
-    radius = config.inlier_radius_m
+    # Each correspondence is judged against its anchor's own position noise, as the anchor's history of unchanged
+    # sessions measured it (a sofa's centroid wanders more than a mug's); anchors without history take the typical
+    # noise of those with one, and with no history anywhere the prior `inlier_radius_m` is the cut-off.
+    cutoff = _cutoff(config.z_inlier)
+    noise, samples = _anchor_noise(
+        anchors, config.inlier_radius_m / cutoff, config.noise_floor_m, config.noise_prior_residuals
+    )
+    sigma = noise[ti]
     n_seen = len(set(oi.tolist()))
-    id_idx, _ = _inliers(None, p, q, oi, ti, radius)
-    # A frame error replaces the identity only when it explains `model_margin` more correspondences, at least
+
+    def cost(idx: np.ndarray, sse: float) -> float:
+        # MSAC: an inlier costs its squared normalised residual, an unexplained observation the cut-off's square.
+        return sse + cutoff**2 * (n_seen - len(idx))
+
+    id_idx, id_sse = _inliers(None, p, q, oi, ti, sigma, cutoff)
+    # A frame error replaces the identity only when it explains the correspondences better (lower cost), at least
     # two beyond the sample it was made from, and `min_inlier_share` of the observations with a correspondence: a
     # frame error moves everything, while a few objects that happened to move alike explain a minority.
-    best: RigidCorrection | None = None
-    best_idx, best_sse = id_idx, math.inf
+    best_idx, best_cost = id_idx, cost(id_idx, id_sse)
     for h, sample in _hypotheses(p, q, unique, config, seed):
-        idx, sse = _inliers(h, p, q, oi, ti, radius)
-        if (
-            len(idx) < max(config.min_anchors, sample + 2, config.min_inlier_share * n_seen)
-            or len(idx) < len(id_idx) + config.model_margin
-        ):
+        idx, sse = _inliers(h, p, q, oi, ti, sigma, cutoff)
+        if len(idx) < max(config.min_anchors, sample + 2, config.min_inlier_share * n_seen):
             continue
-        if best is None or len(idx) > len(best_idx) or (len(idx) == len(best_idx) and sse < best_sse - 1e-12):
-            best, best_idx, best_sse = h, idx, sse
+        c = cost(idx, sse)
+        if c < best_cost - 1e-9:
+            best_idx, best_cost = idx, c
     if len(best_idx) < config.min_anchors:
         return IntegrityCheck(
             IntegrityStatus.UNVERIFIABLE,
@@ -321,26 +345,30 @@ def check(
             n_corr,
             reason=f"only {len(best_idx)} anchors agree on any frame, fewer than {config.min_anchors}",
         )
-    # Refine on the hypothesis' inliers: a repeated-median fit (robust to the anchors that moved a little, within
-    # the inlier radius), inliers again within `z_inlier` robust standard deviations, then least squares on them.
+    # Refine: a weighted least-squares fit on the inliers, inliers again, until the set settles.
     idx = best_idx
-    robust = _repeated_median(p[idx], q[idx])
-    res_norm = np.linalg.norm(robust.apply(p[idx]) - q[idx], axis=1)
-    spread_sd = max(float(np.median(res_norm)) / CHI3_MEDIAN, config.noise_floor_m)
-    keep = idx[res_norm <= config.z_inlier * spread_sd]
-    if len(keep) >= config.min_anchors:
-        idx = keep
-    # Each anchor weighs by its own position noise, as its history of unchanged sessions measured it (a sofa's
-    # centroid wanders more than a mug's); anchors without history take the typical noise of those with one.
-    noise, samples = _anchor_noise([anchors[int(ti[k])] for k in idx], spread_sd, config.noise_floor_m)
-    test = _test(p[idx], q[idx], 1.0 / noise**2, samples, config)
+    for _ in range(3):
+        again, _sse = _inliers(_fit(p[idx], q[idx], 1.0 / sigma[idx] ** 2), p, q, oi, ti, sigma, cutoff)
+        if len(again) < config.min_anchors or np.array_equal(np.sort(again), np.sort(idx)):
+            break
+        idx = again
+    if samples == 0:
+        # No anchor has a history: the noise is what the session's own fit leaves (the t-test pays for that).
+        fit = _fit(p[idx], q[idx])
+        spread = float(np.median(np.linalg.norm(fit.apply(p[idx]) - q[idx], axis=1))) / CHI3_MEDIAN
+        w = np.full(len(idx), 1.0 / max(spread, config.noise_floor_m) ** 2)
+    else:
+        w = 1.0 / sigma[idx] ** 2
+    test = _test(p[idx], q[idx], w, samples, config)
     shifted, rotated = test.shifted, test.rotated
-    if shifted or rotated:
-        # The verdict must not rest on one anchor: dropping any single one keeps the same verdict.
-        for drop in range(len(idx)):
-            rest = np.delete(np.arange(len(idx)), drop)
-            again = _test(p[idx][rest], q[idx][rest], 1.0 / noise[rest] ** 2, samples, config)
-            shifted, rotated = shifted and again.shifted, rotated and again.rotated
+    min_shift, min_yaw = test.detectable_shift_m, test.detectable_yaw_rad
+    # The verdict must not rest on one anchor: dropping any single one keeps the same verdict (so the check's
+    # sensitivity is that of its weakest such subset).
+    for drop in range(len(idx)):
+        rest = np.delete(np.arange(len(idx)), drop)
+        again = _test(p[idx][rest], q[idx][rest], w[rest], samples, config)
+        shifted, rotated = shifted and again.shifted, rotated and again.rotated
+        min_shift, min_yaw = max(min_shift, again.detectable_shift_m), max(min_yaw, again.detectable_yaw_rad)
     n, corr, rms, shift, yaw = len(idx), test.correction, test.rms_m, test.shift_m, test.yaw_rad
     ids = tuple(sorted(anchors[int(ti[k])].track_id for k in idx))
     status = IntegrityStatus.HELD if (shifted or rotated) else IntegrityStatus.VERIFIED
@@ -357,6 +385,8 @@ def check(
         residual_m=rms,
         shift_m=shift,
         yaw_deg=math.degrees(yaw),
+        detectable_shift_m=min_shift,
+        detectable_yaw_deg=math.degrees(min_yaw),
         correction=corr,
         anchor_ids=ids,
         reason=reason,
