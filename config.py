@@ -105,9 +105,6 @@ class AlignmentConfig:
     (they moved, or their place is poorly known)."""
     noise_floor_m: float = 0.01
     """Per-anchor noise assumed at least this large, so that noise-free data cannot make a tiny error significant."""
-    noise_prior_residuals: float = 2.0
-    """An anchor's own noise is shrunk toward the environment's typical anchor noise with the weight of this many
-    residuals (few sightings measure a noise poorly)."""
     anchor_max_volatility: float = 1.0
     """Tracks at or below this volatility, with a committed place and not seen gone, serve as anchors."""
     inlier_radius_m: float = 0.3

@@ -233,10 +233,11 @@ def _cutoff(z: float) -> float:
     return math.sqrt(float(chi2.ppf(1.0 - 2.0 * normal.sf(z), 3)))
 
 
-def _anchor_noise(tracks: Sequence[Any], fallback: float, floor: float, prior: float) -> tuple[np.ndarray, int]:
-    """Per-axis position noise of each anchor, and how many residuals that rests on. An anchor's own residual
-    history (median) is shrunk toward the typical noise of the anchors with a history (or `fallback`), with the
-    weight of `prior` residuals: two lucky sightings must not make one anchor outweigh all the others."""
+def _anchor_noise(tracks: Sequence[Any], fallback: float, floor: float) -> tuple[np.ndarray, int]:
+    """Per-axis position noise of each anchor from its residual history (median), and how many residuals
+    that rests on; tracks with fewer than two residuals take the median noise of the others (or `fallback`).
+    A lucky anchor is not shrunk toward the others (objects of different sizes differ by a factor of ten): the
+    verdict's drop-one test keeps it from deciding alone."""
     own = [
         max(float(np.median(t.residuals_m)) / CHI3_MEDIAN, floor) if len(t.residuals_m) >= 2 else None
         for t in tracks
@@ -244,11 +245,7 @@ def _anchor_noise(tracks: Sequence[Any], fallback: float, floor: float, prior: f
     known = [x for x in own if x is not None]
     typical = float(np.median(known)) if known else max(fallback, floor)
     samples = sum(len(t.residuals_m) for t, x in zip(tracks, own, strict=True) if x is not None)
-
-    def shrunk(x: float | None, n: int) -> float:
-        return typical if x is None else math.sqrt((n * x**2 + prior * typical**2) / (n + prior))
-
-    return np.array([shrunk(x, len(t.residuals_m)) for t, x in zip(tracks, own, strict=True)]), samples
+    return np.array([typical if x is None else x for x in own]), samples
 
 
 def _stable(state: EnvironmentState, config: AlignmentConfig) -> list[Any]:
@@ -316,9 +313,7 @@ def check(
     # sessions measured it (a sofa's centroid wanders more than a mug's); anchors without history take the typical
     # noise of those with one, and with no history anywhere the prior `inlier_radius_m` is the cut-off.
     cutoff = _cutoff(config.z_inlier)
-    noise, samples = _anchor_noise(
-        anchors, config.inlier_radius_m / cutoff, config.noise_floor_m, config.noise_prior_residuals
-    )
+    noise, samples = _anchor_noise(anchors, config.inlier_radius_m / cutoff, config.noise_floor_m)
     sigma = noise[ti]
     n_seen = len(set(oi.tolist()))
 

@@ -117,3 +117,44 @@ def test_realign_applies_the_correction_and_processes_the_session() -> None:
     assert (sofa, EventType.MOVE) in types  # the real change inside the corrected session is detected
     assert sum(1 for _, t in types if t is EventType.MOVE) == 1
     assert np.allclose(state.tracks[sofa].position, (5.0, 5.0, 0.5), atol=1e-6)
+
+
+def test_a_shift_of_exactly_tau_is_caught_not_left_to_a_coin_flip() -> None:
+    # 0.3 m is the paper's tau_align: an estimate scattering around it must still hold the session every time.
+    state, places = room()
+    held = 0
+    for seed in range(10):
+        angle = 0.7 * seed
+        corr = RigidCorrection(0.0, (0.3 * math.cos(angle), 0.3 * math.sin(angle), 0.0))
+        held += run_check(observe(places, corr, 0.05, 200 + seed), state).held
+    assert held == 10
+
+
+def test_a_verified_session_records_the_smallest_error_it_would_have_held() -> None:
+    state, places = room()
+    precise = run_check(observe(places, None, 0.02, 8), state).details()
+    noisy = run_check(observe(places, None, 0.15, 8), state).details()
+    assert precise["status"] == noisy["status"] == "verified"
+    # A shift of tau (0.3 m) is always within reach; noisier anchors need a larger yaw.
+    assert 0 < precise["detectable_shift_m"] <= 0.3 and 0 < noisy["detectable_shift_m"] <= 0.3
+    assert 0 < precise["detectable_yaw_deg"] < noisy["detectable_yaw_deg"]
+    # The figure is honest: an error a little above it is held, one well below it is not.
+    yaw = math.radians(precise["detectable_yaw_deg"])
+    assert run_check(observe(places, RigidCorrection(1.5 * yaw, (0.0, 0.0, 0.0)), 0.02, 8), state).held
+    assert not run_check(observe(places, RigidCorrection(0.3 * yaw, (0.0, 0.0, 0.0)), 0.02, 8), state).held
+
+
+def test_noisy_anchors_do_not_hide_a_yaw_that_precise_ones_show() -> None:
+    # Large objects whose centroid wanders 0.3 m would explain a 6 degree error as noise under one common radius;
+    # judged against each anchor's own noise, the precise half still shows it.
+    state, places = room()
+    tracks = sorted(state.tracks.values(), key=lambda t: t.track_id)
+    for k, t in enumerate(tracks):
+        t.residuals_m = [0.05, 0.06, 0.04] if k % 2 else [0.45, 0.5, 0.4]
+    rng = np.random.default_rng(9)
+    pts = places + rng.normal(0, 1, places.shape) * np.array([[0.03 if k % 2 else 0.25] for k in range(len(places))])
+    corr = RigidCorrection(math.radians(6.0), (0.0, 0.0, 0.0))
+    pts = corr.apply(pts - CENTRE) + CENTRE
+    observations = [Observation(id=f"o{k}", label=LABELS[k], centroid=tuple(p)) for k, p in enumerate(pts)]  # type: ignore[arg-type]
+    out = run_check(observations, state)
+    assert out.held and out.yaw_deg == pytest.approx(6.0, abs=1.5), out.details()
