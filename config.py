@@ -109,11 +109,12 @@ class AlignmentConfig:
     """Tracks at or below this volatility, with a committed place and not seen gone, serve as anchors."""
     inlier_radius_m: float = 0.3
     """A correspondence is explained by a frame hypothesis when it lands within this distance."""
-    search_radius_m: float = 5.0
+    search_radius_m: float | None = None
     """Observation and anchor of compatible labels farther apart than this are not paired (bounds the frame
-    error the check can find)."""
-    max_yaw_deg: float = 30.0
-    """Frame hypotheses with a larger yaw are not considered."""
+    error the check can find). None: every compatible pair, so that a session registered the wrong way round
+    (a 180 degree flip moves objects across the room) is still estimated, held and correctable."""
+    max_yaw_deg: float = 180.0
+    """Frame hypotheses with a larger yaw are not considered (180: any)."""
     min_inlier_share: float = 0.6
     """...and at least this share of the observations that have an anchor correspondence (so the check holds
     when up to a third of the anchors really moved, and is not fooled by a few objects moved alike)."""

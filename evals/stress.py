@@ -93,6 +93,11 @@ FAMILIES: tuple[Family, ...] = (
         _levels("misalign_yaw_deg", (2.0, 3.0, 6.0, 15.0), ("2 deg", "3 deg", "6 deg", "15 deg"), (6.0,)),
     ),
     Family(
+        "gross",
+        "one session registered far off: a quarter turn, or the wrong way round",
+        _levels("misalign_yaw_deg", (90.0, 180.0), ("90 deg", "180 deg"), (180.0,)),
+    ),
+    Family(
         "two misaligned",
         "two misaligned sessions in one run",
         (

@@ -3,7 +3,7 @@
 Before any update, the session's frame error is estimated as a rigid transform (a yaw about the vertical axis
 plus a 3-D translation, observed = R p + t) by a robust fit over correspondences between the session's
 observations and stable tracks (volatility at most `anchor_max_volatility`, a committed place, not gone).
-Correspondences come from label compatibility and geometry only (every compatible pair within
+Correspondences come from label compatibility and geometry only (every compatible pair, or those within
 `search_radius_m`), so the check needs no appearance threshold and works without embeddings.
 
 1. RANSAC, deterministic: hypotheses from one correspondence (a pure shift), from pairs of correspondences
@@ -294,7 +294,7 @@ def check(
             continue
         rows, cols = np.asarray(members), np.asarray(partners)
         d = np.linalg.norm(obs_pos[rows][:, None, :] - anchor_pos[cols][None, :, :], axis=2)
-        r, c = np.nonzero(d <= config.search_radius_m)
+        r, c = np.nonzero(d <= (math.inf if config.search_radius_m is None else config.search_radius_m))
         oi_parts.append(rows[r])
         ti_parts.append(cols[c])
     oi = np.concatenate(oi_parts) if oi_parts else np.zeros(0, dtype=np.int64)
@@ -328,7 +328,10 @@ def check(
     best_idx, best_cost = id_idx, cost(id_idx, id_sse)
     for h, sample in _hypotheses(p, q, unique, config, seed):
         idx, sse = _inliers(h, p, q, oi, ti, sigma, cutoff)
-        if len(idx) < max(config.min_anchors, sample + 2, config.min_inlier_share * n_seen):
+        if (
+            len(idx) < max(config.min_anchors, sample + 2, config.min_inlier_share * n_seen)
+            or len(idx) < len(id_idx) + config.model_margin
+        ):
             continue
         c = cost(idx, sse)
         if c < best_cost - 1e-9:

@@ -127,8 +127,8 @@ def test_integrity_counts_caught_misaligned_and_held_healthy_sessions() -> None:
 def test_the_suite_covers_every_family_the_issue_names_with_valid_options() -> None:
     names = [f.name for f in stress.FAMILIES]
     assert names == [
-        "default", "appearance", "clip-like", "labels", "shift", "yaw", "two misaligned", "moves", "unobserved",
-        "twins",
+        "default", "appearance", "clip-like", "labels", "shift", "yaw", "gross", "two misaligned", "moves",
+        "unobserved", "twins",
     ]
     for family in stress.FAMILIES:
         assert 1 <= len(family.levels) <= 4

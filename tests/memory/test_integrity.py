@@ -158,3 +158,34 @@ def test_noisy_anchors_do_not_hide_a_yaw_that_precise_ones_show() -> None:
     observations = [Observation(id=f"o{k}", label=LABELS[k], centroid=tuple(p)) for k, p in enumerate(pts)]  # type: ignore[arg-type]
     out = run_check(observations, state)
     assert out.held and out.yaw_deg == pytest.approx(6.0, abs=1.5), out.details()
+
+
+def test_a_session_registered_the_wrong_way_round_is_held_and_can_be_corrected() -> None:
+    # A 180 degree flip about the room's centre carries objects across the room, beyond any local search.
+    state, places = room()
+    flip = RigidCorrection(math.pi, (0.0, 0.0, 0.0))
+    out = run_check(observe(places, flip, 0.03, 11), state)
+    assert out.held and abs(out.yaw_deg) == pytest.approx(180.0, abs=1.0), out.details()
+    assert out.correction is not None
+    back = out.correction.undo(np.array([o.centroid for o in observe(places, flip, 0.03, 11)]))
+    assert np.abs(back - places).max() < 0.15
+
+
+def test_a_lattice_of_look_alikes_with_half_the_bays_changed_is_not_mistaken_for_a_shift() -> None:
+    # A car park: one label on a regular grid, so a shift by one bay lands many cars on other cars.
+    bays = np.array([(2.6 * i, 5.0 * j, 0.7) for i in range(6) for j in range(4)])
+    state = EnvironmentState("park", last_session=1, last_applied_session=1)
+    rng = np.random.default_rng(12)
+    parked = rng.choice(len(bays), size=16, replace=False)
+    for k, b in enumerate(parked):
+        tid = f"T{k + 1:04d}"
+        state.tracks[tid] = TrackState(tid, "car", 1, 0.9, 0.9, Status.PRESENT, tuple(bays[b]), 1)  # type: ignore[arg-type]
+        state.tracks[tid].residuals_m = [0.2, 0.3, 0.25]
+    for trial in range(5):
+        stay = rng.choice(parked, size=8, replace=False)
+        free = np.setdiff1d(np.arange(len(bays)), stay)
+        now = np.concatenate([stay, rng.choice(free, size=8, replace=False)])
+        pts = bays[now] + rng.normal(0, 0.15, (len(now), 3)) * np.array([1, 1, 0.1])
+        observations = [Observation(id=f"c{k}", label="car", centroid=tuple(p)) for k, p in enumerate(pts)]  # type: ignore[arg-type]
+        out = run_check(observations, state)
+        assert not out.held, (trial, out.details())
