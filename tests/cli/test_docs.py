@@ -1,4 +1,4 @@
-"""What the README and `--help` say matches what the code does (file names, where a token comes from)."""
+"""What the README, docs/ and `--help` say matches what the code does (file names, where a token comes from)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,8 @@ import pytest
 
 from ltmem.cli import main
 
-README = (Path(__file__).resolve().parents[2] / "README.md").read_text(encoding="utf-8")
+ROOT = Path(__file__).resolve().parents[2]
+README = "\n".join(p.read_text(encoding="utf-8") for p in [ROOT / "README.md", *sorted(ROOT.glob("docs/*.md"))])
 
 
 def test_the_readme_names_perceives_files_as_they_are_written() -> None:
@@ -16,7 +17,8 @@ def test_the_readme_names_perceives_files_as_they_are_written() -> None:
 
     name = session_file_name("lab-sim", 1)
     assert name == "lab-sim.s001.json"
-    perceive_section = README.split("## Perception", 1)[1].split("\n## ", 1)[0]
+    perception = (ROOT / "docs" / "perception.md").read_text(encoding="utf-8")
+    perceive_section = perception.split("## `ltmem perceive`", 1)[1].split("\n## ", 1)[0]
     assert f"`{name}`" in perceive_section
 
 

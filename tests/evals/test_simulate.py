@@ -716,7 +716,7 @@ def test_cli_stress_options_reach_the_simulator(tmp_path: Path, capsys: pytest.C
 def test_every_stress_option_of_simulate_is_documented_in_the_readme() -> None:
     from ltmem.cli import build_parser
 
-    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text(encoding="utf-8")
+    readme = (Path(__file__).resolve().parents[2] / "docs" / "simulation.md").read_text(encoding="utf-8")
     sub = next(a for a in build_parser()._actions if a.dest == "command")
     simulate_parser = sub.choices["simulate"]  # type: ignore[index]
     group = next(g for g in simulate_parser._action_groups if g.title and g.title.startswith("stress options"))

@@ -1,4 +1,4 @@
-"""Every registered tool is documented in the README, with each of its inputs."""
+"""Every registered tool is documented in docs/querying.md, with each of its inputs."""
 
 from __future__ import annotations
 
@@ -7,12 +7,12 @@ from pathlib import Path
 
 from ltmem.tools import registry
 
-SECTION = Path(__file__).resolve().parents[2] / "README.md"
+SECTION = Path(__file__).resolve().parents[2] / "docs" / "querying.md"
 
 
 def _entries() -> dict[str, str]:
     text = SECTION.read_text(encoding="utf-8")
-    tools_part = text.split("### Tools", 1)[1].split("\n### ", 1)[0]
+    tools_part = text.split("## Tools", 1)[1].split("\n## ", 1)[0]
     parts = re.split(r"^- `([a-z_]+)` — ", tools_part, flags=re.M)
     return {parts[i]: parts[i + 1] for i in range(1, len(parts) - 1, 2)}
 
