@@ -1,7 +1,7 @@
 """Every tunable of the reasoning layer in one typed place, with the paper's defaults.
 
 Values marked "paper" come from lt-mem.tex (Implementation Details, Sec. III-C);
-the rest are this implementation's choices and are documented in the README.
+the rest are this implementation's choices and are documented in docs/reasoning.md.
 """
 
 from __future__ import annotations

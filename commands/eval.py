@@ -62,7 +62,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
         "--family",
         action="append",
         metavar="F",
-        help="--stress: run only this family (repeatable; the families are listed in the README)",
+        help="--stress: run only this family (repeatable; families: docs/evaluation.md, Robustness suite)",
     )
     parser.add_argument(
         "--no-tune",

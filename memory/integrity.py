@@ -6,15 +6,18 @@ observations and stable tracks (volatility at most `anchor_max_volatility`, a co
 Correspondences come from label compatibility and geometry only (every compatible pair, or those within
 `search_radius_m`), so the check needs no appearance threshold and works without embeddings.
 
-1. RANSAC, deterministic: hypotheses from one correspondence (a pure shift), from pairs of correspondences
-   (yaw and shift; pairs whose lengths disagree are skipped), and the identity. Each is scored by the number
-   of correspondences it explains within `inlier_radius_m` (one per observation and per track).
-2. The best hypothesis is refined by least squares on its inliers (twice, re-selecting inliers).
-3. Its shift at the anchors' centroid and its yaw are tested against the residual noise of the fit: the
-   session is held when the shift exceeds tau_align and `z` standard errors, or when the yaw moves the anchors
-   by more than `tau_rotation_m` (the farthest anchor) and exceeds `z` standard errors. Noise is measured in the session
-   itself and in earlier verified sessions, so a memory with noisy positions needs more evidence than a precise
-   one, and a decision on few anchors more than one on many. The verdict must survive dropping any one anchor.
+1. Each anchor's noise comes from its own history of unchanged sessions (anchors without one take the typical
+   noise; with no history anywhere `inlier_radius_m` is the 3-sigma prior). A correspondence is explained by a
+   hypothesis when its residual is within a `z_inlier`-sigma deviation of its anchor's noise.
+2. RANSAC, deterministic: hypotheses from one correspondence (a pure shift), from pairs of correspondences
+   (yaw and shift; pairs whose lengths disagree are skipped), and the identity, scored by MSAC (squared
+   normalised residuals of the inliers plus a fixed cost per unexplained observation).
+3. The best hypothesis is refined by weighted least squares on its inliers, re-selecting them until they settle.
+4. Its shift at the anchors' centroid and its yaw are tested against the noise: the session is held when the
+   error is significant (`z` standard errors, Student's t) and could reach tau_align (tau_rotation_m at the
+   farthest anchor) within `tau_reach_se` standard errors. A memory with noisy positions needs more evidence
+   than a precise one, and a decision on few anchors more than one on many. The verdict must survive dropping
+   any one anchor; a verified session records the smallest shift and yaw it would have held (its sensitivity).
 
 Anchors that really moved are outliers of the fit; a third of them moving leaves the check intact. With fewer
 than `min_anchors` inliers the session is `unverifiable` and passes unchanged.
@@ -322,7 +325,8 @@ def check(
         return sse + cutoff**2 * (n_seen - len(idx))
 
     id_idx, id_sse = _inliers(None, p, q, oi, ti, sigma, cutoff)
-    # A frame error replaces the identity only when it explains the correspondences better (lower cost), at least
+    # A frame error replaces the identity only when it explains the correspondences better (lower cost), explains
+    # `model_margin` more of them (a lattice of look-alikes fits a one-bay shift or a flip nearly as well), at least
     # two beyond the sample it was made from, and `min_inlier_share` of the observations with a correspondence: a
     # frame error moves everything, while a few objects that happened to move alike explain a minority.
     best_idx, best_cost = id_idx, cost(id_idx, id_sse)
@@ -333,9 +337,9 @@ def check(
             or len(idx) < len(id_idx) + config.model_margin
         ):
             continue
-        c = cost(idx, sse)
-        if c < best_cost - 1e-9:
-            best_idx, best_cost = idx, c
+        total = cost(idx, sse)
+        if total < best_cost - 1e-9:
+            best_idx, best_cost = idx, total
     if len(best_idx) < config.min_anchors:
         return IntegrityCheck(
             IntegrityStatus.UNVERIFIABLE,
@@ -346,10 +350,10 @@ def check(
     # Refine: a weighted least-squares fit on the inliers, inliers again, until the set settles.
     idx = best_idx
     for _ in range(3):
-        again, _sse = _inliers(_fit(p[idx], q[idx], 1.0 / sigma[idx] ** 2), p, q, oi, ti, sigma, cutoff)
-        if len(again) < config.min_anchors or np.array_equal(np.sort(again), np.sort(idx)):
+        settled, _sse = _inliers(_fit(p[idx], q[idx], 1.0 / sigma[idx] ** 2), p, q, oi, ti, sigma, cutoff)
+        if len(settled) < config.min_anchors or np.array_equal(np.sort(settled), np.sort(idx)):
             break
-        idx = again
+        idx = settled
     if samples == 0:
         # No anchor has a history: the noise is what the session's own fit leaves (the t-test pays for that).
         fit = _fit(p[idx], q[idx])
