@@ -87,8 +87,8 @@ def _render_and_perceive(result: Any, out: Path, seed: int, frames: int, say: An
     """Render the scene, perceive the recordings, and make a scenario of the perceived sessions whose
     ground truth maps each perceived observation to the object that produced it."""
     from ltmem.evals.bench_perception import map_observations
+    from ltmem.evals.render import render_scene
     from ltmem.perception.pipeline import perceive
-    from ltmem.perception.render import render_scene
 
     say(f"rendering RGB-D recordings (10 sessions x {frames} keyframes, 640x480) into {out}/recordings")
     recordings = render_scene(result.scene, out / "recordings", seed=seed, frames_per_session=frames)

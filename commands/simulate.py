@@ -168,7 +168,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--render",
         action="store_true",
-        help="also render RGB-D recordings of the scene into DIR/recordings (needs ltmem.perception.render)",
+        help="also render RGB-D recordings of the scene into DIR/recordings (needs ltmem.evals.render)",
     )
 
 
@@ -179,12 +179,12 @@ def run(args: argparse.Namespace) -> int:
     render = None
     if args.render:  # checked before anything is written
         try:
-            module = importlib.import_module("ltmem.perception.render")
+            module = importlib.import_module("ltmem.evals.render")
         except ImportError as exc:
-            raise LtMemError(f"--render needs ltmem.perception.render, which cannot be imported: {exc}") from None
+            raise LtMemError(f"--render needs ltmem.evals.render, which cannot be imported: {exc}") from None
         render = getattr(module, "render_scene", None)
         if render is None:
-            raise LtMemError("--render needs ltmem.perception.render.render_scene, which does not exist")
+            raise LtMemError("--render needs ltmem.evals.render.render_scene, which does not exist")
 
     result = simulate(
         args.seed,

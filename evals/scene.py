@@ -1,5 +1,5 @@
 """The simulator's ground-truth scene: the contract between the simulator (which writes session
-observations directly) and the renderer in `ltmem.perception` (which renders the same scene as RGB-D
+observations directly) and the renderer in `ltmem.evals.render` (which renders the same scene as RGB-D
 recordings). Pure data; world frame is metres, z up, floor at z = 0, room spans [0, X] x [0, Y]."""
 
 from __future__ import annotations

@@ -9,6 +9,9 @@ importing this package stays cheap):
 - `align`: Sim(3) anchors per session in a gtsam factor graph (`align_sessions`, `register_pair`);
 - `observations`: world-frame observation geometry, coverage boxes, the session document;
 - `pipeline`: `perceive(recordings, out_dir)`, behind `ltmem perceive`;
-- `render`: synthetic recordings of a simulator scene (`render_scene`, behind `ltmem simulate --render`);
-- `geometry`: Sim(3) helpers in numpy; `synthetic`: small test scenes.
+- `geometry`: Sim(3) helpers in numpy.
+
+Synthetic recordings of a simulator scene are simulation, not perception: `ltmem.evals.render` (behind
+`ltmem simulate --render`) and `ltmem.evals.synthetic` (small test scenes). Imports are one-way: the evaluation
+side may import perception, never the reverse.
 """

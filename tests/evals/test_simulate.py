@@ -445,9 +445,9 @@ def test_cli_render_without_a_renderer_fails_clearly(
 ) -> None:
     import sys
 
-    monkeypatch.setitem(sys.modules, "ltmem.perception.render", None)
+    monkeypatch.setitem(sys.modules, "ltmem.evals.render", None)
     assert main(["simulate", "--seed", "1", "--out", str(tmp_path / "r"), "--render"]) == 1
-    assert "ltmem.perception.render" in capsys.readouterr().err
+    assert "ltmem.evals.render" in capsys.readouterr().err
     assert not (tmp_path / "r").exists()
 
 
@@ -464,9 +464,9 @@ def test_cli_render_hands_the_scene_to_the_renderer(
     import types
 
     calls: list[tuple[Any, Path, int]] = []
-    fake = types.ModuleType("ltmem.perception.render")
+    fake = types.ModuleType("ltmem.evals.render")
     fake.render_scene = lambda scene, out, seed: calls.append((scene, out, seed))  # type: ignore[attr-defined]
-    monkeypatch.setitem(sys.modules, "ltmem.perception.render", fake)
+    monkeypatch.setitem(sys.modules, "ltmem.evals.render", fake)
     assert main(["simulate", "--seed", "9", "--out", str(tmp_path / "r"), "--render", "--sessions", "4"]) == 0
     (scene, out, seed), = calls
     assert seed == 9 and out == tmp_path / "r" / "recordings"

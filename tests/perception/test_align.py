@@ -7,12 +7,12 @@ import json
 import numpy as np
 import pytest
 
+from ltmem.evals.render import render_scene
+from ltmem.evals.synthetic import make_scene
 from ltmem.perception.align import align_sessions, register_pair
 from ltmem.perception.geometry import from_gtsam, make_sim3, rot_z, sim3_error, to_gtsam, umeyama
 from ltmem.perception.lift import LiftedSession, lift_recording
 from ltmem.perception.recording import Recording
-from ltmem.perception.render import render_scene
-from ltmem.perception.synthetic import make_scene
 
 W, H, FRAMES = 240, 180, 16
 

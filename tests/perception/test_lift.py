@@ -9,11 +9,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from ltmem.evals.render import RenderConfig, render_scene
+from ltmem.evals.synthetic import make_scene
 from ltmem.perception.lift import lift_recording
 from ltmem.perception.observations import coverage_boxes, object_geometry, session_document
 from ltmem.perception.recording import Recording
-from ltmem.perception.render import RenderConfig, render_scene
-from ltmem.perception.synthetic import make_scene
 from ltmem.sessionio import validate_document
 
 W, H, FRAMES = 240, 180, 16

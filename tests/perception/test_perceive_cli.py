@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from ltmem.cli import main
-from ltmem.perception.render import render_scene
-from ltmem.perception.synthetic import make_scene
+from ltmem.evals.render import render_scene
+from ltmem.evals.synthetic import make_scene
 from ltmem.sessionio import load_session
 
 

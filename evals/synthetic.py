@@ -1,5 +1,5 @@
-"""Small synthetic scenes for perception tests and the perception benchmark (the full simulator lives in
-`ltmem.evals`; this only builds `Scene` values to render)."""
+"""Small synthetic scenes for perception tests and the perception benchmark (the full simulator is
+`ltmem.evals.simulate`; this only builds `Scene` values for `ltmem.evals.render`)."""
 
 from __future__ import annotations
 

@@ -1,8 +1,9 @@
 """Synthetic recordings of a simulator scene, ray-cast on the CPU with open3d's RaycastingScene.
 
 `render_scene(scene, out_dir, seed=...)` writes one recording folder per session (the format of
-`ltmem.perception.recording`) plus `anchors.json` with the truth: each session's anchor (its local
-frame to the world, a Sim(3)), and per object and session where it was and how well it was seen.
+`ltmem.perception.recording`, the input `ltmem perceive` reads) plus `anchors.json` with the truth: each
+session's anchor (its local frame to the world, a Sim(3)), and per object and session where it was and how
+well it was seen. Rendering a simulator scene is simulation, so it lives with the simulator in `ltmem.evals`.
 
 What is simulated:
 - Room (floor, walls, ceiling with procedural texture), a few fixed unlabelled fixtures (same in every
