@@ -174,7 +174,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from ltmem.errors import LtMemError
-    from ltmem.evals.simulate import simulate, summary, write_simulation
+    from ltmem.evals.simulate import simulate
+    from ltmem.evals.writer import summary, write_simulation
 
     render = None
     if args.render:  # checked before anything is written

@@ -18,6 +18,7 @@ import numpy as np
 
 from ltmem.evals import catalog
 from ltmem.evals.scene import Placement, Scene, SceneObject, SessionTruth, Vec3
+from ltmem.evals.sessions import START, full_box, session_truth, stamp
 
 ENVIRONMENT = "parking"
 SLOTS_PER_ROW = 12
@@ -72,8 +73,6 @@ def _counts(rng: np.random.Generator, rates: list[float], slots: int) -> list[in
 
 
 def build_parking_scene(rng: np.random.Generator, *, slots: int, sessions: int, dim: int) -> Scene:
-    from ltmem.evals.simulate import START, full_box, stamp
-
     if not 4 <= slots <= 2000:
         from ltmem.errors import InputError
 
@@ -153,14 +152,5 @@ def build_parking_scene(rng: np.random.Generator, *, slots: int, sessions: int, 
             yaw = round(float(rng.normal(0.0, 0.03)) + (math.pi if rng.random() < 0.5 else 0.0), 4)
             taken[want] = Placement(object_id=oid, position=pos, yaw_rad=yaw)
         previous = {p.object_id: (bay, p) for bay, p in taken.items()}
-        truths.append(
-            SessionTruth(
-                index=t,
-                id=f"S{t}",
-                recorded_at=recorded_at,
-                metadata=meta,
-                placements=sorted(taken.values(), key=lambda p: p.object_id),
-                coverage=[full_box(room)],
-            )
-        )
+        truths.append(session_truth(t, recorded_at, meta, taken.values(), [full_box(room)]))
     return Scene(environment=ENVIRONMENT, room_size_m=room, objects=cars, sessions=truths)

@@ -69,3 +69,13 @@ class Scene:
             if obj.id == object_id:
                 return obj
         raise KeyError(object_id)
+
+
+@dataclass
+class SimulationResult:
+    scene: Scene
+    sessions: list[dict[str, Any]]
+    """One `ltmem.session/v1` document per session, in index order."""
+    ground_truth: dict[str, Any]
+    """The `ltmem.groundtruth/v1` document."""
+    seed: int = 0
