@@ -1,14 +1,14 @@
 """The robustness suite behind `ltmem eval --stress`: the simulator's stress options, family by family.
 
 For every family and level (`FAMILIES`) and every seed, the lab scene is simulated with the level's options and
-three methods are scored on it with the harness's own pieces (`harness.run_method`, `metrics`):
+three methods are scored on it with the evaluation's own scoring (`scoring.run_method`, `metrics`):
 
 - `full`: the reasoning layer with its defaults;
 - `no-appearance`: `full` on the same sessions with every `embedding` and `image` field removed;
 - `naive`: the label-only nearest-neighbour tracker of `ltmem.evals.baselines`.
 
 Memories use exact retrieval (no Chroma index, `use_chroma=False`) and answer no questions, for speed. Figures
-per level are pooled over its seeds as `harness.pooled` pools them (event counts summed before the ratios). The
+per level are pooled over its seeds as `scoring.pooled` pools them (event counts summed before the ratios). The
 integrity check is scored on `full`'s export (and on `no-appearance`'s, in the JSON): a misaligned session is
 caught when its export session is `held`; a healthy session held is a held session that is not misaligned.
 
@@ -29,8 +29,8 @@ from pathlib import Path
 from typing import Any
 
 from ltmem.errors import InputError
-from ltmem.evals import harness
-from ltmem.evals.harness import MethodRun, Scenario
+from ltmem.evals import scoring
+from ltmem.evals.scoring import MethodRun, Scenario
 from ltmem.evals.simulate import simulate, write_simulation
 
 STRESS_METHODS = ("full", "no-appearance", "naive")
@@ -142,7 +142,7 @@ class LevelResult:
     """True events over the seeds."""
 
     def f1(self, method: str) -> float:
-        return float(harness.pooled(self.runs[method])["event_f1"])
+        return float(scoring.pooled(self.runs[method])["event_f1"])
 
     def to_json(self) -> dict[str, Any]:
         return {
@@ -153,7 +153,7 @@ class LevelResult:
             "events": self.events,
             "methods": {
                 m: {
-                    **{k: v for k, v in harness.pooled(runs).items() if not k.startswith("qa_") and k != "tokens"},
+                    **{k: v for k, v in scoring.pooled(runs).items() if not k.startswith("qa_") and k != "tokens"},
                     "per_seed_f1": [r.events.f1 for r in runs],
                 }
                 for m, runs in self.runs.items()
@@ -253,8 +253,8 @@ def run_stress(
             folder = root / re.sub(r"[^a-z0-9.]+", "-", f"{family.name}-{level.name}-seed{seed}".lower())
             write_simulation(simulate(seed, **level.options), folder)
             _write_plain(folder, folder.with_name(folder.name + "-plain"))
-            scenario = harness.load_scenario(folder)
-            plain = harness.load_scenario(folder.with_name(folder.name + "-plain"))
+            scenario = scoring.load_scenario(folder)
+            plain = scoring.load_scenario(folder.with_name(folder.name + "-plain"))
             result.events += len(scenario.ground_truth["events"])
             for method in STRESS_METHODS:
                 run = _run(method, scenario, plain, root / "memories")
@@ -270,10 +270,10 @@ def run_stress(
 
 def _run(method: str, scenario: Scenario, plain: Scenario, memories: Path) -> MethodRun:
     if method == "no-appearance":
-        run = harness.run_method(plain, "full", memories, use_chroma=False, questions=False)
+        run = scoring.run_method(plain, "full", memories, use_chroma=False, questions=False)
         run.method = method
         return run
-    return harness.run_method(scenario, method, memories, use_chroma=False, questions=False)
+    return scoring.run_method(scenario, method, memories, use_chroma=False, questions=False)
 
 
 # -- reporting ---------------------------------------------------------------------------------------------------
@@ -296,7 +296,7 @@ def table_rows(report: StressReport) -> list[list[str]]:
                 r.level,
                 str(r.events),
                 *(f"{r.f1(m):.3f}" for m in STRESS_METHODS),
-                f"{harness.pooled(r.runs['full'])['fragmentation']:.2f}",
+                f"{scoring.pooled(r.runs['full'])['fragmentation']:.2f}",
                 _ratio(check.get("caught", 0), check.get("misaligned", 0)),
                 _ratio(check.get("healthy_held", 0), check.get("healthy", 0)),
                 f"{_ratio(plain.get('caught', 0), plain.get('misaligned', 0))}, "

@@ -13,8 +13,9 @@ from ltmem.cli import main
 from ltmem.errors import InputError
 from ltmem.evals import metrics
 from ltmem.evals.baselines import geometric_export
-from ltmem.evals.harness import METHODS, SCRIPTED, Evaluation, evaluate, format_tables, load_scenario, pooled
+from ltmem.evals.harness import METHODS, SCRIPTED, Evaluation, evaluate, load_scenario, pooled
 from ltmem.evals.llm_endpoint import ScriptedJudgeEndpoint
+from ltmem.evals.report import format_tables
 from ltmem.evals.simulate import simulate, write_simulation
 from ltmem.evals.tokens import TOKENIZER, count_tokens
 
