@@ -106,7 +106,8 @@ def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from ltmem.errors import InputError
-    from ltmem.evals import harness, report
+    from ltmem.evals import harness
+    from ltmem.evals.report import format_tables
 
     dirs: list[Path] = list(args.dirs)
     if args.stress:
@@ -148,7 +149,7 @@ def run(args: argparse.Namespace) -> int:
                 tune=not args.no_tune,
                 tuning_seeds=tuning,
             )
-            print(report.format_tables(evaluation))
+            print(format_tables(evaluation))
             out_doc.update(evaluation.to_json())
             if args.plots:
                 from ltmem.evals.plots import write_plots
