@@ -40,9 +40,9 @@ PAPER: dict[str, tuple[float | None, float | None, float | None]] = {
 `full+llm` is not compared with them: its default endpoint is the deterministic judge behind HTTP (SCRIPTED)."""
 
 SCRIPTED = "scripted endpoint (plumbing check)"
-"""What the `full+llm` row is without `--llm-base-url`: the scripted endpoint copies the deterministic judge's
-score thresholds (with an older E3 condition, so it is close to `full`, not a model's judgement) and measures the
-plumbing and the token count."""
+"""What the `full+llm` row is without `--llm-base-url`: the scripted endpoint decides by the reasoning layer's own
+rules (the deterministic judge, plus the hard rule's appearance condition; ltmem.evals.llm_endpoint), so it is
+close to `full`, not a model's judgement, and measures the plumbing and the token count."""
 
 QA_METHODS = frozenset({"full", "no-reid", "no-volatility", "no-multi-hypothesis", "full+llm"})
 """Methods whose memory answers questions; the geometric baseline keeps no event log (N/A)."""

@@ -13,11 +13,11 @@ from typing import Any
 
 import jsonschema
 import pytest
-from support.openai_stub import OpenAIStub, Reply
 from support.scripted import shared_scripted_memory, track_ids
 
 from ltmem.errors import AmbiguousError, LtMemError, NotFoundError
 from ltmem.evals import metrics
+from ltmem.evals.llm_endpoint import Reply, ScriptedEndpoint
 from ltmem.evals.tokens import count_tokens
 from ltmem.models import ask_json_schema
 from ltmem.store.sqlite import SqliteStore
@@ -292,17 +292,17 @@ def test_cli_json_output_has_exactly_the_documented_fields(capsys: pytest.Captur
 
 
 @pytest.fixture
-def stub() -> Iterator[OpenAIStub]:
-    with OpenAIStub() as s:
+def stub() -> Iterator[ScriptedEndpoint]:
+    with ScriptedEndpoint() as s:
         yield s
 
 
-def _client(stub: OpenAIStub) -> LlmClient:
+def _client(stub: ScriptedEndpoint) -> LlmClient:
     return LlmClient(LlmConfig(base_url=stub.base_url, model="stub", timeout_s=5))
 
 
 def test_agent_loop_routes_with_tools_and_the_memory_computes_the_answer(
-    memory: Memory, ids: dict[str, str], stub: OpenAIStub
+    memory: Memory, ids: dict[str, str], stub: ScriptedEndpoint
 ) -> None:
     dog = ids["robot dog"]
     stub.push(
@@ -322,7 +322,7 @@ def test_agent_loop_routes_with_tools_and_the_memory_computes_the_answer(
     assert tool_msg["role"] == "tool" and json.loads(tool_msg["content"])["candidates"][0]["track_id"] == dog
 
 
-def test_agent_loop_recovers_from_bad_arguments_and_fails_clearly(memory: Memory, stub: OpenAIStub) -> None:
+def test_agent_loop_recovers_from_bad_arguments_and_fails_clearly(memory: Memory, stub: ScriptedEndpoint) -> None:
     stub.push(
         Reply.call("get_live", "{broken json"),
         Reply.call("answer_query", {"type": "nonsense", "object": None, "sessions": []}),
@@ -360,7 +360,7 @@ def test_the_papers_facts_through_ask_on_the_authors_lab_l_memory(demo_data: Pat
 
 
 def test_cli_llm_openai_reads_the_endpoint_from_the_environment(
-    stub: OpenAIStub, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+    stub: ScriptedEndpoint, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
     from support.memories import shared_memory
 
@@ -382,7 +382,7 @@ def test_cli_llm_openai_reads_the_endpoint_from_the_environment(
 
 
 def test_the_agent_can_decline_and_an_attribute_question_never_reaches_the_llm(
-    memory: Memory, stub: OpenAIStub
+    memory: Memory, stub: ScriptedEndpoint
 ) -> None:
     stub.push(Reply.call("cannot_answer", {"reason": "the memory records where things are, not who uses them"}))
     result = ask(memory, "Who uses the robot dog on weekends?", environment="lab", llm="openai", client=_client(stub))

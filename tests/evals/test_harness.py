@@ -304,7 +304,26 @@ def test_scripted_endpoint_answers_the_llm_judge_by_its_rule_and_counts_tokens()
         assert judge.decide(case(0.40, 0.8)).decision is Decision.NEW_TRACK
         assert judge.decide(case(0.55, 0.8)).decision is Decision.HOLD
         assert judge.decide(case(0.65, 0.1)).decision is Decision.HOLD
-        assert endpoint.requests == 4
+        assert len(endpoint.requests) == 4
+
+
+def test_scripted_verdict_follows_the_reasoning_layers_rules_not_copied_thresholds() -> None:
+    from dataclasses import asdict
+
+    from ltmem.config import ReidConfig
+    from ltmem.evals.llm_endpoint import judge_verdict
+    from ltmem.memory.judge import CandidateEvidence
+
+    def candidate(score: float, feature: float, weight: float) -> dict[str, object]:
+        return asdict(CandidateEvidence("T1", "mug", 0.9, 1.0, feature, 0.9, 1.0, score, 0.2, 1, 0.3, weight))
+
+    assert judge_verdict(candidate(0.65, 0.45, 1.0))["decision"] == "HOLD"  # appearance: more likely another object
+    assert judge_verdict(candidate(0.65, 0.1, 0.0)) == {  # appearance uninformative here: the score decides
+        "decision": "MATCH", "track_id": "T1", "reason": "score 0.65 supports the proposed track"
+    }
+    stricter = ReidConfig(judge_match_score=0.7, judge_new_track_score=0.66)
+    assert judge_verdict(candidate(0.65, 0.9, 1.0), stricter)["decision"] == "NEW_TRACK"
+    assert judge_verdict(candidate(0.68, 0.9, 1.0), stricter)["decision"] == "HOLD"
 
 
 def test_qa_scores_by_type_count_each_query_type_asked() -> None:

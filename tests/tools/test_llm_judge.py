@@ -7,8 +7,8 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from support.openai_stub import OpenAIStub, Reply
 
+from ltmem.evals.llm_endpoint import Reply, ScriptedEndpoint
 from ltmem.memory.judge import CandidateEvidence, JudgeCase
 from ltmem.models import Decision
 from ltmem.tools.llm import LlmClient, LlmConfig
@@ -16,12 +16,12 @@ from ltmem.tools.llm_judge import LlmJudge, LlmPrior
 
 
 @pytest.fixture
-def stub() -> Iterator[OpenAIStub]:
-    with OpenAIStub() as s:
+def stub() -> Iterator[ScriptedEndpoint]:
+    with ScriptedEndpoint() as s:
         yield s
 
 
-def _client(stub: OpenAIStub, **kw: object) -> LlmClient:
+def _client(stub: ScriptedEndpoint, **kw: object) -> LlmClient:
     config = LlmConfig(base_url=stub.base_url, model="stub-model", api_key="k", **kw)  # type: ignore[arg-type]
     return LlmClient(config)
 
@@ -41,7 +41,7 @@ CASE = JudgeCase(
 )
 
 
-def test_valid_match_is_returned_with_tokens(stub: OpenAIStub) -> None:
+def test_valid_match_is_returned_with_tokens(stub: ScriptedEndpoint) -> None:
     stub.push(Reply.json({"decision": "MATCH", "track_id": "T0001", "reason": "appearance agrees"}, prompt_tokens=120))
     verdict = LlmJudge(_client(stub)).decide(CASE)
     assert verdict.decision is Decision.MATCH and verdict.track_id == "T0001"
@@ -57,7 +57,7 @@ def test_valid_match_is_returned_with_tokens(stub: OpenAIStub) -> None:
     assert stub.headers[0]["Authorization"] == "Bearer k"
 
 
-def test_labels_reach_the_model_as_quoted_json_data(stub: OpenAIStub) -> None:
+def test_labels_reach_the_model_as_quoted_json_data(stub: ScriptedEndpoint) -> None:
     stub.push(Reply.json({"decision": "HOLD", "track_id": None, "reason": "split"}))
     LlmJudge(_client(stub)).decide(CASE)
     system, user = stub.requests[0]["messages"]
@@ -69,7 +69,7 @@ def test_labels_reach_the_model_as_quoted_json_data(stub: OpenAIStub) -> None:
     assert "frames" not in user["content"] and "image" not in user["content"]
 
 
-def test_new_track_drops_any_track_id(stub: OpenAIStub) -> None:
+def test_new_track_drops_any_track_id(stub: ScriptedEndpoint) -> None:
     stub.push(Reply.json({"decision": "NEW_TRACK", "track_id": "T0001", "reason": "different object"}))
     verdict = LlmJudge(_client(stub)).decide(CASE)
     assert verdict.decision is Decision.NEW_TRACK and verdict.track_id is None
@@ -89,7 +89,7 @@ def test_new_track_drops_any_track_id(stub: OpenAIStub) -> None:
     ],
     ids=["not-json", "wrong-enum", "extra-field", "unknown-track", "missing-field", "http-500", "html", "no-choice"],
 )
-def test_invalid_output_is_retried_once_then_held(stub: OpenAIStub, bad: Reply) -> None:
+def test_invalid_output_is_retried_once_then_held(stub: ScriptedEndpoint, bad: Reply) -> None:
     stub.push(bad, bad)
     verdict = LlmJudge(_client(stub)).decide(CASE)
     assert verdict.decision is Decision.HOLD and verdict.track_id is None
@@ -97,21 +97,21 @@ def test_invalid_output_is_retried_once_then_held(stub: OpenAIStub, bad: Reply) 
     assert len(stub.requests) == 2
 
 
-def test_a_valid_retry_wins_after_one_bad_reply(stub: OpenAIStub) -> None:
+def test_a_valid_retry_wins_after_one_bad_reply(stub: ScriptedEndpoint) -> None:
     stub.push(Reply(content="{not json"), Reply.json({"decision": "MATCH", "track_id": "T0002", "reason": "ok"}))
     verdict = LlmJudge(_client(stub)).decide(CASE)
     assert verdict.decision is Decision.MATCH and verdict.track_id == "T0002"
     assert verdict.tokens_prompt == 100 and verdict.extra["attempts"] == 2
 
 
-def test_huge_output_is_refused_and_held(stub: OpenAIStub) -> None:
+def test_huge_output_is_refused_and_held(stub: ScriptedEndpoint) -> None:
     huge = Reply.json({"decision": "HOLD", "track_id": None, "reason": "x" * 3_000_000})
     stub.push(huge, huge)
     verdict = LlmJudge(_client(stub, max_response_bytes=100_000)).decide(CASE)
     assert verdict.decision is Decision.HOLD and "larger than" in verdict.reason
 
 
-def test_hanging_endpoint_times_out_and_holds(stub: OpenAIStub) -> None:
+def test_hanging_endpoint_times_out_and_holds(stub: ScriptedEndpoint) -> None:
     stub.push(Reply(hang=True), Reply(hang=True))
     verdict = LlmJudge(_client(stub, timeout_s=0.3)).decide(CASE)
     assert verdict.decision is Decision.HOLD and "timed out" in verdict.reason
@@ -123,7 +123,7 @@ def test_unreachable_endpoint_holds() -> None:
     assert verdict.decision is Decision.HOLD
 
 
-def test_endpoint_without_json_schema_support_is_asked_again_plainly(stub: OpenAIStub) -> None:
+def test_endpoint_without_json_schema_support_is_asked_again_plainly(stub: ScriptedEndpoint) -> None:
     ok = Reply.json({"decision": "MATCH", "track_id": "T0001", "reason": "ok"}, reject_response_format=True)
     stub.push(ok, ok)
     client = _client(stub)
@@ -145,7 +145,7 @@ def test_from_env_reads_ltmem_then_openai_variables(monkeypatch: pytest.MonkeyPa
     assert LlmConfig.from_env().base_url == "http://local:8080/v1"
 
 
-def test_prior_is_asked_once_per_label_and_cached(stub: OpenAIStub) -> None:
+def test_prior_is_asked_once_per_label_and_cached(stub: ScriptedEndpoint) -> None:
     stub.push(Reply.json({"volatility": 0.8}), Reply(content="nonsense"))
     prior = LlmPrior(_client(stub))
     assert prior("Brown  Basket") == 0.8
@@ -156,7 +156,7 @@ def test_prior_is_asked_once_per_label_and_cached(stub: OpenAIStub) -> None:
     assert len(stub.requests) == 2
 
 
-def test_prior_out_of_range_is_none(stub: OpenAIStub) -> None:
+def test_prior_out_of_range_is_none(stub: ScriptedEndpoint) -> None:
     stub.push(Reply.json({"volatility": 1.7}))
     assert LlmPrior(_client(stub))("chair") is None
 
@@ -169,7 +169,7 @@ def test_ingest_with_a_failing_llm_judge_completes_and_records_tokens(tmp_path: 
 
     result = simulate(1, noise=2.0, sessions=4)  # a noisy scene with ambiguous cases for the judge (7 here)
     paths = [p for p in write_simulation(result, tmp_path / "scene") if p.parent.name == "sessions"]
-    with OpenAIStub(default=Reply(content="not a verdict")) as stub:
+    with ScriptedEndpoint(default=Reply(content="not a verdict")) as stub:
         client = LlmClient(LlmConfig(base_url=stub.base_url, timeout_s=2))
         mem = tmp_path / "mem"
         with SqliteStore(mem) as store:
