@@ -1,0 +1,54 @@
+"""Imports stay one-way: the evaluation side may import perception, never the reverse, and evals/ has no cycle.
+
+Every import statement counts (function-level and TYPE_CHECKING ones too): a lazy import hides a cycle, it does
+not remove it."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import ltmem
+
+ROOT = Path(ltmem.__file__).parent
+
+
+def _imports(package: str) -> dict[str, set[str]]:
+    """Module name -> the ltmem modules it imports, for every module of `package` (e.g. "evals")."""
+    graph: dict[str, set[str]] = {}
+    for path in sorted((ROOT / package).glob("*.py")):
+        name = f"ltmem.{package}" if path.stem == "__init__" else f"ltmem.{package}.{path.stem}"
+        found: set[str] = set()
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("ltmem"):
+                found |= {node.module} | {f"{node.module}.{a.name}" for a in node.names}
+            elif isinstance(node, ast.Import):
+                found |= {a.name for a in node.names if a.name.startswith("ltmem")}
+        graph[name] = found - {name}
+    return graph
+
+
+def test_no_perception_module_imports_the_evaluation_side() -> None:
+    graph = _imports("perception")
+    assert "ltmem.perception.pipeline" in graph
+    offenders = {m: sorted(i for i in deps if i.startswith("ltmem.evals")) for m, deps in graph.items()}
+    assert {m: d for m, d in offenders.items() if d} == {}
+
+
+def test_evals_modules_import_each_other_without_a_cycle() -> None:
+    graph = _imports("evals")
+    edges = {m: {d for d in deps if d in graph and d != "ltmem.evals"} for m, deps in graph.items()}
+    assert len(edges) > 20 and "ltmem.evals.parking" in edges["ltmem.evals.simulate"]
+    done: set[str] = set()
+
+    def visit(module: str, path: list[str]) -> None:
+        if module in path:
+            raise AssertionError("import cycle: " + " -> ".join(path[path.index(module) :] + [module]))
+        if module in done:
+            return
+        for dep in sorted(edges[module]):
+            visit(dep, path + [module])
+        done.add(module)
+
+    for module in sorted(edges):
+        visit(module, [])
