@@ -1,5 +1,5 @@
 """The simulator's ground-truth scene: the contract between the simulator (which writes session
-observations directly) and the renderer in `ltmem.perception` (which renders the same scene as RGB-D
+observations directly) and the renderer in `ltmem.evals.render` (which renders the same scene as RGB-D
 recordings). Pure data; world frame is metres, z up, floor at z = 0, room spans [0, X] x [0, Y]."""
 
 from __future__ import annotations
@@ -69,3 +69,13 @@ class Scene:
             if obj.id == object_id:
                 return obj
         raise KeyError(object_id)
+
+
+@dataclass
+class SimulationResult:
+    scene: Scene
+    sessions: list[dict[str, Any]]
+    """One `ltmem.session/v1` document per session, in index order."""
+    ground_truth: dict[str, Any]
+    """The `ltmem.groundtruth/v1` document."""
+    seed: int = 0
