@@ -170,17 +170,6 @@ def state_at(events: Iterable[EventLike], session: int) -> StateAt:
     return replay(events, [session])[0]
 
 
-def event_in(events: Iterable[EventLike], session: int) -> EventLike | None:
-    """The track's state-change event in `session` (a NONE when that is all there is), or None."""
-    found: EventLike | None = None
-    for e in events:
-        if e.session != session or e.type is EventType.ALIGNMENT_FAILURE:
-            continue
-        if found is None or (found.type is EventType.NONE and e.type is not EventType.NONE):
-            found = e
-    return found
-
-
 def changes_between(events: Iterable[EventLike], after: int, upto: int) -> dict[EventType, list[Any]]:
     """State changes in sessions `after` < k <= `upto`, grouped by type (types in STATE_CHANGE_EVENTS order,
     events by session then log order); types without events are left out."""
@@ -207,31 +196,9 @@ def presence_over(events: Iterable[EventLike], sessions: Sequence[int]) -> tuple
     return [s.session for s in states if s.present], [s.session for s in states if not s.present]
 
 
-def first_session_of(events: Iterable[EventLike], types: Sequence[EventType]) -> int | None:
-    sessions = [e.session for e in events if e.type in types]
-    return min(sessions) if sessions else None
-
-
-def last_session_of(events: Iterable[EventLike], types: Sequence[EventType]) -> int | None:
-    sessions = [e.session for e in events if e.type in types]
-    return max(sessions) if sessions else None
-
-
-def count_of(events: Iterable[EventLike], event_type: EventType) -> int:
-    return sum(1 for e in events if e.type is event_type)
-
-
 # ---------------------------------------------------------------------------------------------
 # Meta memory
 # ---------------------------------------------------------------------------------------------
-
-
-def rank_by_volatility(tracks: Iterable[TrackLike], *, most: bool = True, label: str | None = None) -> list[Any]:
-    """Tracks ordered most (or least) volatile first; ties by move count, change count, then track id."""
-    pool = [t for t in tracks if label is None or label_key(t.label) == label_key(label)]
-    if most:
-        return sorted(pool, key=lambda t: (-t.volatility, -t.move_count, -t.change_count, t.track_id))
-    return sorted(pool, key=lambda t: (t.volatility, t.move_count, t.change_count, t.track_id))
 
 
 def rank_tracks(
@@ -250,22 +217,6 @@ def rank_tracks(
     pool = [t for t in tracks if label is None or label_key(t.label) == label_key(label)]
     sign = -1 if most else 1
     return sorted(pool, key=lambda t: (*(sign * v for v in key(t)), t.track_id))
-
-
-def most_moved(tracks: Iterable[TrackLike]) -> Any | None:
-    """The track that moved most often (ties: more changes, higher volatility, then track id)."""
-    pool = list(tracks)
-    if not pool:
-        return None
-    return min(pool, key=lambda t: (-t.move_count, -t.change_count, -t.volatility, t.track_id))
-
-
-def most_stable(tracks: Iterable[TrackLike]) -> Any | None:
-    """The least volatile track (ties: fewer moves, fewer changes, then track id)."""
-    pool = list(tracks)
-    if not pool:
-        return None
-    return min(pool, key=lambda t: (t.volatility, t.move_count, t.change_count, t.track_id))
 
 
 def tied_leaders(ranked: Sequence[Any], key: Callable[[Any], Any]) -> list[Any]:
@@ -330,9 +281,3 @@ def nearest(position: Sequence[float], others: Iterable[Any], where: Callable[[A
         if d < best_d:
             best, best_d = other, d
     return best
-
-
-def exact_label_matches(reference: str, labels: Iterable[str]) -> list[str]:
-    """Labels equal to the reference up to case, articles, spacing and a plural s."""
-    key = label_key(reference)
-    return [lab for lab in labels if label_key(lab) == key]
