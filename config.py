@@ -141,7 +141,7 @@ class ChangeConfig:
     """Motion tolerance of a fully static track (V = 0): larger, since noise explains more."""
     tolerance_volatile_m: float = 0.5
     """Motion tolerance of a fully volatile track (V = 1). Both ends are the prior: with history, a track's
-    tolerance follows its own position noise (ltmem.memory.queries.motion_tolerance_m)."""
+    tolerance follows its own position noise (ltmem.memory.policy.motion_tolerance_m)."""
     noise_sigmas_static: float = 4.0
     """A static track (V = 0) moves beyond this many standard deviations of its own position noise..."""
     noise_sigmas_volatile: float = 3.0

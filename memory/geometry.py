@@ -7,7 +7,8 @@ from collections.abc import Iterable, Sequence
 
 import numpy as np
 
-Vec3 = tuple[float, float, float]
+from ltmem.models import Vec3
+
 Box6 = Sequence[float]
 
 

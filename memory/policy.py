@@ -19,16 +19,47 @@ waiting sessions as NONE: the displaced sighting was noise.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from ltmem.config import Config
+from ltmem.config import ChangeConfig, Config
 from ltmem.memory import volatility as vol
-from ltmem.memory.geometry import Box6, Vec3, as_vec3, distance, mean_vec3, observed
-from ltmem.memory.queries import motion_tolerance_m
+from ltmem.memory.geometry import Box6, as_vec3, distance, mean_vec3, observed
+from ltmem.memory.queries import CHI3_MEDIAN
 from ltmem.memory.state import PendingSession, TrackState
-from ltmem.models import Action, Event, EventType, Hypothesis, Observation, Status
+from ltmem.models import Action, Event, EventType, Hypothesis, Observation, Status, Vec3
+
+
+def motion_tolerance_m(
+    volatility: float,
+    config: ChangeConfig | None = None,
+    residuals_m: Sequence[float] = (),
+    environment_sigma_m: float | None = None,
+) -> float:
+    """The volatility-conditioned motion tolerance, learned from the track's own noise.
+
+    A displacement counts as a move beyond k(V) standard deviations of the track's position noise (k from
+    `noise_sigmas_static` at V = 0 to `noise_sigmas_volatile` at V = 1: a volatile object needs less evidence).
+    The noise is estimated robustly (median) from the track's displacements in sessions judged unchanged
+    (`residuals_m`; a move missed once must not widen the band for good), shrunk toward a prior that gives the
+    paper's volatility-conditioned band
+    (`tolerance_static_m` .. `tolerance_volatile_m`) to a track with no history: a mug placed to 2 cm then moves
+    at 0.2 m, a sofa whose centroid wanders by 0.3 m does not."""
+    config = config or ChangeConfig()
+    v = min(max(volatility, 0.0), 1.0)
+    k = (config.noise_sigmas_static + (config.noise_sigmas_volatile - config.noise_sigmas_static) * v) * math.sqrt(3)
+    band = config.tolerance_static_m + (config.tolerance_volatile_m - config.tolerance_static_m) * v
+    prior_sigma = band / k if environment_sigma_m is None else max(environment_sigma_m, 1e-6)
+    n = len(residuals_m)
+    if n == 0:
+        return max(config.tolerance_floor_m, k * prior_sigma)
+    n0 = config.noise_prior_sessions
+    # Shrinkage on the log scale: the measured per-axis noise and the prior's, weighted by sessions.
+    measured = max(sorted(residuals_m)[(n - 1) // 2], 1e-6) / CHI3_MEDIAN
+    sigma = math.exp((n * math.log(measured) + n0 * math.log(prior_sigma)) / (n + n0))
+    return max(config.tolerance_floor_m, k * sigma)
 
 
 def tolerance_m(

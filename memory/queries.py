@@ -12,21 +12,15 @@ from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, Protocol
 
-from ltmem.config import ChangeConfig
-
 # Re-exported: the query side names labels through here, with the one key of ltmem.memory.labels.
 from ltmem.memory.labels import label_key as label_key
 from ltmem.memory.labels import normalise as normalise
 from ltmem.memory.labels import singular as singular
 from ltmem.memory.labels import squash as squash
 from ltmem.memory.volatility import stability as stability
-from ltmem.models import STATE_CHANGES, EventType
-
-Vec3 = tuple[float, float, float]
+from ltmem.models import STATE_CHANGES, EventType, Vec3
 
 PLACING_EVENTS = (EventType.APPEAR, EventType.REAPPEAR, EventType.MOVE)
-STATE_CHANGE_EVENTS = STATE_CHANGES
-"""The event types that change an object's state (one home: ltmem.models.STATE_CHANGES)."""
 
 
 class EventLike(Protocol):
@@ -71,36 +65,6 @@ def distance_m(a: Sequence[float], b: Sequence[float]) -> float:
 
 CHI3_MEDIAN = 1.5382
 """Median norm of a 3-D standard normal vector: turns a median displacement into a per-axis deviation."""
-
-
-def motion_tolerance_m(
-    volatility: float,
-    config: ChangeConfig | None = None,
-    residuals_m: Sequence[float] = (),
-    environment_sigma_m: float | None = None,
-) -> float:
-    """The volatility-conditioned motion tolerance, learned from the track's own noise.
-
-    A displacement counts as a move beyond k(V) standard deviations of the track's position noise (k from
-    `noise_sigmas_static` at V = 0 to `noise_sigmas_volatile` at V = 1: a volatile object needs less evidence).
-    The noise is estimated robustly (median) from the track's displacements in sessions judged unchanged
-    (`residuals_m`; a move missed once must not widen the band for good), shrunk toward a prior that gives the
-    paper's volatility-conditioned band
-    (`tolerance_static_m` .. `tolerance_volatile_m`) to a track with no history: a mug placed to 2 cm then moves
-    at 0.2 m, a sofa whose centroid wanders by 0.3 m does not."""
-    config = config or ChangeConfig()
-    v = min(max(volatility, 0.0), 1.0)
-    k = (config.noise_sigmas_static + (config.noise_sigmas_volatile - config.noise_sigmas_static) * v) * math.sqrt(3)
-    band = config.tolerance_static_m + (config.tolerance_volatile_m - config.tolerance_static_m) * v
-    prior_sigma = band / k if environment_sigma_m is None else max(environment_sigma_m, 1e-6)
-    n = len(residuals_m)
-    if n == 0:
-        return max(config.tolerance_floor_m, k * prior_sigma)
-    n0 = config.noise_prior_sessions
-    # Shrinkage on the log scale: the measured per-axis noise and the prior's, weighted by sessions.
-    measured = max(sorted(residuals_m)[(n - 1) // 2], 1e-6) / CHI3_MEDIAN
-    sigma = math.exp((n * math.log(measured) + n0 * math.log(prior_sigma)) / (n + n0))
-    return max(config.tolerance_floor_m, k * sigma)
 
 
 def environment_sigma_m(residual_lists: Iterable[Sequence[float]], min_tracks: int = 3) -> float | None:
@@ -171,11 +135,11 @@ def state_at(events: Iterable[EventLike], session: int) -> StateAt:
 
 
 def changes_between(events: Iterable[EventLike], after: int, upto: int) -> dict[EventType, list[Any]]:
-    """State changes in sessions `after` < k <= `upto`, grouped by type (types in STATE_CHANGE_EVENTS order,
+    """State changes in sessions `after` < k <= `upto`, grouped by type (types in STATE_CHANGES order,
     events by session then log order); types without events are left out."""
-    picked = [e for e in events if e.type in STATE_CHANGE_EVENTS and after < e.session <= upto]
+    picked = [e for e in events if e.type in STATE_CHANGES and after < e.session <= upto]
     out: dict[EventType, list[Any]] = {}
-    for kind in STATE_CHANGE_EVENTS:
+    for kind in STATE_CHANGES:
         group = sorted((e for e in picked if e.type is kind), key=lambda e: e.session)
         if group:
             out[kind] = group

@@ -10,8 +10,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from ltmem.memory.calibration import CalibrationSamples
-from ltmem.memory.geometry import Vec3
-from ltmem.models import Hypothesis, Status
+from ltmem.models import Hypothesis, Status, Vec3
 
 
 @dataclass

@@ -4,7 +4,8 @@ from support.scenes import look, obs, session
 
 from ltmem.config import ChangeConfig, Config
 from ltmem.memory.engine import process_session
-from ltmem.memory.queries import environment_sigma_m, motion_tolerance_m
+from ltmem.memory.policy import motion_tolerance_m
+from ltmem.memory.queries import environment_sigma_m
 from ltmem.memory.state import EnvironmentState
 from ltmem.models import Action, EventType, Status
 
