@@ -70,7 +70,10 @@ class ReidConfig:
     lone_pair_prior: float = 0.9
     """Prior probability that the only compatible observation of a session is the only compatible track."""
     label_threshold: float = 0.70
-    """Text-model cosine at or above which two labels with different keys are compatible (ltmem.memory.labels)."""
+    """Text-model cosine at or above which two labels with different keys are compatible (ltmem.memory.labels).
+    Measured on real pairs (tests/memory/test_labels.py): synonyms such as couch/sofa 0.86, trash bin/trash can
+    0.72, mug/cup 0.71, fridge/refrigerator 0.96; non-synonyms chair/stool 0.60, office chair/armchair 0.67,
+    sofa/chair 0.61."""
     accept_score: float = 0.72
     """Hard rule: an assigned pair at or above this score, with a clear margin, is a MATCH (unless calibrated
     appearance says the pair is more likely different than the same)."""
@@ -164,6 +167,9 @@ class ChangeConfig:
     hypothesis_min_confidence: float = 0.1
     """Hypotheses whose confidence falls below this are dropped."""
     max_hypotheses: int = 3
+    """At most this many competing locations per MULTI_HYPOTHESIS track."""
+    max_residuals: int = 16
+    """Residuals a track keeps for its noise estimate: recent enough to follow a change of sensor."""
 
 
 @dataclass(frozen=True)
@@ -179,6 +185,24 @@ class VolatilityConfig:
     """Stability class: static below this volatility..."""
     volatile_above: float = 0.6
     """...volatile above this, semi-static in between."""
+    # The likelihoods P(E | v) of Eq. (1) at v = 1 (volatile) and v = 0 (static), read as per-session rates: a
+    # volatile object moves in about a third of sessions, a static one rarely. APPEAR carries no evidence.
+    p_move_volatile: float = 0.35
+    """P(MOVE | volatile)."""
+    p_move_static: float = 0.03
+    """P(MOVE | static)."""
+    p_none_volatile: float = 0.55
+    """P(NONE | volatile): seen where it was."""
+    p_none_static: float = 0.95
+    """P(NONE | static)."""
+    p_disappear_volatile: float = 0.10
+    """P(DISAPPEAR | volatile)."""
+    p_disappear_static: float = 0.01
+    """P(DISAPPEAR | static)."""
+    p_reappear_volatile: float = 0.10
+    """P(REAPPEAR | volatile)."""
+    p_reappear_static: float = 0.01
+    """P(REAPPEAR | static)."""
 
 
 @dataclass(frozen=True)
@@ -194,6 +218,8 @@ class Config:
     motion evidence) instead of the volatility-conditioned tolerance."""
     fixed_motion_threshold_m: float = 0.5
     """The motion threshold used when use_volatility is False."""
+    fixed_volatility: float = 0.5
+    """The volatility every track has in the re-identification motion evidence (E4) when use_volatility is False."""
     use_multi_hypothesis: bool = True
     """Ablation switch: False decides a stable object's displacement beyond its tolerance at once (a MOVE)
     instead of keeping competing hypotheses until later sessions support one."""

@@ -24,6 +24,8 @@ from functools import lru_cache
 
 import numpy as np
 
+from ltmem.config import ReidConfig
+
 _ARTICLES = {"the", "a", "an", "my", "our", "that", "this"}
 _WORD = re.compile(r"[a-z0-9]+")
 
@@ -32,11 +34,6 @@ COLOUR_WORDS = frozenset(
     " magenta turquoise navy maroon".split()
 )
 """Colour words: two labels naming different colours are different objects, however close their nouns."""
-
-DEFAULT_THRESHOLD = 0.70
-"""MiniLM cosine at or above which two labels with different keys are compatible. Measured on real pairs
-(tests/memory/test_labels.py): synonyms such as couch/sofa 0.86, trash bin/trash can 0.72, mug/cup 0.71,
-fridge/refrigerator 0.96; non-synonyms chair/stool 0.60, office chair/armchair 0.67, sofa/chair 0.61."""
 
 LabelSimilarity = Callable[[Sequence[str], Sequence[str]], np.ndarray]
 """Cosine similarities between two lists of label phrases, as a (len(a), len(b)) matrix."""
@@ -125,7 +122,7 @@ class LabelMatcher:
         self,
         similarity: LabelSimilarity | None = None,
         *,
-        threshold: float = DEFAULT_THRESHOLD,
+        threshold: float = ReidConfig.label_threshold,
         known: dict[tuple[str, str], float] | None = None,
     ) -> None:
         self.similarity = similarity

@@ -72,10 +72,6 @@ def tolerance_m(
     return motion_tolerance_m(volatility, config.change, residuals_m, environment_sigma_m)
 
 
-MAX_RESIDUALS = 16
-"""Residuals a track keeps for its noise estimate: recent enough to follow a change of sensor."""
-
-
 @dataclass
 class Policy:
     config: Config
@@ -146,7 +142,7 @@ class Policy:
             tol = self.tolerance(track)
             if d <= tol:
                 previous = track.position
-                track.residuals_m = [*track.residuals_m, round(d, 4)][-MAX_RESIDUALS:]
+                track.residuals_m = [*track.residuals_m, round(d, 4)][-self.config.change.max_residuals :]
                 track.support += 1
                 track.position = mean_vec3(track.position, here, 1.0 / track.support)
                 self._record(track, self.session, EventType.NONE, obs.id, here, previous)

@@ -244,7 +244,7 @@ def associate(
     elif retriever is None:
         retriever = ExactRetriever(list(state.tracks.values()))
     cands = _candidates(state, observations, embeddings, config, retriever, labels, calibration)
-    fixed_v = None if config.use_volatility else 0.5
+    fixed_v = None if config.use_volatility else config.fixed_volatility
 
     lone = _lone_pairs(state, observations, labels)
     pair: dict[tuple[int, str], ev.Evidence] = {}

@@ -42,7 +42,8 @@ class TrackState:
     move_count: int = 0
     change_count: int = 0
     residuals_m: list[float] = field(default_factory=list)
-    """Displacements in the latest sessions judged unchanged (at most MAX_RESIDUALS): its own position noise."""
+    """Displacements in the latest sessions judged unchanged (at most ChangeConfig.max_residuals): its own position
+    noise."""
     hypotheses: list[Hypothesis] = field(default_factory=list)
     """Competing locations while MULTI_HYPOTHESIS; index 0 is the committed one. Empty otherwise."""
     pending: list[PendingSession] = field(default_factory=list)

@@ -4,9 +4,9 @@ Eq. (1) weighs two hypotheses about the object, "volatile" with belief V and "st
 
     V_t = P(E | volatile) V / (P(E | volatile) V + P(E | static) (1 - V))
 
-with fixed likelihoods P(E | v) that are monotonic in the volatility level v (P(MOVE | v) rises with v,
-P(NONE | v) falls). The likelihoods are evaluated at the hypotheses (v = 1 and v = 0), never at the
-current estimate: evaluating them at V and 1 - V, as the authors' published run appears to, makes a
+with likelihoods P(E | v) (VolatilityConfig's `p_*` fields) that are monotonic in the volatility level v
+(P(MOVE | v) rises with v, P(NONE | v) falls). The likelihoods are evaluated at the hypotheses (v = 1 and
+v = 0), never at the current estimate: evaluating them at V and 1 - V, as the authors' published run appears to, makes a
 MOVE lower V whenever V < 0.5, so a rarely-moving object would grow more static each time it moves.
 """
 
@@ -17,15 +17,6 @@ from collections.abc import Callable
 from ltmem.config import VolatilityConfig
 from ltmem.memory.labels import label_words
 from ltmem.models import EventType, Stability
-
-# P(E | v) at v = 1 (volatile) and v = 0 (static). APPEAR carries no evidence about volatility.
-# Read as per-session rates: a volatile object moves in about a third of sessions, a static one rarely.
-LIKELIHOODS: dict[EventType, tuple[float, float]] = {
-    EventType.MOVE: (0.35, 0.03),
-    EventType.NONE: (0.55, 0.95),
-    EventType.DISAPPEAR: (0.10, 0.01),
-    EventType.REAPPEAR: (0.10, 0.01),
-}
 
 # V0 by label: how often such an object is moved in an ordinary indoor space. Matched by whole words
 # on the label's words (ltmem.memory.labels), longest key first, so "office chair" beats "chair".
@@ -106,10 +97,21 @@ PriorFn = Callable[[str], float | None]
 """A pluggable prior (e.g. an LLM asked once per label); None falls back to the table."""
 
 
+def likelihoods(config: VolatilityConfig) -> dict[EventType, tuple[float, float]]:
+    """P(E | volatile) and P(E | static) per event type that carries evidence (the config's `p_*` fields)."""
+    c = config
+    return {
+        EventType.MOVE: (c.p_move_volatile, c.p_move_static),
+        EventType.NONE: (c.p_none_volatile, c.p_none_static),
+        EventType.DISAPPEAR: (c.p_disappear_volatile, c.p_disappear_static),
+        EventType.REAPPEAR: (c.p_reappear_volatile, c.p_reappear_static),
+    }
+
+
 def update(v: float, event: EventType, config: VolatilityConfig | None = None) -> float:
     """One step of Eq. (1); APPEAR and ALIGNMENT_FAILURE leave V unchanged."""
     cfg = config or VolatilityConfig()
-    like = LIKELIHOODS.get(event)
+    like = likelihoods(cfg).get(event)
     if like is None:
         return v
     p_volatile, p_static = like

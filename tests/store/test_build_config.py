@@ -96,3 +96,23 @@ def test_a_memory_without_reidentification_answers_a_label_with_its_latest_sight
     full = build(tmp_path / "full", DEFAULT_CONFIG)
     with SqliteStore(full, read_only=True) as store:
         assert len(Memory(store).snapshot("room").by_key["mug"]) == 1
+
+
+def test_a_configuration_persisted_before_the_likelihoods_and_limits_were_fields_loads_with_their_defaults(
+    tmp_path: Path,
+) -> None:
+    mem = build(tmp_path, fixed(0.9))
+    with SqliteStore(mem) as store:
+        with store.transaction() as conn:
+            (text,) = conn.execute("SELECT config_json FROM environments WHERE name = 'room'").fetchone()
+            older = json.loads(text)
+            # what a memory from before these fields records: none of them
+            del older["fixed_volatility"]
+            del older["change"]["max_residuals"]
+            for name in [n for n in older["volatility"] if n.startswith("p_")]:
+                del older["volatility"][name]
+            conn.execute("UPDATE environments SET config_json = ? WHERE name = 'room'", (json.dumps(older),))
+    with SqliteStore(mem, read_only=True) as store:
+        loaded = store.config("room")
+    assert loaded == fixed(0.9)
+    assert loaded is not None and loaded.volatility.p_move_volatile == 0.35 and loaded.change.max_residuals == 16
