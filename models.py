@@ -255,7 +255,10 @@ class ExportSession(BaseModel):
     integrity: dict[str, Any] | None = None
 
 
-class TrackState(BaseModel):
+class ExportTrackState(BaseModel):
+    """An exported track's state at the memory's last session (the export's shape; the engine's working state is
+    ltmem.memory.state.TrackState, the stored row ltmem.store.readers.StoredTrack)."""
+
     status: Status
     position: Vec3 | None
     last_seen_session: int | None
@@ -272,7 +275,7 @@ class ExportTrack(BaseModel):
     volatility: float
     move_count: int
     change_count: int
-    state: TrackState
+    state: ExportTrackState
 
 
 class ExportEvent(BaseModel):

@@ -10,7 +10,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from ltmem.errors import ConflictError, StoreError
-from ltmem.store.base import TABLES, SqlStore
+from ltmem.store.base import SqlStore
+from ltmem.store.sql import TABLES
 
 BATCH_ROWS = 2000
 """Rows read and written at a time: a large memory is copied in bounded memory."""

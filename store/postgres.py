@@ -1,4 +1,4 @@
-"""The PostgreSQL Tri-Memory store: the same schema, migrations and SQL as SQLite (`ltmem.store.base`), for a
+"""The PostgreSQL Tri-Memory store: the same schema, migrations and SQL as SQLite (`ltmem.store.sql`), for a
 fleet whose robots and agents share one source of truth.
 
 - A session's ingest is one transaction (READ COMMITTED) holding `pg_advisory_xact_lock` on its environment:

@@ -2,7 +2,7 @@
 
 One file `ltmem.sqlite` in the memory folder, WAL mode so that readers never block the writer. A
 session's outcome is written in one transaction (`apply`), so after a crash the memory holds a session
-wholly or not at all. The SQL itself is shared with PostgreSQL (`ltmem.store.base`).
+wholly or not at all. The SQL itself is shared with PostgreSQL (`ltmem.store.sql`, `.readers`, `.writer`).
 """
 
 from __future__ import annotations
@@ -15,10 +15,11 @@ from pathlib import Path
 
 from ltmem.errors import DamagedStoreError, NotFoundError, StoreError
 from ltmem.models import SessionRecord
-from ltmem.store.base import SqlStore, TrackRecord, _j
+from ltmem.store.base import SqlStore
 from ltmem.store.schema import SCHEMA_VERSION, migrate
+from ltmem.store.sql import to_json
 
-__all__ = ["DB_NAME", "SqliteStore", "TrackRecord", "damaged", "is_damage"]
+__all__ = ["DB_NAME", "SqliteStore", "damaged", "is_damage"]
 
 DB_NAME = "ltmem.sqlite"
 
@@ -176,7 +177,7 @@ class SqliteStore(SqlStore):
 
     def environments(self) -> list[str]:
         try:
-            return [r[0] for r in self.conn.execute("SELECT name FROM environments ORDER BY name")]
+            return super().environments()
         except sqlite3.OperationalError as exc:
             if "no such table" in str(exc):  # a file that was never migrated holds nothing
                 return []
@@ -198,4 +199,4 @@ class SqliteStore(SqlStore):
         return list(hit[1])
 
     def _id_list_arg(self, ids: Sequence[str]) -> str:
-        return _j(list(ids))  # one JSON array: any number of ids in one parameter
+        return to_json(list(ids))  # one JSON array: any number of ids in one parameter
