@@ -26,6 +26,10 @@ class PendingSession:
 
 @dataclass
 class TrackState:
+    """One track's mutable working state, which the engine changes in place during a session. The store keeps it
+    as a row (the query side reads that as ltmem.store.readers.StoredTrack) and exports it as
+    ltmem.models.ExportTrack."""
+
     track_id: str
     label: str
     created_session: int

@@ -9,6 +9,7 @@ import sqlite3
 from dataclasses import dataclass, field
 
 from ltmem.store.base import SqlStore
+from ltmem.store.sql import named
 from ltmem.store.sqlite import SqliteStore, damaged, is_damage
 
 MAX_REPORTED = 20
@@ -103,11 +104,11 @@ def check_store(store: SqlStore) -> CheckReport:
                 report.checks += 1
                 bad = conn.execute(f"{sql} LIMIT {MAX_REPORTED}").fetchall()
                 report.problems += [f"{rule}: violated by {tuple(r)}" for r in bad]
-            for env, last, indexed in conn.execute("SELECT name, last_session, indexed_session FROM environments"):
-                if indexed != last:
+            for r in named(conn.execute("SELECT name, last_session, indexed_session FROM environments")):
+                if r["indexed_session"] != r["last_session"]:
                     report.notes.append(
-                        f"{env}: the vector index holds sessions up to {indexed} of {last}; "
-                        "the next ingest (or `ltmem reindex`) rebuilds it"
+                        f"{r['name']}: the vector index holds sessions up to {r['indexed_session']} of"
+                        f" {r['last_session']}; the next ingest (or `ltmem reindex`) rebuilds it"
                     )
     except sqlite3.DatabaseError as exc:
         if is_damage(exc) and isinstance(store, SqliteStore):

@@ -107,3 +107,30 @@ def test_check_passes_a_sound_memory_and_lists_broken_invariants(
     out = capsys.readouterr()
     assert "problem: events name tracks that exist" in out.out
     assert out.err.startswith(f"ltmem check: error: {mem / 'ltmem.sqlite'} is damaged (")
+
+
+def test_check_notes_a_vector_index_behind_the_memory_without_calling_it_a_problem(
+    intact: tuple[Path, list[Path]], tmp_path: Path
+) -> None:
+    from ltmem.store.check import CheckReport, check_store
+    from ltmem.store.sqlite import SqliteStore
+
+    mem = tmp_path / "mem"
+    shutil.copytree(intact[0], mem)
+
+    def check_indexed_up_to(session: int) -> CheckReport:
+        conn = sqlite3.connect(mem / "ltmem.sqlite")
+        conn.execute("UPDATE environments SET indexed_session = ?", (session,))
+        conn.commit()
+        conn.close()
+        with SqliteStore(mem, read_only=True) as store:
+            return check_store(store)
+
+    assert check_indexed_up_to(3).notes == []  # the index holds every session
+    report = check_indexed_up_to(1)
+    with SqliteStore(mem, read_only=True) as store:
+        (env,) = store.environments()
+    assert report.problems == []
+    assert report.notes == [
+        f"{env}: the vector index holds sessions up to 1 of 3; the next ingest (or `ltmem reindex`) rebuilds it"
+    ]
