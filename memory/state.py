@@ -10,8 +10,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from ltmem.memory.calibration import CalibrationSamples
-from ltmem.memory.geometry import Vec3
-from ltmem.models import Hypothesis, Status
+from ltmem.models import Hypothesis, Status, Vec3
 
 
 @dataclass
@@ -27,6 +26,10 @@ class PendingSession:
 
 @dataclass
 class TrackState:
+    """One track's mutable working state, which the engine changes in place during a session. The store keeps it
+    as a row (the query side reads that as ltmem.store.readers.StoredTrack) and exports it as
+    ltmem.models.ExportTrack."""
+
     track_id: str
     label: str
     created_session: int
@@ -43,7 +46,8 @@ class TrackState:
     move_count: int = 0
     change_count: int = 0
     residuals_m: list[float] = field(default_factory=list)
-    """Displacements in the latest sessions judged unchanged (at most MAX_RESIDUALS): its own position noise."""
+    """Displacements in the latest sessions judged unchanged (at most ChangeConfig.max_residuals): its own position
+    noise."""
     hypotheses: list[Hypothesis] = field(default_factory=list)
     """Competing locations while MULTI_HYPOTHESIS; index 0 is the committed one. Empty otherwise."""
     pending: list[PendingSession] = field(default_factory=list)
