@@ -514,20 +514,20 @@ def align_sessions(
 
 
 def _initial(gauge: int, pairs: list[PairResult]) -> dict[int, np.ndarray]:
-    """Initial anchors: breadth-first over accepted pairs from the gauge."""
+    """Initial anchors along the best-supported spanning tree from the gauge (Prim's order: at each step the
+    accepted pair with the most same-label objects agreeing, then the best fit, that reaches a new session).
+    Starting from a pair the clouds alone support (a symmetric room fits as well the wrong way round), the
+    optimiser settles on that solution and the well-supported pairs look like the outliers."""
     initial: dict[int, np.ndarray] = {gauge: np.eye(4)}
-    accepted = [p for p in pairs if p.accepted]
-    changed = True
-    while changed:
-        changed = False
-        for p in accepted:
-            if p.target in initial and p.source not in initial:
-                initial[p.source] = initial[p.target] @ p.transform
-                changed = True
-            elif p.source in initial and p.target not in initial:
-                initial[p.target] = initial[p.source] @ inverse(p.transform)
-                changed = True
-    return initial
+    accepted = sorted((p for p in pairs if p.accepted), key=lambda p: (-p.object_inliers, -p.fitness))
+    while True:
+        step = next((p for p in accepted if (p.target in initial) != (p.source in initial)), None)
+        if step is None:
+            return initial
+        if step.target in initial:
+            initial[step.source] = initial[step.target] @ step.transform
+        else:
+            initial[step.target] = initial[step.source] @ inverse(step.transform)
 
 
 def _edge_residual(p: PairResult, anchors: dict[int, np.ndarray], geoms: dict[int, _Geom]) -> tuple[float, float]:

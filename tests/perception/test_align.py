@@ -121,3 +121,26 @@ def test_a_session_without_depth_is_flagged_not_fatal(sessions: tuple[list[Lifte
     result = align_sessions([lifted[0], empty])
     assert result.sessions[2].status == "unregistered"
     assert "too few points" in result.pairs[0].reason
+
+
+def test_of_two_contradicting_pairs_the_one_fewer_objects_agree_with_is_dropped() -> None:
+    # A symmetric room: session 3 registers to the gauge the wrong way round (3 objects agree, the clouds fit
+    # well) and to session 2 correctly (7 objects agree). The flipped pair must go, whatever the residuals say.
+    import open3d as o3d
+
+    from ltmem.perception.align import AlignConfig, PairResult, _Geom, _solve
+
+    cfg = AlignConfig()
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.random.default_rng(2).uniform(0, 6, (200, 3))))
+    geoms = {i: _Geom(i, 1.0, cloud, [], np.zeros((0, 3)), cfg) for i in (1, 2, 3)}
+    a2 = make_sim3(rot_z(0.3), (1.0, 0.5, 0.0), 1.0)
+    a3 = make_sim3(rot_z(-0.8), (-0.5, 2.0, 0.0), 1.0)
+    flip = make_sim3(rot_z(np.pi), (6.0, 6.0, 0.0), 1.0)
+    pairs = [
+        PairResult(1, 2, a2, 0.95, 0.01, "objects", 8, True),
+        PairResult(1, 3, flip @ a3, 0.97, 0.01, "fpfh", 3, True),
+        PairResult(2, 3, np.linalg.inv(a2) @ a3, 0.95, 0.01, "objects", 7, True),
+    ]
+    anchors, _ = _solve([1, 2, 3], 1, pairs, geoms, cfg)
+    assert not pairs[1].accepted and pairs[0].accepted and pairs[2].accepted
+    assert np.allclose(anchors[3], a3, atol=1e-3)
