@@ -48,7 +48,7 @@ def run(args: argparse.Namespace) -> int:
 def _run(args: argparse.Namespace, out: Path) -> int:
     from ltmem.evals.harness import load_scenario
     from ltmem.evals.simulate import simulate, write_simulation
-    from ltmem.ingest import Ingestor, load_all
+    from ltmem.ingestion.ingestor import Ingestor, load_all
     from ltmem.store.sqlite import SqliteStore
     from ltmem.store.vectors import ChromaIndex
 

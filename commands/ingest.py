@@ -44,7 +44,7 @@ def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from ltmem.config import DEFAULT_CONFIG
-    from ltmem.ingest import Ingestor, SessionSummary, load_all
+    from ltmem.ingestion.ingestor import Ingestor, SessionSummary, load_all
     from ltmem.store.location import open_store
 
     loaded = load_all(args.files)

@@ -20,7 +20,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from ltmem.errors import InputError
-    from ltmem.sessionio import parse_json_strict
+    from ltmem.ingestion.session_files import parse_json_strict
     from ltmem.store.sqlite import SqliteStore
     from ltmem.tools.calls import call_direct
     from ltmem.tools.memory import Memory

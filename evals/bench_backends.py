@@ -70,8 +70,8 @@ def _warm_text_model() -> None:
 
 def ingest_seconds(memory: Path | PgLocation, docs: list[dict[str, Any]], chroma_dir: Path) -> list[float]:
     """Seconds per session, ingested one at a time (with the embedded index in `chroma_dir`)."""
-    from ltmem.ingest import Ingestor
-    from ltmem.sessionio import session_from_document
+    from ltmem.ingestion.ingestor import Ingestor
+    from ltmem.ingestion.session_files import session_from_document
     from ltmem.store.location import open_store
     from ltmem.store.vectors import ChromaIndex
 
@@ -104,8 +104,8 @@ def _worker(memory: Path | PgLocation, jobs: Jobs, start: Any, queue: Any) -> No
     """Ingest each environment's sessions in turn (exact search); report (start, end) wall-clock times."""
     import torch
 
-    from ltmem.ingest import Ingestor
-    from ltmem.sessionio import session_from_document
+    from ltmem.ingestion.ingestor import Ingestor
+    from ltmem.ingestion.session_files import session_from_document
     from ltmem.store.location import open_store
 
     torch.set_num_threads(1)

@@ -53,7 +53,7 @@ def scene_memory(root: Path, objects: int) -> Path:
         raise InputError(f"{folder} holds files the benchmark did not write: move them away or remove it yourself")
     shutil.rmtree(folder, ignore_errors=True)
     from ltmem.evals.simulate import simulate, write_simulation
-    from ltmem.ingest import Ingestor, load_all
+    from ltmem.ingestion.ingestor import Ingestor, load_all
     from ltmem.store.sqlite import SqliteStore
     from ltmem.store.vectors import ChromaIndex
 

@@ -208,7 +208,7 @@ def run_method(
 
     import tempfile
 
-    from ltmem.ingest import Ingestor, load_all
+    from ltmem.ingestion.ingestor import Ingestor, load_all
     from ltmem.store.sqlite import SqliteStore
 
     workdir.mkdir(parents=True, exist_ok=True)

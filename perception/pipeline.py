@@ -76,7 +76,7 @@ def perceive(
     the session files."""
     from tqdm import tqdm
 
-    from ltmem.sessionio import validate_document
+    from ltmem.ingestion.session_files import validate_document
 
     paths = expand_recordings(recordings)
     recs = [Recording(p) for p in paths]

@@ -5,8 +5,8 @@ from __future__ import annotations
 from pathlib import Path
 
 from ltmem.evals.ltmem_demo import sessions_from_memory
-from ltmem.ingest import Ingestor
-from ltmem.sessionio import session_from_document
+from ltmem.ingestion.ingestor import Ingestor
+from ltmem.ingestion.session_files import session_from_document
 from ltmem.store.sqlite import SqliteStore
 from ltmem.store.vectors import ChromaIndex
 

@@ -19,8 +19,8 @@ from ltmem.evals.catalog import MIN_MOVE_M, position_sigma_m
 from ltmem.evals.groundtruth import observed, placements_by_object
 from ltmem.evals.qa import QA_TYPES, TEMPLATES
 from ltmem.evals.simulate import SimulationResult, apply_misalignment, simulate, write_simulation
+from ltmem.ingestion.session_files import validate_document
 from ltmem.schemas import load_schema
-from ltmem.sessionio import validate_document
 
 LAB_TYPES = [t for t in QA_TYPES if t not in ("busiest_session", "quietest_session")]
 SEEDS = range(6)

@@ -11,10 +11,10 @@ import pytest
 
 from ltmem.evals.render import RenderConfig, render_scene
 from ltmem.evals.synthetic import make_scene
+from ltmem.ingestion.session_files import validate_document
 from ltmem.perception.lift import lift_recording
 from ltmem.perception.observations import coverage_boxes, object_geometry, session_document
 from ltmem.perception.recording import Recording
-from ltmem.sessionio import validate_document
 
 W, H, FRAMES = 240, 180, 16
 

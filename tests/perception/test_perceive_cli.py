@@ -13,7 +13,7 @@ import pytest
 from ltmem.cli import main
 from ltmem.evals.render import render_scene
 from ltmem.evals.synthetic import make_scene
-from ltmem.sessionio import load_session
+from ltmem.ingestion.session_files import load_session
 
 
 @pytest.fixture(scope="module")

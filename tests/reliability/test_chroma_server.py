@@ -19,7 +19,7 @@ from reliability._helpers import PYTHON, child_env, clear_chroma_cache, export_t
 from ltmem.cli import main
 from ltmem.errors import StoreError
 from ltmem.evals.simulate import simulate, write_simulation
-from ltmem.ingest import Ingestor, load_all
+from ltmem.ingestion.ingestor import Ingestor, load_all
 from ltmem.store.location import open_store
 from ltmem.store.sqlite import SqliteStore
 from ltmem.store.vectors import ChromaIndex, collection_name

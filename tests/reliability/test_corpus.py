@@ -13,9 +13,9 @@ from reliability._helpers import export_text
 
 from ltmem import errors
 from ltmem.cli import main
-from ltmem.ingest import Ingestor, load_all
+from ltmem.ingestion.ingestor import Ingestor, load_all
+from ltmem.ingestion.session_files import MAX_FILE_BYTES, load_session
 from ltmem.models import Export
-from ltmem.sessionio import MAX_FILE_BYTES, load_session
 from ltmem.store.sqlite import SqliteStore
 from ltmem.store.vectors import ChromaIndex
 

@@ -23,7 +23,7 @@ from support.postgres import PostgresServer
 
 from ltmem.cli import main
 from ltmem.evals.simulate import simulate, write_simulation
-from ltmem.ingest import Ingestor
+from ltmem.ingestion.ingestor import Ingestor
 from ltmem.store.sqlite import DB_NAME, SqliteStore
 from ltmem.store.vectors import ChromaIndex
 

@@ -17,7 +17,7 @@ from reliability._helpers import PYTHON, check_consistent, child_env, clear_chro
 from ltmem.cli import main
 from ltmem.errors import StoreError
 from ltmem.evals.simulate import simulate, write_simulation
-from ltmem.ingest import Ingestor, load_all
+from ltmem.ingestion.ingestor import Ingestor, load_all
 from ltmem.store.sqlite import SqliteStore
 from ltmem.store.vectors import ChromaIndex
 

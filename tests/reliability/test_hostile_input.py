@@ -20,7 +20,7 @@ from reliability._helpers import export_text
 
 from ltmem.cli import main
 from ltmem.errors import InputError, LtMemError
-from ltmem.sessionio import load_session
+from ltmem.ingestion.session_files import load_session
 
 CORPUS = Path(__file__).resolve().parent / "corpus" / "out-of-order-sessions"
 BASE: dict[str, Any] = json.loads((CORPUS / "s3.json").read_text(encoding="utf-8"))

@@ -13,7 +13,7 @@ from pathlib import Path
 from support.scenes import look, obs, session_doc
 
 from ltmem.config import DEFAULT_CONFIG, Config, config_from_dict, config_to_dict
-from ltmem.ingest import Ingestor, load_all
+from ltmem.ingestion.ingestor import Ingestor, load_all
 from ltmem.store.sqlite import SqliteStore
 from ltmem.tools import queries
 from ltmem.tools.memory import Memory

@@ -20,7 +20,7 @@ from ltmem.server.app import build_server, call_local
 def intact(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, list[Path]]:
     """A memory of 3 sessions, and the 4th session's file (not yet ingested)."""
     from ltmem.evals.simulate import simulate, write_simulation
-    from ltmem.ingest import Ingestor, load_all
+    from ltmem.ingestion.ingestor import Ingestor, load_all
     from ltmem.store.sqlite import SqliteStore
 
     root = tmp_path_factory.mktemp("damaged")

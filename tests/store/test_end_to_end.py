@@ -6,7 +6,7 @@ from pathlib import Path
 
 from ltmem.evals.metrics import event_score, identity_scores
 from ltmem.evals.simulate import simulate, write_simulation
-from ltmem.ingest import Ingestor, load_all
+from ltmem.ingestion.ingestor import Ingestor, load_all
 from ltmem.store.sqlite import SqliteStore
 from ltmem.store.vectors import ChromaIndex
 

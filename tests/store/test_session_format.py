@@ -11,8 +11,8 @@ import pytest
 
 from ltmem.cli import main
 from ltmem.errors import InputError
-from ltmem.ingest import Ingestor, load_all
-from ltmem.sessionio import MAX_METADATA_BYTES, session_from_document
+from ltmem.ingestion.ingestor import Ingestor, load_all
+from ltmem.ingestion.session_files import MAX_METADATA_BYTES, session_from_document
 from ltmem.store.sqlite import SqliteStore
 
 

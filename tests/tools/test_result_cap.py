@@ -10,9 +10,9 @@ from typing import Any
 import anyio
 import pytest
 
-from ltmem.ingest import Ingestor
+from ltmem.ingestion.ingestor import Ingestor
+from ltmem.ingestion.session_files import MAX_METADATA_BYTES, session_from_document
 from ltmem.server.app import build_server, call_local
-from ltmem.sessionio import MAX_METADATA_BYTES, session_from_document
 from ltmem.store.sqlite import SqliteStore
 from ltmem.tools import registry
 from ltmem.tools.memory import Memory

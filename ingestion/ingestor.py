@@ -21,13 +21,13 @@ import numpy as np
 
 from ltmem.config import DEFAULT_CONFIG, Config
 from ltmem.errors import ConflictError, InputError
+from ltmem.ingestion.session_files import LoadedSession, load_session, session_from_document
 from ltmem.memory import volatility as vol
 from ltmem.memory.engine import SessionOutcome, process_session
 from ltmem.memory.judge import Judge
 from ltmem.memory.labels import LabelSimilarity
 from ltmem.memory.reid import ExactRetriever
 from ltmem.memory.state import EnvironmentState
-from ltmem.sessionio import LoadedSession, load_session, session_from_document
 from ltmem.store.base import SqlStore
 
 log = logging.getLogger(__name__)
