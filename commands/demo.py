@@ -46,9 +46,10 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace, out: Path) -> int:
+    from ltmem.commands.shipped import Ingestor
     from ltmem.evals.harness import load_scenario
     from ltmem.evals.simulate import simulate, write_simulation
-    from ltmem.ingestion.ingestor import Ingestor, load_all
+    from ltmem.ingestion.ingestor import load_all
     from ltmem.store.sqlite import SqliteStore
     from ltmem.store.vectors import ChromaIndex
 

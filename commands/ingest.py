@@ -43,8 +43,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
+    from ltmem.commands.shipped import Ingestor
     from ltmem.config import DEFAULT_CONFIG
-    from ltmem.ingestion.ingestor import Ingestor, SessionSummary, load_all
+    from ltmem.ingestion.ingestor import SessionSummary, load_all
     from ltmem.store.location import open_store
 
     loaded = load_all(args.files)

@@ -73,8 +73,8 @@ class RunResult:
 
 
 def _run(n: int, mode: str, queue: Any) -> None:
+    from ltmem.commands.shipped import Ingestor
     from ltmem.config import Config, ReidConfig
-    from ltmem.ingestion.ingestor import Ingestor
     from ltmem.ingestion.session_files import session_from_document
     from ltmem.store.sqlite import SqliteStore
     from ltmem.store.vectors import ChromaIndex

@@ -70,7 +70,7 @@ def _warm_text_model() -> None:
 
 def ingest_seconds(memory: Path | PgLocation, docs: list[dict[str, Any]], chroma_dir: Path) -> list[float]:
     """Seconds per session, ingested one at a time (with the embedded index in `chroma_dir`)."""
-    from ltmem.ingestion.ingestor import Ingestor
+    from ltmem.commands.shipped import Ingestor
     from ltmem.ingestion.session_files import session_from_document
     from ltmem.store.location import open_store
     from ltmem.store.vectors import ChromaIndex
@@ -104,7 +104,7 @@ def _worker(memory: Path | PgLocation, jobs: Jobs, start: Any, queue: Any) -> No
     """Ingest each environment's sessions in turn (exact search); report (start, end) wall-clock times."""
     import torch
 
-    from ltmem.ingestion.ingestor import Ingestor
+    from ltmem.commands.shipped import Ingestor
     from ltmem.ingestion.session_files import session_from_document
     from ltmem.store.location import open_store
 

@@ -52,8 +52,9 @@ def scene_memory(root: Path, objects: int) -> Path:
 
         raise InputError(f"{folder} holds files the benchmark did not write: move them away or remove it yourself")
     shutil.rmtree(folder, ignore_errors=True)
+    from ltmem.commands.shipped import Ingestor
     from ltmem.evals.simulate import simulate, write_simulation
-    from ltmem.ingestion.ingestor import Ingestor, load_all
+    from ltmem.ingestion.ingestor import load_all
     from ltmem.store.sqlite import SqliteStore
     from ltmem.store.vectors import ChromaIndex
 

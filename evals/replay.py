@@ -115,8 +115,8 @@ def _facts(objects: list[dict[str, Any]]) -> dict[str, tuple[str, bool]]:
 
 def replay_environment(env: str, root: Path, workdir: Path, appearance: str = "image") -> dict[str, Any]:
     """Ingest one environment and compare it with the authors' run (see the module docstring)."""
+    from ltmem.commands.shipped import Ingestor
     from ltmem.errors import LtMemError
-    from ltmem.ingestion.ingestor import Ingestor
     from ltmem.ingestion.session_files import session_from_document
     from ltmem.store.sqlite import SqliteStore
     from ltmem.store.vectors import ChromaIndex

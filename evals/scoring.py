@@ -208,7 +208,8 @@ def run_method(
 
     import tempfile
 
-    from ltmem.ingestion.ingestor import Ingestor, load_all
+    from ltmem.commands.shipped import Ingestor
+    from ltmem.ingestion.ingestor import load_all
     from ltmem.store.sqlite import SqliteStore
 
     workdir.mkdir(parents=True, exist_ok=True)

@@ -75,26 +75,13 @@ def integrity_text(d: dict[str, Any]) -> str:
     return f"unverifiable ({d.get('reason', 'too few anchors')})"
 
 
-def _text_label_similarity(left: Sequence[str], right: Sequence[str]) -> np.ndarray:
-    """The shipped sentence model, imported on first use only (labels the memory has seen need no model)."""
-    from ltmem.tools.embedding import label_similarity
-
-    return label_similarity(left, right)
-
-
-def _image_embedder() -> ImageEmbedder:
-    from ltmem.perception.embedding import embed_image_file
-
-    return embed_image_file
-
-
 def compute_image_embeddings(loaded: LoadedSession, embedder: ImageEmbedder | None) -> dict[str, np.ndarray]:
-    """Embeddings for observations that carry an `image` and no `embedding` (paths relative to the file)."""
+    """Embeddings for observations that carry an `image` and no `embedding` (paths relative to the file); without
+    an embedder such an observation is refused."""
     needed = [(i, o) for i, o in enumerate(loaded.session.observations) if o.embedding is None and o.image]
     if not needed:
         return {}
     base = loaded.path.parent if loaded.path is not None else Path.cwd()
-    embed = embedder or _image_embedder()
     out: dict[str, np.ndarray] = {}
     for i, obs in needed:
         assert obs.image is not None
@@ -107,8 +94,14 @@ def compute_image_embeddings(loaded: LoadedSession, embedder: ImageEmbedder | No
             )
         if not path.is_file():
             raise InputError(f"image {obs.image!r} not found", file=loaded.shown, field=f"observations[{i}].image")
+        if embedder is None:
+            raise InputError(
+                f"image {obs.image!r} has no embedding and no image embedder was given to compute one",
+                file=loaded.shown,
+                field=f"observations[{i}].image",
+            )
         try:
-            out[obs.id] = np.asarray(embed(path), dtype=np.float32)
+            out[obs.id] = np.asarray(embedder(path), dtype=np.float32)
         except InputError:
             raise
         except Exception as exc:
@@ -147,18 +140,23 @@ def _embeddings_for(loaded: LoadedSession, computed: dict[str, np.ndarray]) -> l
 
 class Ingestor:
     """Ingest into one memory (SQLite or PostgreSQL); `index` is the vector index (None: exact search, nothing
-    persisted)."""
+    persisted).
+
+    The models are handed in, never imported here: `image_embedder` computes the embedding of an observation that
+    carries an `image` and no `embedding` (None: such an observation is refused), `label_similarity` is the text
+    model behind label compatibility (None: only label keys and the specific-form rule decide; see
+    `ltmem.memory.labels`). `ltmem.commands.shipped.Ingestor` passes the shipped ones."""
 
     def __init__(
         self,
         store: SqlStore,
         *,
+        image_embedder: ImageEmbedder | None,
+        label_similarity: LabelSimilarity | None,
         index: Any | None = None,
         config: Config = DEFAULT_CONFIG,
         judge: Judge | None = None,
         prior: vol.PriorFn | None = None,
-        image_embedder: ImageEmbedder | None = None,
-        label_similarity: LabelSimilarity | None = None,
     ) -> None:
         self.store = store
         self.index = index
@@ -166,7 +164,7 @@ class Ingestor:
         self.judge = judge
         self.prior = prior
         self.image_embedder = image_embedder
-        self.label_similarity = label_similarity or _text_label_similarity
+        self.label_similarity = label_similarity
 
     def ensure_index(self, env: str) -> None:
         """Repair the vector index when a crash left it behind the store (or it was deleted)."""

@@ -344,8 +344,9 @@ def test_agent_loop_recovers_from_bad_arguments_and_fails_clearly(memory: Memory
 
 
 def test_the_papers_facts_through_ask_on_the_authors_lab_l_memory(demo_data: Path, tmp_path: Path) -> None:
+    from ltmem.commands.shipped import Ingestor
     from ltmem.evals.ltmem_demo import write_sessions
-    from ltmem.ingestion.ingestor import Ingestor, load_all
+    from ltmem.ingestion.ingestor import load_all
     from ltmem.store.vectors import ChromaIndex
 
     paths = write_sessions("lab-l", tmp_path / "sessions", demo_data)

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from ltmem.commands.shipped import Ingestor
 from ltmem.evals.ltmem_demo import sessions_from_memory
-from ltmem.ingestion.ingestor import Ingestor
 from ltmem.ingestion.session_files import session_from_document
 from ltmem.store.sqlite import SqliteStore
 from ltmem.store.vectors import ChromaIndex

@@ -42,7 +42,8 @@ def clear_chroma_cache() -> None:
 
 def reference_exports(session_files: list[Path], mem: Path, chroma_url: str | None = None) -> list[str]:
     """Ingest the sessions one at a time, uninterrupted; element k is the export after the first k sessions."""
-    from ltmem.ingestion.ingestor import Ingestor, load_all
+    from ltmem.commands.shipped import Ingestor
+    from ltmem.ingestion.ingestor import load_all
     from ltmem.models import Export
     from ltmem.store.sqlite import SqliteStore
     from ltmem.store.vectors import ChromaIndex

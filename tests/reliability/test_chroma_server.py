@@ -17,9 +17,10 @@ import pytest
 from reliability._helpers import PYTHON, child_env, clear_chroma_cache, export_text
 
 from ltmem.cli import main
+from ltmem.commands.shipped import Ingestor
 from ltmem.errors import StoreError
 from ltmem.evals.simulate import simulate, write_simulation
-from ltmem.ingestion.ingestor import Ingestor, load_all
+from ltmem.ingestion.ingestor import load_all
 from ltmem.store.location import open_store
 from ltmem.store.sqlite import SqliteStore
 from ltmem.store.vectors import ChromaIndex, collection_name

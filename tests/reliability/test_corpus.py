@@ -13,7 +13,8 @@ from reliability._helpers import export_text
 
 from ltmem import errors
 from ltmem.cli import main
-from ltmem.ingestion.ingestor import Ingestor, load_all
+from ltmem.commands.shipped import Ingestor
+from ltmem.ingestion.ingestor import load_all
 from ltmem.ingestion.session_files import MAX_FILE_BYTES, load_session
 from ltmem.models import Export
 from ltmem.store.sqlite import SqliteStore

@@ -22,8 +22,8 @@ from reliability._helpers import PYTHON, check_consistent, child_env, clear_chro
 from support.postgres import PostgresServer
 
 from ltmem.cli import main
+from ltmem.commands.shipped import Ingestor
 from ltmem.evals.simulate import simulate, write_simulation
-from ltmem.ingestion.ingestor import Ingestor
 from ltmem.store.sqlite import DB_NAME, SqliteStore
 from ltmem.store.vectors import ChromaIndex
 

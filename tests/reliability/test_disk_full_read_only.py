@@ -15,9 +15,10 @@ import pytest
 from reliability._helpers import PYTHON, check_consistent, child_env, clear_chroma_cache, reference_exports
 
 from ltmem.cli import main
+from ltmem.commands.shipped import Ingestor
 from ltmem.errors import StoreError
 from ltmem.evals.simulate import simulate, write_simulation
-from ltmem.ingestion.ingestor import Ingestor, load_all
+from ltmem.ingestion.ingestor import load_all
 from ltmem.store.sqlite import SqliteStore
 from ltmem.store.vectors import ChromaIndex
 

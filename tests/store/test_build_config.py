@@ -12,8 +12,9 @@ from pathlib import Path
 
 from support.scenes import look, obs, session_doc
 
+from ltmem.commands.shipped import Ingestor
 from ltmem.config import DEFAULT_CONFIG, Config, config_from_dict, config_to_dict
-from ltmem.ingestion.ingestor import Ingestor, load_all
+from ltmem.ingestion.ingestor import load_all
 from ltmem.store.sqlite import SqliteStore
 from ltmem.tools import queries
 from ltmem.tools.memory import Memory

@@ -19,8 +19,9 @@ from ltmem.server.app import build_server, call_local
 @pytest.fixture(scope="module")
 def intact(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, list[Path]]:
     """A memory of 3 sessions, and the 4th session's file (not yet ingested)."""
+    from ltmem.commands.shipped import Ingestor
     from ltmem.evals.simulate import simulate, write_simulation
-    from ltmem.ingestion.ingestor import Ingestor, load_all
+    from ltmem.ingestion.ingestor import load_all
     from ltmem.store.sqlite import SqliteStore
 
     root = tmp_path_factory.mktemp("damaged")

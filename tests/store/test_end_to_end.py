@@ -4,9 +4,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from ltmem.commands.shipped import Ingestor
 from ltmem.evals.metrics import event_score, identity_scores
 from ltmem.evals.simulate import simulate, write_simulation
-from ltmem.ingestion.ingestor import Ingestor, load_all
+from ltmem.ingestion.ingestor import load_all
 from ltmem.store.sqlite import SqliteStore
 from ltmem.store.vectors import ChromaIndex
 

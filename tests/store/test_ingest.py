@@ -11,8 +11,9 @@ from support.backends import Backend
 from support.scenes import look, obs, session_doc
 
 from ltmem.cli import main
+from ltmem.commands.shipped import Ingestor
 from ltmem.errors import ConflictError, InputError, NotFoundError
-from ltmem.ingestion.ingestor import Ingestor, load_all
+from ltmem.ingestion.ingestor import load_all
 from ltmem.store.schema import SCHEMA_VERSION
 from ltmem.store.sqlite import SqliteStore
 from ltmem.store.vectors import ChromaIndex

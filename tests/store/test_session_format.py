@@ -10,8 +10,9 @@ from typing import Any
 import pytest
 
 from ltmem.cli import main
+from ltmem.commands.shipped import Ingestor
 from ltmem.errors import InputError
-from ltmem.ingestion.ingestor import Ingestor, load_all
+from ltmem.ingestion.ingestor import load_all
 from ltmem.ingestion.session_files import MAX_METADATA_BYTES, session_from_document
 from ltmem.store.sqlite import SqliteStore
 

@@ -7,7 +7,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from ltmem.ingestion.ingestor import Ingestor, load_all
+from ltmem.commands.shipped import Ingestor
+from ltmem.ingestion.ingestor import load_all
 from ltmem.store.base import SqlStore
 from ltmem.store.location import open_store
 from ltmem.store.vectors import ChromaIndex

@@ -11,8 +11,9 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
+from ltmem.commands.shipped import Ingestor
 from ltmem.evals.simulate import simulate, write_simulation
-from ltmem.ingestion.ingestor import Ingestor, load_all
+from ltmem.ingestion.ingestor import load_all
 from ltmem.store.sqlite import SqliteStore
 from ltmem.store.vectors import ChromaIndex
 

@@ -21,7 +21,8 @@ from typing import Any
 
 import numpy as np
 
-from ltmem.ingestion.ingestor import Ingestor, load_all
+from ltmem.commands.shipped import Ingestor
+from ltmem.ingestion.ingestor import load_all
 from ltmem.store.sqlite import SqliteStore
 from ltmem.store.vectors import ChromaIndex
 

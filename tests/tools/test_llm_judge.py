@@ -162,8 +162,9 @@ def test_prior_out_of_range_is_none(stub: ScriptedEndpoint) -> None:
 
 
 def test_ingest_with_a_failing_llm_judge_completes_and_records_tokens(tmp_path: Path) -> None:
+    from ltmem.commands.shipped import Ingestor
     from ltmem.evals.simulate import simulate, write_simulation
-    from ltmem.ingestion.ingestor import Ingestor, load_all
+    from ltmem.ingestion.ingestor import load_all
     from ltmem.store.sqlite import SqliteStore
     from ltmem.store.vectors import ChromaIndex
 

@@ -10,7 +10,7 @@ from typing import Any
 import anyio
 import pytest
 
-from ltmem.ingestion.ingestor import Ingestor
+from ltmem.commands.shipped import Ingestor
 from ltmem.ingestion.session_files import MAX_METADATA_BYTES, session_from_document
 from ltmem.server.app import build_server, call_local
 from ltmem.store.sqlite import SqliteStore
