@@ -38,12 +38,12 @@ from typing import Any
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
+from ltmem.models import Vec3
+
 GEOMETRIC_THRESHOLD_M = 0.5
 """Displacement beyond which the geometric baseline calls a change (the no-volatility ablation's threshold)."""
 NAIVE_THRESHOLD_M = 0.5
 """Displacement beyond which the naive tracker calls a MOVE."""
-
-Vec3 = tuple[float, float, float]
 
 
 @dataclass

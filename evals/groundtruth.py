@@ -44,7 +44,8 @@ import math
 from collections.abc import Iterable
 from typing import Any
 
-from ltmem.evals.scene import Box6, Placement, Scene, SessionTruth, Vec3
+from ltmem.evals.scene import Box6, Placement, Scene, SessionTruth
+from ltmem.models import Vec3
 
 GROUNDTRUTH_SCHEMA = "ltmem.groundtruth/v1"
 

@@ -17,9 +17,10 @@ import numpy as np
 from ltmem.errors import InputError
 from ltmem.evals import catalog
 from ltmem.evals.catalog import CatalogEntry
-from ltmem.evals.scene import Box6, Misalignment, Placement, Scene, SceneObject, SessionTruth, Vec3
+from ltmem.evals.scene import Box6, Misalignment, Placement, Scene, SceneObject, SessionTruth
 from ltmem.evals.sessions import START, TIMES_OF_DAY, aabb, full_box, session_truth, stamp
 from ltmem.evals.variations import Variations
+from ltmem.models import Vec3
 
 ENVIRONMENT = "lab-sim"
 ROOM_HEIGHT_M = 3.0

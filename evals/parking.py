@@ -17,8 +17,9 @@ from datetime import timedelta
 import numpy as np
 
 from ltmem.evals import catalog
-from ltmem.evals.scene import Placement, Scene, SceneObject, SessionTruth, Vec3
+from ltmem.evals.scene import Placement, Scene, SceneObject, SessionTruth
 from ltmem.evals.sessions import START, full_box, session_truth, stamp
+from ltmem.models import Vec3
 
 ENVIRONMENT = "parking"
 SLOTS_PER_ROW = 12

@@ -28,8 +28,8 @@ import numpy as np
 
 from ltmem.evals import catalog
 from ltmem.evals.groundtruth import observed, placements_by_object
-from ltmem.evals.scene import Scene, Vec3
-from ltmem.models import ASK_TYPES
+from ltmem.evals.scene import Scene
+from ltmem.models import ASK_TYPES, Vec3
 
 QA_TYPES = ASK_TYPES
 

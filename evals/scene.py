@@ -7,7 +7,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
-Vec3 = tuple[float, float, float]
+from ltmem.models import Vec3
+
 Box6 = tuple[float, float, float, float, float, float]
 Shape = Literal["box", "cylinder", "sphere"]
 VolatilityClass = Literal["static", "semi-static", "volatile"]

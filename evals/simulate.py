@@ -37,11 +37,11 @@ from ltmem.evals.groundtruth import build_ground_truth, derive_events, observed
 from ltmem.evals.parking import ENVIRONMENT as PARKING_ENVIRONMENT
 from ltmem.evals.parking import build_parking_scene
 from ltmem.evals.qa import lab_questions, parking_questions
-from ltmem.evals.scene import Misalignment, Placement, Scene, SceneObject, SimulationResult, Vec3
+from ltmem.evals.scene import Misalignment, Placement, Scene, SceneObject, SimulationResult
 from ltmem.evals.sessions import aabb
 from ltmem.evals.variations import Embed, Embedder, Variations, default_embed
 from ltmem.evals.writer import readable_json, session_filename, summary, write_simulation
-from ltmem.models import SESSION_SCHEMA
+from ltmem.models import SESSION_SCHEMA, Vec3
 
 __all__ = [
     "LAB_ENVIRONMENT",
