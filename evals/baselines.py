@@ -209,6 +209,10 @@ def naive_export(documents: Sequence[dict[str, Any]], threshold_m: float = NAIVE
 
             by_label: dict[str, list[dict[str, Any]]] = defaultdict(list)
             for o in doc["observations"]:
+                # Deliberately not `ltmem.memory.labels.label_key`: the naive baseline keys tracks by the exact
+                # lower-cased label (docs/evaluation.md), so "sofa" / "Sofas" / "the sofa" stay three objects.
+                # It is the floor the reasoning layer's label handling is measured against; sharing that
+                # handling would move the baseline's figures.
                 by_label[o["label"].lower()].append(o)
             for label in sorted(set(by_label) | {t.label for t in known}):
                 obs = by_label.get(label, [])
