@@ -38,7 +38,7 @@ from ltmem.models import (
     VolatilityEntry,
     VolatilityRank,
 )
-from ltmem.tools.memory import Memory, Snapshot
+from ltmem.tools.memory import Memory
 
 ObjectRef = Annotated[str, Field(description="track id or description, e.g. 'robot dog'", max_length=200)]
 OptionalObject = Annotated[str | None, Field(description="track id or description; omit for all", max_length=200)]
@@ -98,11 +98,6 @@ def _offset(cursor: str | None, prefix: str) -> int:
     if not cursor.startswith(prefix) or not cursor[len(prefix) :].isdigit():
         raise InputError(f"invalid cursor {cursor!r}: pass the next_cursor of the previous page", field="cursor")
     return int(cursor[len(prefix) :])
-
-
-def _state_at(memory: Memory, snap: Snapshot, track: Any, session: int) -> q.StateAt:
-    events = memory.store.events(snap.environment, track_id=track.track_id, session_to=session)
-    return q.state_at(events, session)
 
 
 def get_live(
