@@ -9,6 +9,7 @@ from __future__ import annotations
 import difflib
 import json
 import logging
+import operator
 import re
 import threading
 from collections.abc import Callable, Sequence
@@ -117,6 +118,7 @@ class Memory:
         self._snapshots: dict[str, Snapshot] = {}
         self._lock = threading.Lock()
         self._labels: LabelMatcher | None = None
+        self._signed: dict[str, tuple[list[SessionRecord], tuple[Any, ...]]] = {}
 
     # -- environments and snapshots -------------------------------------------------------------
 
@@ -125,7 +127,7 @@ class Memory:
 
     def snapshot(self, environment: str | None) -> Snapshot:
         env = self.environment(environment)
-        signature = _signature(self.store.sessions(env))
+        signature = self._signature(env, self.store.sessions(env))
         snap = self._snapshots.get(env)
         if snap is not None and snap.signature == signature:
             return snap
@@ -148,6 +150,16 @@ class Memory:
         with self._lock:
             self._snapshots[env] = snap
         return snap
+
+    def _signature(self, env: str, sessions: list[SessionRecord]) -> tuple[Any, ...]:
+        """`_signature(sessions)`, reused while the store hands back the very same records (a read-only SQLite
+        store reuses them until another connection commits): computing it was a third of a small call's time."""
+        held = self._signed.get(env)
+        if held is not None and len(held[0]) == len(sessions) and all(map(operator.is_, held[0], sessions)):
+            return held[1]
+        signature = _signature(sessions)
+        self._signed[env] = (sessions, signature)  # holding the records keeps their identities from being reused
+        return signature
 
     def _read_transaction(self) -> AbstractContextManager[Any]:
         begin = getattr(self.store, "snapshot", None)
