@@ -40,10 +40,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ltmem.server.app import build_server
-    from ltmem.server.http import check_bind, check_path, resolve_token, run_http
-
     if args.transport == "http":  # arguments first, then the memory
+        from ltmem.server.app import build_server
+        from ltmem.server.http import check_bind, check_path, resolve_token, run_http
+
         token = resolve_token(args.token_file)
         check_bind(args.host, token)
         check_path(args.path)
@@ -52,10 +52,18 @@ def run(args: argparse.Namespace) -> int:
             build_server(args.memory, preload_embedder=not args.no_preload), args.host, args.port, token, path=args.path
         )
         return 0
-    import anyio
+    from ltmem.server.stdio import run as run_stdio
 
-    from ltmem.server.stdio import serve
-
-    check_memory_opens(args.memory)
-    anyio.run(serve, build_server(args.memory, preload_embedder=not args.no_preload))
+    if isinstance(args.memory, Path) and not args.memory.exists():
+        check_memory_opens(args.memory)  # its one line for a missing folder, before anything else is imported
+    run_stdio(lambda: _build(args))  # opened and built (the SDK imported) while the first requests are read
     return 0
+
+
+def _build(args: argparse.Namespace) -> object:
+    """The stdio server, once its memory opened: a damaged memory ends `ltmem serve` with one line here, maybe
+    after the client's opening request had its kept answer."""
+    check_memory_opens(args.memory)
+    from ltmem.server.app import build_server
+
+    return build_server(args.memory, preload_embedder=not args.no_preload)

@@ -199,14 +199,26 @@ def raw_p50s(params: Any, questions: list[Question], side: str, repeat: int) -> 
     return out
 
 
-async def _handshake(params: Any) -> float:
-    """Spawn to initialized (the client's initialize request answered and acknowledged)."""
+async def _handshake(params: Any, call: tuple[str, dict[str, Any]]) -> tuple[float, float]:
+    """Seconds from spawn to initialized with `tools/list` answered (what a client waits for before it can offer
+    the tools), and from spawn to the answer of a first tool call (`call`)."""
     from mcp import Client
 
     t = time.perf_counter()
-    async with Client(params, read_timeout_seconds=120):
-        took = time.perf_counter() - t
-    return took
+    async with Client(params, read_timeout_seconds=120) as client:
+        await client.list_tools()
+        ready = time.perf_counter() - t
+        await client.call_tool(*call)
+        first = time.perf_counter() - t
+    return ready, first
+
+
+def _handshakes(params: Any, call: tuple[str, dict[str, Any]]) -> tuple[float, float]:
+    """Medians over HANDSHAKES starts of `_handshake`."""
+    import anyio
+
+    runs = [anyio.run(_handshake, params, call) for _ in range(HANDSHAKES)]
+    return statistics.median(r[0] for r in runs), statistics.median(r[1] for r in runs)
 
 
 def _ours(mem: Path, env: dict[str, str]) -> Any:
@@ -273,7 +285,7 @@ def run_side_by_side(sizes: list[int], *, repeat: int = 50, runs: int = 3, refer
 
     from ltmem.evals import reference_server
     from ltmem.evals.tokens import TOKENIZER
-    from ltmem.tools.vector_cache import cache_dir
+    from ltmem.tools.cachedir import cache_dir
 
     root = Path(tempfile.gettempdir()) / "ltmem-bench-scenes"
     work = Path(tempfile.mkdtemp(prefix="ltmem-bench-"))
@@ -300,23 +312,25 @@ def run_side_by_side(sizes: list[int], *, repeat: int = 50, runs: int = 3, refer
             raw = raw_p50s(_ours(mem, env), questions, "ours", repeat)
             ref: list[Timing | None] = [None] * len(questions)
             raw_ref: list[float] | None = None
-            hs_ref: list[float] = []
+            hs_ref: tuple[float, float] | None = None
             if entry is not None:
                 graph = work / f"graph-{n}.jsonl"
                 params = reference_server.server_params(entry, graph)
                 try:
                     ref = list(anyio.run(_measure, params, questions, "reference", repeat, entities))
                     raw_ref = raw_p50s(params, questions, "reference", repeat)  # the graph file is loaded by now
-                    hs_ref = [anyio.run(_handshake, params) for _ in range(HANDSHAKES)]
+                    hs_ref = _handshakes(params, questions[0].reference)
                 except Exception as exc:  # noqa: BLE001 (a baseline that fails is reported, not fatal)
                     print(f"reference server: failed at {n} objects ({type(exc).__name__}: {exc}); column skipped")
-                    ref, raw_ref, hs_ref = [None] * len(questions), None, []
-            hs = [anyio.run(_handshake, _ours(mem, env)) for _ in range(HANDSHAKES)]
+                    ref, raw_ref, hs_ref = [None] * len(questions), None, None
+            hs = _handshakes(_ours(mem, env), questions[0].ours)
             _table(questions, ours, ref)
             _raw_table(questions, raw, raw_ref)
-            line = f"  handshake (spawn to initialized), median of {HANDSHAKES}: ltmem {statistics.median(hs):.2f} s"
-            if hs_ref:
-                line += f", reference {statistics.median(hs_ref):.2f} s"
+            line = f"  handshake (spawn to initialized and tools/list answered), median of {HANDSHAKES}: "
+            line += f"ltmem {hs[0]:.2f} s"
+            line += f", reference {hs_ref[0]:.2f} s" if hs_ref else ""
+            line += f"; spawn to the first call answered ({questions[0].ours[0]}): ltmem {hs[1]:.2f} s"
+            line += f", reference {hs_ref[1]:.2f} s" if hs_ref else ""
             print(line)
             if n == sizes[0]:
                 cli_figures(mem, ask, runs, work)

@@ -19,7 +19,8 @@ from typing import Protocol
 import numpy as np
 
 from ltmem.errors import LtMemError
-from ltmem.tools.vector_cache import VectorCache, cache_dir
+from ltmem.tools.cachedir import cache_dir
+from ltmem.tools.vector_cache import VectorCache
 
 log = logging.getLogger(__name__)
 

@@ -8,7 +8,6 @@ damaged file, or a row of the wrong size is logged and skipped, never an error.
 from __future__ import annotations
 
 import logging
-import os
 import sqlite3
 import threading
 from collections.abc import Mapping, Sequence
@@ -18,20 +17,11 @@ import numpy as np
 
 log = logging.getLogger(__name__)
 
-CACHE_ENV = "LTMEM_CACHE_DIR"
 MAX_ROWS = 20_000
 """Rows kept per model (about 30 MB at 384 dimensions); the oldest go first."""
 MAX_TEXT_CHARS = 1_000
 """Longer texts (rare, and seldom asked twice) are not cached."""
 _CHUNK = 500
-
-
-def cache_dir() -> Path:
-    """$LTMEM_CACHE_DIR, else $XDG_CACHE_HOME/ltmem, else ~/.cache/ltmem."""
-    if os.environ.get(CACHE_ENV):
-        return Path(os.environ[CACHE_ENV])
-    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-    return Path(base) / "ltmem"
 
 
 class VectorCache:
