@@ -22,6 +22,7 @@ from mcp.server.mcpserver import Context, MCPServer
 from mcp.server.mcpserver.exceptions import ResourceError, ToolError
 from mcp.server.mcpserver.prompts import Prompt
 from mcp.server.mcpserver.resources import FunctionResource
+from mcp.server.mcpserver.tools import Tool
 from mcp_types import CallToolResult, TextContent, ToolAnnotations
 
 from ltmem import __version__, prompts
@@ -97,16 +98,8 @@ def build_server(
         lifespan=lifespan,
         log_level="WARNING",
         warn_on_duplicate_resources=False,
+        tools=[_tool(spec) for spec in tools],
     )
-    annotations = ToolAnnotations(read_only_hint=True, destructive_hint=False, idempotent_hint=True)
-    for spec in tools:
-        server.add_tool(
-            _mcp_tool(spec),
-            name=spec.name,
-            title=spec.title,
-            description=spec.description,
-            annotations=ToolAnnotations(title=spec.title, **annotations.model_dump(exclude_none=True)),
-        )
 
     @server.resource(
         SUMMARY_URI,
@@ -171,6 +164,24 @@ def _add_environment_resources(app: MCPServer[AppState], memory: Memory) -> None
                 mime_type="application/json",
             )
         )
+
+
+_ANNOTATIONS = {"read_only_hint": True, "destructive_hint": False, "idempotent_hint": True}
+
+
+def _tool(spec: ToolSpec) -> Tool:
+    """The SDK's tool for `spec`: inputs validated by its parameters, results by its result model, and the
+    output schema published in `fast_schema`'s form (the same constraints, cheaper for a client to check on
+    every result)."""
+    tool = Tool.from_function(
+        _mcp_tool(spec),
+        name=spec.name,
+        title=spec.title,
+        description=spec.description,
+        annotations=ToolAnnotations(title=spec.title, **_ANNOTATIONS),
+    )
+    tool.fn_metadata.output_schema = spec.output_schema
+    return tool
 
 
 def _mcp_tool(spec: ToolSpec) -> Callable[..., Any]:

@@ -75,6 +75,11 @@ class ToolSpec:
             omitted=(int | None, Field(None, description="items left out of the longest list when truncated")),
         )
 
+    @cached_property
+    def output_schema(self) -> dict[str, Any]:
+        """The result model's JSON schema as the MCP server publishes it (`fast_schema`)."""
+        return fast_schema(self.result_model.model_json_schema())
+
     @property
     def parameters(self) -> list[inspect.Parameter]:
         """The tool's inputs: the function's parameters after the memory, with resolved annotations (integers
@@ -272,6 +277,95 @@ def lean_schema(schema: dict[str, Any]) -> dict[str, Any]:
         return out
 
     return walk(schema)  # type: ignore[no-any-return]
+
+
+def fast_schema(schema: dict[str, Any]) -> dict[str, Any]:
+    """`schema` with the same constraints in a form that is cheaper to check: an MCP client validates every
+    result against the output schema, and the SDK client's jsonschema took longer than our own work on a call.
+    References are inlined (but recursive ones), an optional field's `anyOf [X, null]` is one type list, a
+    discriminated union dispatches on its discriminator with `if`/`then` (jsonschema checked every branch of
+    its `oneOf` in full), and generated titles go. Descriptions stay."""
+    defs: dict[str, Any] = schema.get("$defs", {})
+    recursive: set[str] = set()
+
+    def walk(node: Any, inside: frozenset[str]) -> Any:
+        if isinstance(node, list):
+            return [walk(v, inside) for v in node]
+        if not isinstance(node, dict):
+            return node
+        ref = node.get("$ref")
+        if isinstance(ref, str) and ref.startswith("#/$defs/"):
+            name = ref.rsplit("/", 1)[-1]
+            rest = {k: v for k, v in node.items() if k != "$ref"}
+            if name in inside or name not in defs:
+                recursive.add(name)
+                return {"$ref": ref, **walk(rest, inside)}
+            return {**walk(defs[name], inside | {name}), **walk(rest, inside)}
+        out: dict[str, Any] = {}
+        for key, value in node.items():
+            if key == "$defs" or (key == "title" and isinstance(value, str)):
+                continue
+            if key in ("properties", "patternProperties"):  # keys are names here, not keywords
+                out[key] = {name: walk(v, inside) for name, v in value.items()}
+            else:
+                out[key] = walk(value, inside)
+        return _dispatched(_nullable(out))
+
+    out = walk(schema, frozenset())
+    if recursive:
+        out["$defs"] = {name: walk(defs[name], frozenset({name})) for name in recursive if name in defs}
+    return out  # type: ignore[no-any-return]
+
+
+_ANY_TYPE_KEYWORDS = {"enum", "const", "anyOf", "oneOf", "allOf", "not", "if", "$ref", "type"}
+"""Keywords that constrain a null too (the others apply to their own type only)."""
+
+
+def _nullable(node: dict[str, Any]) -> dict[str, Any]:
+    """`{"anyOf": [X, {"type": "null"}]}` as X with "null" in its type (and None in its enum)."""
+    variants = node.get("anyOf")
+    if not (isinstance(variants, list) and len(variants) == 2 and {"type": "null"} in variants):
+        return node
+    other = variants[0] if variants[1] == {"type": "null"} else variants[1]
+    if not isinstance(other, dict) or not isinstance(other.get("type"), str):
+        return node
+    if set(other) & (_ANY_TYPE_KEYWORDS - {"enum", "type"}):
+        return node
+    merged = {**other, "type": [other["type"], "null"]}
+    if "enum" in other:
+        merged["enum"] = [*other["enum"], None]
+    rest = {k: v for k, v in node.items() if k != "anyOf"}
+    if set(rest) & set(merged):
+        return node
+    return {**merged, **rest}
+
+
+def _dispatched(node: dict[str, Any]) -> dict[str, Any]:
+    """A pydantic discriminated union (`oneOf` + `discriminator`) as the discriminator (required, one of the
+    constants) and a binary tree of `if`/`then`/`else` on it down to the one branch that applies, when each
+    branch gives the property its own constant: the branches exclude each other, so this accepts what the
+    `oneOf` did, of a result that names its type, with a few checks instead of every branch in full."""
+    variants, disc = node.get("oneOf"), node.get("discriminator")
+    if not (isinstance(variants, list) and isinstance(disc, dict) and isinstance(disc.get("propertyName"), str)):
+        return node
+    prop = disc["propertyName"]
+    consts = []
+    for v in variants:
+        spec = v.get("properties", {}).get(prop) if isinstance(v, dict) else None
+        if not isinstance(spec, dict) or "const" not in spec:
+            return node
+        consts.append(spec["const"])
+    if len(set(map(str, consts))) != len(consts) or node.keys() - {"oneOf", "discriminator", "type"}:
+        return node
+
+    def tree(lo: int, hi: int) -> dict[str, Any]:
+        if hi - lo == 1:
+            return variants[lo]  # type: ignore[no-any-return]
+        mid = (lo + hi) // 2
+        test = {"properties": {prop: {"enum": consts[lo:mid]}}}
+        return {"if": test, "then": tree(lo, mid), "else": tree(mid, hi)}
+
+    return {"type": "object", "required": [prop], "properties": {prop: {"enum": consts}}, **tree(0, len(variants))}
 
 
 def _strip_titles(schema: Any) -> Any:
