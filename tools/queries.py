@@ -63,7 +63,9 @@ def _r(value: float | None, digits: int = 3) -> float | None:
     return None if value is None else round(float(value), digits) + 0.0
 
 
-def _state(config: Config, track: Any) -> ObjectState:
+def _state(config: Config, track: Any, counts: bool = True) -> ObjectState:
+    """`counts`: with the last session seen and the move and change counts (one object's state; a page of all
+    objects leaves them out, as volatility_rank ranks by them)."""
     hyps = getattr(track, "hypotheses", None) or []
     views = [HypothesisView(position=q.rounded(h.position) or [], confidence=round(h.confidence, 3)) for h in hyps]
     return ObjectState(
@@ -72,11 +74,11 @@ def _state(config: Config, track: Any) -> ObjectState:
         status=Status(track.status),
         position=q.rounded(q.best_position(track.position, hyps)),
         hypotheses=views if len(views) > 1 else None,
-        last_seen_session=track.last_seen_session,
+        last_seen_session=track.last_seen_session if counts else None,
         volatility=round(track.volatility, 3),
         stability=q.stability(track.volatility, config.volatility),
-        move_count=track.move_count,
-        change_count=track.change_count,
+        move_count=track.move_count if counts else None,
+        change_count=track.change_count if counts else None,
     )
 
 
@@ -108,8 +110,9 @@ def get_live(
     limit: Annotated[int, Field(ge=1, le=500, description="objects per page (all objects)")] = 50,
     cursor: Cursor = None,
 ) -> LiveResult:
-    """Current state of one object or of all (status, position, hypotheses, volatility); `as_of_session`:
-    the state at that session."""
+    """Current state of one object (status, position, hypotheses, volatility, last session seen, move and
+    change counts) or a page of all (without the counts: volatility_rank ranks by them); `as_of_session`: the
+    state at that session."""
     snap = memory.snapshot(environment)
     last = snap.last_session or 0
     if as_of_session is not None:
@@ -119,7 +122,7 @@ def get_live(
     page = tracks[start : start + limit]
     next_cursor = f"o:{start + limit}" if start + limit < len(tracks) else None
     if as_of_session is None or as_of_session == last:
-        objects = [_state(snap.config, t) for t in page]
+        objects = [_state(snap.config, t, counts=object is not None) for t in page]
         return LiveResult(environment=snap.environment, as_of_session=last, objects=objects, next_cursor=next_cursor)
     per_track: dict[str, list[Any]] = {}
     for t in page:  # one indexed query per track of the page: cheaper than the whole log up to the session

@@ -57,3 +57,15 @@ def test_a_one_object_answer_reads_at_most_150_tokens(memory: Memory, question: 
 def test_the_landmark_answer_reads_at_most_250_tokens(memory: Memory) -> None:
     reported, recount = _reported_and_recounted(memory, "Can I use the printer as a navigation landmark?", "landmark")
     assert reported == recount and 0 < reported <= 250
+
+
+def test_the_inventory_reads_compact_rows(memory: Memory) -> None:
+    """A page of all objects leaves out the per-object counts (one object's state keeps them): the inventory
+    reads at most 75 tokens per object in the room (it read 97 with the counts)."""
+    result = ask(memory, "What is in the room right now?", environment="lab")
+    assert result.type == "inventory"
+    rows = registry.get("get_live").run(memory, {"environment": "lab", "limit": 500})["objects"]
+    assert rows and all("move_count" not in r and "change_count" not in r and "volatility" in r for r in rows)
+    assert 0 < result.tokens.tool_output <= 75 * len(rows)
+    one = registry.get("get_live").run(memory, {"environment": "lab", "object": rows[0]["track_id"]})["objects"][0]
+    assert {"move_count", "change_count", "last_seen_session"} <= set(one)
