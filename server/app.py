@@ -192,13 +192,12 @@ def _mcp_tool(spec: ToolSpec) -> Callable[..., Any]:
     async def handler(ctx: Context, **kwargs: Any) -> CallToolResult:
         state = _app_state(ctx)
         try:
-            data = spec.run(state.memory, kwargs)
+            data, text = spec.run_text(state.memory, kwargs)
         except (LtMemError, sqlite3.DatabaseError) as exc:
             message = failure_message(exc, state.store)
             if message is None:
                 raise
             raise ToolError(message) from exc
-        text = registry.compact_json(data)
         return CallToolResult(content=[TextContent(type="text", text=text)], structured_content=data)
 
     ctx_param = inspect.Parameter("ctx", inspect.Parameter.KEYWORD_ONLY, annotation=Context)

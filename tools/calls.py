@@ -40,14 +40,12 @@ class LocalResult:
 def call_direct(spec: ToolSpec, memory: Memory, arguments: dict[str, Any]) -> LocalResult:
     """One call with the MCP server's result and error text (`Error executing tool NAME: ...`); a bug keeps
     its text out of the message, as the SDK does, and is logged at debug level."""
-    from ltmem.tools.registry import compact_json
-
     try:
-        data = spec.run(memory, spec.validate(arguments))
+        data, text = spec.run_text(memory, spec.validate(arguments))
     except Exception as exc:
         message = failure_message(exc, memory.store)
         if message is None:
             log.debug("tool %s failed", spec.name, exc_info=True)
             return LocalResult(True, None, f"Error executing tool {spec.name}")
         return LocalResult(True, None, f"Error executing tool {spec.name}: {message}")
-    return LocalResult(False, data, compact_json(data))
+    return LocalResult(False, data, text)

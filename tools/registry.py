@@ -123,7 +123,16 @@ class ToolSpec:
 
     def run(self, memory: Memory, kwargs: Mapping[str, Any]) -> Json:
         """The tool on validated arguments as compact JSON, as MCP clients and agents get it, capped by `bound`."""
-        return bound(self.name, kwargs, compact(self._fn(memory, kwargs)))
+        return self.run_text(memory, kwargs)[0]
+
+    def run_text(self, memory: Memory, kwargs: Mapping[str, Any]) -> tuple[Json, str]:
+        """`run`'s result and its text (`compact_json`), the result encoded once when it fits."""
+        data = compact(self._fn(memory, kwargs))
+        text = _dumps(data)
+        if len(text) <= MAX_RESULT_BYTES // 4 or len(text.encode("utf-8")) <= MAX_RESULT_BYTES:  # 4 bytes a char
+            return data, text
+        data = bound(self.name, kwargs, data)
+        return data, _dumps(data)
 
 
 TOOLS: tuple[ToolSpec, ...] = (
@@ -183,8 +192,12 @@ def _page_start(cursor: str | None) -> int:
     return int(cursor[2:])
 
 
+def _dumps(data: Any) -> str:
+    return json.dumps(data, separators=(",", ":"), ensure_ascii=False)
+
+
 def _size(data: Any) -> int:
-    return len(json.dumps(data, separators=(",", ":"), ensure_ascii=False).encode("utf-8"))
+    return len(_dumps(data).encode("utf-8"))
 
 
 def bound(name: str, args: Mapping[str, Any], data: Json, max_bytes: int = MAX_RESULT_BYTES) -> Json:
@@ -225,8 +238,7 @@ def compact(result: BaseModel) -> dict[str, Any]:
 
 
 def compact_json(result: BaseModel | Mapping[str, Any]) -> str:
-    data = compact(result) if isinstance(result, BaseModel) else dict(result)
-    return json.dumps(data, separators=(",", ":"), ensure_ascii=False)
+    return _dumps(compact(result) if isinstance(result, BaseModel) else dict(result))
 
 
 def openai_tools(specs: tuple[ToolSpec, ...] = TOOLS, *, drop: tuple[str, ...] = ()) -> list[dict[str, Any]]:
