@@ -176,6 +176,7 @@ def front(wire_in: int, wire_out: int, answers: Answers, ready: threading.Event)
     received = bytearray()
     answered: dict[str, str] = {}
     scanned = 0
+    opened = False
     while not ready.is_set():
         readable, _, _ = select.select([wire_in], [], [], 0.02)
         if not readable:
@@ -193,8 +194,10 @@ def front(wire_in: int, wire_out: int, answers: Answers, ready: threading.Event)
             key = request_key(message)
             result = answers.get(key) if key is not None else None
             ident = json.dumps(message.get("id")) if isinstance(message, dict) else "null"
-            if result is None or ident in answered:
-                continue
+            opening = key is not None and not key.startswith("tools/")
+            if result is None or ident in answered or (opening and opened):
+                continue  # a second opening request is the SDK's to answer (or refuse)
+            opened = opened or opening
             reply = {"jsonrpc": "2.0", "id": message["id"], "result": result}
             _write_all(wire_out, json.dumps(reply, separators=(",", ":"), ensure_ascii=False).encode() + b"\n")
             answered[ident] = key  # type: ignore[assignment]
