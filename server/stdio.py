@@ -161,8 +161,4 @@ def run(build: Callable[[], Any]) -> None:
         ready.wait()
         if len(built) != 1:
             raise built[1]
-        server = built[0]
-        if getattr(server, "_lowlevel_server", None) is None:  # not the SDK's MCPServer: nothing was kept for it
-            anyio.run(server.run_stdio_async)
-            return
-        anyio.run(_serve_pipes, server, wire, received, Replies(answers, answered))
+        anyio.run(_serve_pipes, built[0], wire, received, Replies(answers, answered))
