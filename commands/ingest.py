@@ -51,7 +51,7 @@ def run(args: argparse.Namespace) -> int:
     loaded = load_all(args.files)
     judge = prior = None
     if args.judge == "llm" or args.llm_prior:
-        from ltmem.tools.llm_judge import LlmJudge, LlmPrior
+        from ltmem.llm.judge import LlmJudge, LlmPrior
 
         if args.judge == "llm":
             judge = LlmJudge.from_env()

@@ -108,10 +108,10 @@ def run_isolated(n: int, mode: str) -> RunResult:
 def judge_prompt_sizes(n: int = 300, frame_factor: int = 10) -> tuple[list[int], list[int]]:
     """Judge prompt characters per session, for the sessions as generated and with frames x factor."""
     from ltmem.ingestion.session_files import session_from_document
+    from ltmem.llm.judge import case_document
     from ltmem.memory.engine import process_session
     from ltmem.memory.judge import DeterministicJudge, JudgeCase, JudgeVerdict
     from ltmem.memory.state import EnvironmentState
-    from ltmem.tools.llm_judge import case_document
 
     class Recording(DeterministicJudge):
         def __init__(self) -> None:

@@ -217,8 +217,8 @@ def run_method(
     judge = None
     with ExitStack() as stack:
         if method == "full+llm":
-            from ltmem.tools.llm import LlmClient, LlmConfig
-            from ltmem.tools.llm_judge import LlmJudge
+            from ltmem.llm.client import LlmClient, LlmConfig
+            from ltmem.llm.judge import LlmJudge
 
             if llm_base_url is None:
                 from ltmem.evals.llm_endpoint import ScriptedJudgeEndpoint

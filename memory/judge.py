@@ -1,7 +1,7 @@
 """The judge for ambiguous re-identification cases: a constrained verdict MATCH / NEW_TRACK / HOLD.
 
 The judge sees pre-computed evidence only and never changes the scores. `DeterministicJudge` is the
-default; an LLM judge (ltmem.tools.llm_judge) implements the same protocol.
+default; an LLM judge (ltmem.llm.judge) implements the same protocol.
 """
 
 from __future__ import annotations

@@ -21,8 +21,6 @@ from ltmem.memory.volatility import stability as stability
 from ltmem.models import STATE_CHANGES, EventType, Vec3
 
 PLACING_EVENTS = (EventType.APPEAR, EventType.REAPPEAR, EventType.MOVE)
-STATE_CHANGE_EVENTS = STATE_CHANGES
-"""The event types that change an object's state (one home: ltmem.models.STATE_CHANGES)."""
 
 
 class EventLike(Protocol):
@@ -137,7 +135,7 @@ def state_at(events: Iterable[EventLike], session: int) -> StateAt:
 
 
 def changes_between(events: Iterable[EventLike], after: int, upto: int) -> dict[EventType, list[Any]]:
-    """State changes in sessions `after` < k <= `upto`, grouped by type (types in STATE_CHANGE_EVENTS order,
+    """State changes in sessions `after` < k <= `upto`, grouped by type (types in ltmem.models.STATE_CHANGES order,
     events by session then log order); types without events are left out."""
     picked = [e for e in events if e.type in STATE_CHANGES and after < e.session <= upto]
     out: dict[EventType, list[Any]] = {}

@@ -10,11 +10,11 @@ from typing import Any
 
 from ltmem import prompts
 from ltmem.errors import InputError, LtMemError
+from ltmem.llm.client import LlmClient, LlmError
 from ltmem.models import ANSWER_MODELS, AskResult, AskTokens, AskToolCall, UnsupportedValue
 from ltmem.tools import registry
 from ltmem.tools.answers import Composer
 from ltmem.tools.ask import tool_output_tokens
-from ltmem.tools.llm import LlmClient, LlmError
 from ltmem.tools.memory import Memory
 
 log = logging.getLogger(__name__)

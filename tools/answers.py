@@ -22,6 +22,7 @@ from ltmem.models import (
     ANSWER_MODELS,
     ASK_TYPES,
     PER_OBJECT_TYPES,
+    STATE_CHANGES,
     AskToolCall,
     AskType,
     BoolValue,
@@ -457,7 +458,7 @@ class Composer:
         # two sessions: what changed after the first, up to the second; one: what changed in it
         after, upto = (min(s), max(s)) if len(set(s)) > 1 else (s[0] - 1, s[0])
         res = self.call(
-            tq.list_events, types=list(q.STATE_CHANGE_EVENTS), session_from=after + 1, session_to=upto, limit=500
+            tq.list_events, types=list(STATE_CHANGES), session_from=after + 1, session_to=upto, limit=500
         )
         grouped = q.changes_between(res.events, after, upto)
         changes = {

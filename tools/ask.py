@@ -102,8 +102,8 @@ def ask(
         raise
     if llm == "none":
         return _ask_router(memory, question, env)
+    from ltmem.llm.client import LlmClient
     from ltmem.tools.agent import ask_agent  # httpx and the tool registry only when an LLM is asked
-    from ltmem.tools.llm import LlmClient
 
     return ask_agent(memory, question, env, client or LlmClient.from_env())
 

@@ -19,11 +19,11 @@ from ltmem.errors import AmbiguousError, LtMemError, NotFoundError
 from ltmem.evals import metrics
 from ltmem.evals.llm_endpoint import Reply, ScriptedEndpoint
 from ltmem.evals.tokens import count_tokens
+from ltmem.llm.client import LlmClient, LlmConfig
 from ltmem.models import ask_json_schema
 from ltmem.store.sqlite import SqliteStore
 from ltmem.tools import registry
 from ltmem.tools.ask import ask
-from ltmem.tools.llm import LlmClient, LlmConfig
 from ltmem.tools.memory import Memory
 from ltmem.tools.router import session_refs
 

@@ -287,10 +287,10 @@ def test_pooled_figures_sum_counts_across_scenarios_before_the_ratios(evaluation
 
 def test_scripted_endpoint_answers_the_llm_judge_by_its_rule_and_counts_tokens() -> None:
     from ltmem.evals.llm_endpoint import ScriptedJudgeEndpoint
+    from ltmem.llm.client import LlmClient, LlmConfig
+    from ltmem.llm.judge import LlmJudge
     from ltmem.memory.judge import CandidateEvidence, JudgeCase
     from ltmem.models import Decision
-    from ltmem.tools.llm import LlmClient, LlmConfig
-    from ltmem.tools.llm_judge import LlmJudge
 
     def case(score: float, feature: float) -> JudgeCase:
         c = CandidateEvidence("T1", "mug", 0.9, 1.0, feature, 0.9, 1.0, score, 0.2, 1, 0.3)

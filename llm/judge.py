@@ -18,9 +18,10 @@ from typing import Any
 import jsonschema
 
 from ltmem import prompts
+from ltmem.llm.client import LlmClient, LlmError
 from ltmem.memory.judge import JudgeCase, JudgeVerdict
+from ltmem.memory.labels import label_key, normalise
 from ltmem.models import Decision
-from ltmem.tools.llm import LlmClient, LlmError
 
 log = logging.getLogger(__name__)
 
@@ -181,9 +182,9 @@ class LlmPrior:
         return cls(LlmClient.from_env(**config_overrides))
 
     def __call__(self, label: str) -> float | None:
-        key = " ".join(label.lower().split())
+        key = label_key(label)  # the one label key: "Boxes" and "box" share one question
         if key not in self._cache:
-            self._cache[key] = self._ask(key)
+            self._cache[key] = self._ask(normalise(label))
         return self._cache[key]
 
     def _ask(self, label: str) -> float | None:

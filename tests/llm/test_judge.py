@@ -9,10 +9,10 @@ from pathlib import Path
 import pytest
 
 from ltmem.evals.llm_endpoint import Reply, ScriptedEndpoint
+from ltmem.llm.client import LlmClient, LlmConfig
+from ltmem.llm.judge import LlmJudge, LlmPrior
 from ltmem.memory.judge import CandidateEvidence, JudgeCase
 from ltmem.models import Decision
-from ltmem.tools.llm import LlmClient, LlmConfig
-from ltmem.tools.llm_judge import LlmJudge, LlmPrior
 
 
 @pytest.fixture
