@@ -34,8 +34,10 @@ postgresql:
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
 
-# mypy sees the repository root as the package `ltmem` through a symlink (the folder name varies).
+# The code imports itself relatively, so editors and pyright follow it in a checkout of any name; mypy alone
+# names modules after folders, so it sees the repository root as the package `ltmem` through a symlink.
 typecheck: lint
 	@mkdir -p build/typecheck && ln -sfn ../.. build/typecheck/ltmem
 	cd build/typecheck && ../../$(BIN)/mypy --config-file ../../pyproject.toml -p ltmem

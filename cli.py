@@ -15,8 +15,8 @@ import sys
 from collections.abc import Sequence
 from typing import Any
 
-from ltmem import __version__
-from ltmem.errors import LtMemError
+from . import __version__
+from .errors import LtMemError
 
 # Order is the order `ltmem --help` lists them in.
 COMMANDS: tuple[str, ...] = (
@@ -93,7 +93,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except sqlite3.DatabaseError as exc:  # a damaged page found mid-read, after the store opened fine
         from pathlib import Path
 
-        from ltmem.store.sqlite import DB_NAME, damaged, is_damage
+        from .store.sqlite import DB_NAME, damaged, is_damage
 
         if not is_damage(exc):
             raise

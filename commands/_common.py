@@ -8,15 +8,15 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from ltmem.store.location import PgLocation
+    from ..store.location import PgLocation
 
 DEFAULT_MEMORY = os.environ.get("LTMEM_MEMORY", ".ltmem")
 
 
 def location(text: str) -> Path | PgLocation:
     """argparse's type for a memory: a folder, or a PostgreSQL URL (a malformed one is argparse's one-line error)."""
-    from ltmem.errors import InputError
-    from ltmem.store.location import parse_location
+    from ..errors import InputError
+    from ..store.location import parse_location
 
     try:
         return parse_location(text)
@@ -53,8 +53,8 @@ def add_vector_index(parser: argparse.ArgumentParser) -> None:
 def open_index(args: argparse.Namespace) -> Any:
     """The vector index: embedded in a memory folder, or a Chroma server. A PostgreSQL memory has no folder:
     without a server it is ingested with exact search (None)."""
-    from ltmem.store.location import PgLocation
-    from ltmem.store.vectors import ChromaIndex
+    from ..store.location import PgLocation
+    from ..store.vectors import ChromaIndex
 
     url = getattr(args, "chroma_url", None)
     if isinstance(args.memory, PgLocation):
@@ -65,8 +65,8 @@ def open_index(args: argparse.Namespace) -> Any:
 def check_memory_opens(memory: Path | PgLocation) -> None:
     """Open the store read-only and close it: a missing or damaged memory is one line before any server starts
     (inside a server's lifespan it would be a traceback)."""
-    from ltmem.errors import NotFoundError
-    from ltmem.store.location import open_store
+    from ..errors import NotFoundError
+    from ..store.location import open_store
 
     if isinstance(memory, Path) and not memory.exists():
         raise NotFoundError(f"no memory at {memory}: run `ltmem ingest --memory {memory} ...` first")

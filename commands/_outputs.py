@@ -14,7 +14,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
-from ltmem.errors import InputError
+from ..errors import InputError
 
 MARKER = ".ltmem-output"
 """Left in every output folder: its presence is the only licence to replace the folder's contents."""

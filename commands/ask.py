@@ -6,7 +6,7 @@ import argparse
 import json
 import sys
 
-from ltmem.commands._common import add_environment, add_memory
+from ._common import add_environment, add_memory
 
 HELP = "answer a question from the memory (deterministic router, or an LLM agent with --llm openai)"
 EXIT_UNSUPPORTED = 2
@@ -28,11 +28,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ltmem.commands._common import check_memory_opens
-    from ltmem.errors import LtMemError
-    from ltmem.store.location import open_store
-    from ltmem.tools.ask import ask
-    from ltmem.tools.memory import Memory
+    from ..errors import LtMemError
+    from ..store.location import open_store
+    from ..tools.ask import ask
+    from ..tools.memory import Memory
+    from ._common import check_memory_opens
 
     check_memory_opens(args.memory)
     store = open_store(args.memory, read_only=True)

@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ltmem.commands._common import location
+from ._common import location
 
 HELP = (
     "benchmark ingest: time and peak memory per session at 100 / 1,000 / 10,000 observations, top-k vs exhaustive;"
@@ -41,9 +41,13 @@ def configure(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--tracks", type=int, default=2000, help="with --memory: tracks of the tool benchmark's memory")
     tools = parser.add_argument_group("query side (--tools)")
-    tools.add_argument("--tools", action="store_true", help="benchmark the query side instead of ingest: tool calls "
-                       "over stdio beside the reference memory server (installed with npm into the cache folder), "
-                       "tokens per answer, handshakes, `ltmem ask` and `ltmem tool` wall time and memory")  # fmt: skip
+    tools.add_argument(
+        "--tools",
+        action="store_true",
+        help="benchmark the query side instead of ingest: tool calls "
+        "over stdio beside the reference memory server (installed with npm into the cache folder), "
+        "tokens per answer, handshakes, `ltmem ask` and `ltmem tool` wall time and memory",
+    )
     tools.add_argument("--objects", type=_sizes, default=[12, 120], metavar="N,N", help="scene sizes (default 12,120)")
     tools.add_argument("--repeat", type=int, default=50, metavar="N", help="calls per question (default 50)")
     tools.add_argument("--no-reference", action="store_true", help="leave the reference server out")
@@ -51,19 +55,19 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     if args.tools:
-        from ltmem.evals.bench_reference import run_side_by_side
+        from ..evals.bench_reference import run_side_by_side
 
         return run_side_by_side(args.objects, repeat=max(1, args.repeat), reference=not args.no_reference)
     if args.memory is not None:
-        from ltmem.errors import InputError
-        from ltmem.evals.bench_backends import main as compare
-        from ltmem.store.location import PgLocation
+        from ..errors import InputError
+        from ..evals.bench_backends import main as compare
+        from ..store.location import PgLocation
 
         if not isinstance(args.memory, PgLocation):
             raise InputError("must be a PostgreSQL URL (postgresql://USER@HOST:PORT/DB)", field="--memory")
         compare(args.memory, (args.sizes or [1000])[0], 10, args.tracks, 50, args.json)
         return 0
-    from ltmem.evals.bench import main
+    from ..evals.bench import main
 
     main(args.sizes or [100, 1000, 10000], args.json)
     return 0

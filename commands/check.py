@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from ltmem.commands._common import add_memory
+from ._common import add_memory
 
 HELP = "check a memory: SQLite's integrity check and the store's invariants (read-only; exit 1 on a problem)"
 
@@ -14,9 +14,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ltmem.errors import DamagedStoreError
-    from ltmem.store.check import check_store
-    from ltmem.store.location import open_store
+    from ..errors import DamagedStoreError
+    from ..store.check import check_store
+    from ..store.location import open_store
 
     try:
         with open_store(args.memory, read_only=True) as store:

@@ -14,24 +14,42 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from ltmem.commands._outputs import add_force, claim_folder
+from ._outputs import add_force, claim_folder
 
 HELP = "run the main job: simulate and render a scene, perceive, ingest, answer questions, write plots"
 
 DEMO_TYPES = (
-    "first_appearance", "event_at", "moved_at", "present_at", "trajectory", "move_count", "most_moved",
-    "most_stable", "same_location", "current_location", "landmark", "last_move",
-)  # fmt: skip
+    "first_appearance",
+    "event_at",
+    "moved_at",
+    "present_at",
+    "trajectory",
+    "move_count",
+    "most_moved",
+    "most_stable",
+    "same_location",
+    "current_location",
+    "landmark",
+    "last_move",
+)
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--out", type=Path, default=Path("demo-out"), metavar="DIR",
-                        help="working folder: scene, recordings, session files, memory, plots (default demo-out);"
-                        " new, empty, or an earlier demo's folder with --force")  # fmt: skip
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=Path("demo-out"),
+        metavar="DIR",
+        help="working folder: scene, recordings, session files, memory, plots (default demo-out);"
+        " new, empty, or an earlier demo's folder with --force",
+    )
     add_force(parser, "the working folder")
     parser.add_argument("--seed", type=int, default=1, help="simulator seed (default 1)")
-    parser.add_argument("--no-render", action="store_true",
-                        help="skip rendering and perception: ingest the simulator's observations directly")
+    parser.add_argument(
+        "--no-render",
+        action="store_true",
+        help="skip rendering and perception: ingest the simulator's observations directly",
+    )
     parser.add_argument("--frames", type=int, default=24, metavar="N", help="keyframes rendered per session (24)")
 
 
@@ -46,12 +64,12 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace, out: Path) -> int:
-    from ltmem.commands.shipped import Ingestor
-    from ltmem.evals.harness import load_scenario
-    from ltmem.evals.simulate import simulate, write_simulation
-    from ltmem.ingestion.ingestor import load_all
-    from ltmem.store.sqlite import SqliteStore
-    from ltmem.store.vectors import ChromaIndex
+    from ..evals.harness import load_scenario
+    from ..evals.simulate import simulate, write_simulation
+    from ..ingestion.ingestor import load_all
+    from ..store.sqlite import SqliteStore
+    from ..store.vectors import ChromaIndex
+    from .shipped import Ingestor
 
     steps = 4 if args.no_render else 6
     step = 0
@@ -78,7 +96,7 @@ def _run(args: argparse.Namespace, out: Path) -> int:
     _summary(memory, scenario)
     _questions(memory, result.ground_truth)
     _plots(memory, scenario, out / "plots")
-    print(f"\nNext: .venv/bin/ltmem ask --memory {memory} \"Which object moved most frequently?\"")
+    print(f'\nNext: .venv/bin/ltmem ask --memory {memory} "Which object moved most frequently?"')
     print(f"      .venv/bin/ltmem serve --memory {memory}    (MCP over stdio; see README)")
     sys.stdout.flush()
     return 0
@@ -87,9 +105,9 @@ def _run(args: argparse.Namespace, out: Path) -> int:
 def _render_and_perceive(result: Any, out: Path, seed: int, frames: int, say: Any) -> Path:
     """Render the scene, perceive the recordings, and make a scenario of the perceived sessions whose
     ground truth maps each perceived observation to the object that produced it."""
-    from ltmem.evals.bench_perception import map_observations
-    from ltmem.evals.render import render_scene
-    from ltmem.perception.pipeline import perceive
+    from ..evals.bench_perception import map_observations
+    from ..evals.render import render_scene
+    from ..perception.pipeline import perceive
 
     say(f"rendering RGB-D recordings (10 sessions x {frames} keyframes, 640x480) into {out}/recordings")
     recordings = render_scene(result.scene, out / "recordings", seed=seed, frames_per_session=frames)
@@ -114,8 +132,8 @@ def _render_and_perceive(result: Any, out: Path, seed: int, frames: int, say: An
 
 
 def _summary(memory: Path, scenario: Any) -> None:
-    from ltmem.evals.metrics import event_score, identity_scores
-    from ltmem.store.sqlite import SqliteStore
+    from ..evals.metrics import event_score, identity_scores
+    from ..store.sqlite import SqliteStore
 
     with SqliteStore(memory, read_only=True) as store:
         export = store.export().model_dump(mode="json")
@@ -126,23 +144,27 @@ def _summary(memory: Path, scenario: Any) -> None:
     for t in export["tracks"]:
         st = t["state"]
         spark = " ".join(f"{v:.2f}" for _, v in vol.get(t["track_id"], []))
-        print(f"  {t['track_id']:6} {t['label'][:18]:18} {st['status']:10} {_fmt(st['position']):24} "
-              f"{t['volatility']:5.2f} {t['move_count']:5d}  {spark}")  # fmt: skip
+        print(
+            f"  {t['track_id']:6} {t['label'][:18]:18} {st['status']:10} {_fmt(st['position']):24} "
+            f"{t['volatility']:5.2f} {t['move_count']:5d}  {spark}"
+        )
     held = [s["index"] for s in export["sessions"] if s["held"]]
     score = event_score(export, truth)
     ident = identity_scores(export, truth)
     print(f"  sessions held by the integrity check: {held or 'none'}")
-    print(f"  against the simulator's truth: event F1 {score.f1:.3f} (precision {score.precision:.3f}, "
-          f"recall {score.recall:.3f}), identity purity {ident['purity']:.3f}, "
-          f"{ident['fragmentation']:.2f} tracks per object")  # fmt: skip
+    print(
+        f"  against the simulator's truth: event F1 {score.f1:.3f} (precision {score.precision:.3f}, "
+        f"recall {score.recall:.3f}), identity purity {ident['purity']:.3f}, "
+        f"{ident['fragmentation']:.2f} tracks per object"
+    )
 
 
 def _questions(memory: Path, truth: dict[str, Any]) -> None:
     """Ask one simulator question of each type through `ltmem ask` and compare with the truth."""
-    from ltmem.evals.metrics import answer_correct
-    from ltmem.store.sqlite import SqliteStore
-    from ltmem.tools.ask import ask
-    from ltmem.tools.memory import Memory
+    from ..evals.metrics import answer_correct
+    from ..store.sqlite import SqliteStore
+    from ..tools.ask import ask
+    from ..tools.memory import Memory
 
     picked: dict[str, dict[str, Any]] = {}
     for item in truth["qa"]:
@@ -166,19 +188,26 @@ def _questions(memory: Path, truth: dict[str, Any]) -> None:
 
 
 def _plots(memory: Path, scenario: Any, out_dir: Path) -> None:
-    from ltmem.evals.harness import MethodRun
-    from ltmem.evals.metrics import event_score, identity_scores
-    from ltmem.evals.plots import plot_timeline, plot_volatility
-    from ltmem.store.sqlite import SqliteStore
+    from ..evals.harness import MethodRun
+    from ..evals.metrics import event_score, identity_scores
+    from ..evals.plots import plot_timeline, plot_volatility
+    from ..store.sqlite import SqliteStore
 
     with SqliteStore(memory, read_only=True) as store:
         env = store.resolve_environment(None)
         export = store.export().model_dump(mode="json")
         run = MethodRun(
-            scenario=scenario.name, method="full", events=event_score(export, scenario.ground_truth),
-            identity=identity_scores(export, scenario.ground_truth), qa=None, tokens=0, seconds=0.0,
-            export=export, volatility=store.volatility_history(env), label_counts=store.label_counts(env),
-        )  # fmt: skip
+            scenario=scenario.name,
+            method="full",
+            events=event_score(export, scenario.ground_truth),
+            identity=identity_scores(export, scenario.ground_truth),
+            qa=None,
+            tokens=0,
+            seconds=0.0,
+            export=export,
+            volatility=store.volatility_history(env),
+            label_counts=store.label_counts(env),
+        )
     out_dir.mkdir(parents=True, exist_ok=True)
     written = [
         plot_volatility(run, scenario, out_dir / "volatility.png"),

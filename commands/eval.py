@@ -7,7 +7,7 @@ import json
 import sys
 from pathlib import Path
 
-from ltmem.commands._outputs import add_force, claim_folder
+from ._outputs import add_force, claim_folder
 
 HELP = "evaluate methods (full, baselines, ablations) on scenario folders, or replay the authors' demo data"
 
@@ -27,7 +27,7 @@ def _seeds(text: str) -> list[int]:
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
-    from ltmem.evals.harness import METHODS
+    from ..evals.harness import METHODS
 
     parser.add_argument(
         "dirs", nargs="*", type=Path, metavar="DIR", help="scenario folders (sessions/*.json + ground_truth.json)"
@@ -105,9 +105,9 @@ def run(args: argparse.Namespace) -> int:
 
     from tqdm import tqdm
 
-    from ltmem.errors import InputError
-    from ltmem.evals import harness
-    from ltmem.evals.report import format_tables
+    from ..errors import InputError
+    from ..evals import harness
+    from ..evals.report import format_tables
 
     dirs: list[Path] = list(args.dirs)
     if args.stress:
@@ -121,7 +121,7 @@ def run(args: argparse.Namespace) -> int:
     out_doc: dict[str, object] = {}
     with tempfile.TemporaryDirectory(prefix="ltmem-eval-scenarios-") as tmp:
         if args.simulate:
-            from ltmem.evals.simulate import simulate, write_simulation
+            from ..evals.simulate import simulate, write_simulation
 
             for seed in tqdm(args.simulate, desc="simulate", unit="scene", file=sys.stderr, leave=False):
                 path = Path(tmp) / f"lab-seed{seed:03d}"
@@ -136,7 +136,7 @@ def run(args: argparse.Namespace) -> int:
                     bar.set_postfix_str(f"{job[0].name} {job[1]}")
                     yield job
 
-            from ltmem.evals.sweep import TUNING_SEEDS
+            from ..evals.sweep import TUNING_SEEDS
 
             taken = set(args.simulate or ())
             tuning = [s for s in range(TUNING_SEEDS[0], TUNING_SEEDS[0] + 100) if s not in taken][: len(TUNING_SEEDS)]
@@ -152,12 +152,12 @@ def run(args: argparse.Namespace) -> int:
             print(format_tables(evaluation))
             out_doc.update(evaluation.to_json())
             if args.plots:
-                from ltmem.evals.plots import write_plots
+                from ..evals.plots import write_plots
 
                 written = write_plots(evaluation, args.plots)
                 print(f"\nplots: {', '.join(str(p) for p in written)}")
         if args.ltmem_demo:
-            from ltmem.evals import replay
+            from ..evals import replay
 
             report = replay.replay_demo(args.ltmem_demo, progress=lambda xs: tqdm(xs, desc="replay", file=sys.stderr))
             if dirs:
@@ -165,7 +165,7 @@ def run(args: argparse.Namespace) -> int:
             print(replay.format_report(report))
             out_doc["ltmem_demo"] = report
             if args.plots:
-                from ltmem.evals.plots import write_replay_plots
+                from ..evals.plots import write_replay_plots
 
                 written = write_replay_plots(report, args.plots)
                 print(f"\nplots: {', '.join(str(p) for p in written)}")
@@ -178,8 +178,8 @@ def run(args: argparse.Namespace) -> int:
 def _stress(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from ltmem.errors import InputError
-    from ltmem.evals import stress
+    from ..errors import InputError
+    from ..evals import stress
 
     seeds = stress.DEFAULT_SEEDS if args.seeds is None else args.seeds
     if seeds < 1:
@@ -192,11 +192,15 @@ def _stress(args: argparse.Namespace) -> int:
             yield job
 
     report = stress.run_stress(
-        seeds, quick=args.quick, families=args.family, workdir=args.workdir, progress=progress  # type: ignore[arg-type]
+        seeds,
+        quick=args.quick,
+        families=args.family,
+        workdir=args.workdir,
+        progress=progress,  # type: ignore[arg-type]
     )
     print(stress.format_table(report))
     if args.plots:
-        from ltmem.evals.plots import plot_stress
+        from ..evals.plots import plot_stress
 
         print(f"\nplots: {plot_stress(report, args.plots / 'stress.png')}")
     if args.json:

@@ -8,9 +8,9 @@ import os
 import sys
 from pathlib import Path
 
-from ltmem.commands._common import add_environment, add_memory
-from ltmem.commands._outputs import check_export_target
-from ltmem.errors import InputError
+from ..errors import InputError
+from ._common import add_environment, add_memory
+from ._outputs import check_export_target
 
 HELP = "print the memory (sessions, tracks, events) as one ltmem.export/v1 JSON document"
 
@@ -43,8 +43,8 @@ def write_atomically(path: Path, text: str) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ltmem.models import EXPORT_SCHEMA
-    from ltmem.store.location import open_store
+    from ..models import EXPORT_SCHEMA
+    from ..store.location import open_store
 
     if args.out:
         check_export_target(args.out, option="--out", schema=EXPORT_SCHEMA)

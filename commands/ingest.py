@@ -7,7 +7,7 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
-from ltmem.commands._common import add_memory, add_vector_index, open_index
+from ._common import add_memory, add_vector_index, open_index
 
 HELP = "validate ltmem.session/v1 files and ingest them into the memory, in index order"
 
@@ -43,15 +43,15 @@ def configure(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from ltmem.commands.shipped import Ingestor
-    from ltmem.config import DEFAULT_CONFIG
-    from ltmem.ingestion.ingestor import SessionSummary, load_all
-    from ltmem.store.location import open_store
+    from ..config import DEFAULT_CONFIG
+    from ..ingestion.ingestor import SessionSummary, load_all
+    from ..store.location import open_store
+    from .shipped import Ingestor
 
     loaded = load_all(args.files)
     judge = prior = None
     if args.judge == "llm" or args.llm_prior:
-        from ltmem.llm.judge import LlmJudge, LlmPrior
+        from ..llm.judge import LlmJudge, LlmPrior
 
         if args.judge == "llm":
             judge = LlmJudge.from_env()

@@ -5,24 +5,36 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ltmem.commands._common import location
+from ._common import location
 
 HELP = "copy a whole memory from SOURCE to an empty TARGET (a folder or a postgresql:// URL), verified by export"
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--from", dest="source", required=True, type=location, metavar="SOURCE",
-                        help="the memory to copy (a folder or a PostgreSQL URL); read only")
-    parser.add_argument("--to", dest="target", required=True, type=location, metavar="TARGET",
-                        help="an empty memory: a new folder, or an empty PostgreSQL database (created with createdb)")
+    parser.add_argument(
+        "--from",
+        dest="source",
+        required=True,
+        type=location,
+        metavar="SOURCE",
+        help="the memory to copy (a folder or a PostgreSQL URL); read only",
+    )
+    parser.add_argument(
+        "--to",
+        dest="target",
+        required=True,
+        type=location,
+        metavar="TARGET",
+        help="an empty memory: a new folder, or an empty PostgreSQL database (created with createdb)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
-    from ltmem.commands._common import check_memory_opens
-    from ltmem.errors import InputError
-    from ltmem.store.copy import copy_memory
-    from ltmem.store.location import open_store
-    from ltmem.store.sqlite import DB_NAME
+    from ..errors import InputError
+    from ..store.copy import copy_memory
+    from ..store.location import open_store
+    from ..store.sqlite import DB_NAME
+    from ._common import check_memory_opens
 
     if str(args.source) == str(args.target):
         raise InputError("is the same memory as --from", field="--to")

@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from ltmem.commands._outputs import add_force, output_folder
+from ._outputs import add_force, output_folder
 
 HELP = "lift, align and write recordings (RGB-D or pointmaps + poses + masks) as ltmem.session/v1 files"
 
@@ -38,8 +38,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ltmem.perception.embedding import ClassicalEmbedder, Embedder, OnnxEmbedder
-    from ltmem.perception.pipeline import perceive
+    from ..perception.embedding import ClassicalEmbedder, Embedder, OnnxEmbedder
+    from ..perception.pipeline import perceive
 
     embedder: Embedder = OnnxEmbedder(args.onnx_model) if args.onnx_model else ClassicalEmbedder()
     with output_folder(args.out, command="perceive", option="--out", force=args.force):  # removed again on failure

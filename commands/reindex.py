@@ -8,7 +8,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from ltmem.commands._common import add_environment, add_memory, add_vector_index, open_index
+from ._common import add_environment, add_memory, add_vector_index, open_index
 
 HELP = "rebuild the vector index (Chroma) from the store (SQLite or PostgreSQL), the source of truth"
 
@@ -40,8 +40,8 @@ def _move_aside(folder: Path) -> Path:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ltmem.errors import InputError, VectorIndexError
-    from ltmem.store.location import PgLocation, open_store
+    from ..errors import InputError, VectorIndexError
+    from ..store.location import PgLocation, open_store
 
     if isinstance(args.memory, PgLocation) and not args.chroma_url:
         raise InputError(

@@ -5,13 +5,13 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ltmem.commands._common import add_memory, check_memory_opens
+from ._common import add_memory, check_memory_opens
 
 HELP = "serve the memory to MCP clients (stdio, or streamable HTTP with --transport http)"
 
 
 def _port(text: str) -> int:
-    from ltmem.server.http import check_port
+    from ..server.http import check_port
 
     try:
         return check_port(text)
@@ -41,8 +41,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     if args.transport == "http":  # arguments first, then the memory
-        from ltmem.server.app import build_server
-        from ltmem.server.http import check_bind, check_path, resolve_token, run_http
+        from ..server.app import build_server
+        from ..server.http import check_bind, check_path, resolve_token, run_http
 
         token = resolve_token(args.token_file)
         check_bind(args.host, token)
@@ -52,7 +52,7 @@ def run(args: argparse.Namespace) -> int:
             build_server(args.memory, preload_embedder=not args.no_preload), args.host, args.port, token, path=args.path
         )
         return 0
-    from ltmem.server.stdio import run as run_stdio
+    from ..server.stdio import run as run_stdio
 
     if isinstance(args.memory, Path) and not args.memory.exists():
         check_memory_opens(args.memory)  # its one line for a missing folder, before anything else is imported
@@ -64,6 +64,6 @@ def _build(args: argparse.Namespace) -> object:
     """The stdio server, once its memory opened: a damaged memory ends `ltmem serve` with one line here, maybe
     after the client's opening request had its kept answer."""
     check_memory_opens(args.memory)
-    from ltmem.server.app import build_server
+    from ..server.app import build_server
 
     return build_server(args.memory, preload_embedder=not args.no_preload)

@@ -20,22 +20,22 @@ from typing import Any
 
 import numpy as np
 
-from ltmem.ingestion import ingestor
-from ltmem.ingestion.ingestor import ImageEmbedder
-from ltmem.memory.labels import LabelSimilarity
-from ltmem.store.base import SqlStore
+from ..ingestion import ingestor
+from ..ingestion.ingestor import ImageEmbedder
+from ..memory.labels import LabelSimilarity
+from ..store.base import SqlStore
 
 
 def embed_image_file(path: Path) -> np.ndarray:
     """The embedding of an image file by the classical embedder (`ltmem.perception.embedding.embed_image_file`)."""
-    from ltmem.perception.embedding import embed_image_file as embed
+    from ..perception.embedding import embed_image_file as embed
 
     return embed(path)
 
 
 def text_label_similarity(left: Sequence[str], right: Sequence[str]) -> np.ndarray:
     """Cosines between label phrases by the shipped sentence model (`ltmem.tools.embedding.label_similarity`)."""
-    from ltmem.tools.embedding import label_similarity
+    from ..tools.embedding import label_similarity
 
     return label_similarity(left, right)
 

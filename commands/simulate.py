@@ -6,7 +6,7 @@ import argparse
 import importlib
 from pathlib import Path
 
-from ltmem.commands._outputs import add_force, claim_folder
+from ._outputs import add_force, claim_folder
 
 HELP = "generate a simulated multi-session scene: sessions/*.json plus ground_truth.json"
 
@@ -173,9 +173,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ltmem.errors import LtMemError
-    from ltmem.evals.simulate import simulate
-    from ltmem.evals.writer import summary, write_simulation
+    from ..errors import LtMemError
+    from ..evals.simulate import simulate
+    from ..evals.writer import summary, write_simulation
 
     render = None
     if args.render:  # checked before anything is written

@@ -6,7 +6,7 @@ import argparse
 import json
 import sys
 
-from ltmem.commands._common import add_memory, check_memory_opens
+from ._common import add_memory, check_memory_opens
 
 HELP = "call one query tool (see `ltmem tools`) and print its JSON result"
 
@@ -19,12 +19,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ltmem.errors import InputError
-    from ltmem.ingestion.session_files import parse_json_strict
-    from ltmem.store.sqlite import SqliteStore
-    from ltmem.tools.calls import call_direct
-    from ltmem.tools.memory import Memory
-    from ltmem.tools.registry import get
+    from ..errors import InputError
+    from ..ingestion.session_files import parse_json_strict
+    from ..store.sqlite import SqliteStore
+    from ..tools.calls import call_direct
+    from ..tools.memory import Memory
+    from ..tools.registry import get
 
     spec = get(args.name)  # unknown tool: a clear error before opening anything
     # Strict JSON: NaN or Infinity would reach the server as null and be dropped silently.

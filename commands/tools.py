@@ -13,7 +13,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ltmem.tools.registry import TOOLS
+    from ..tools.registry import TOOLS
 
     if args.json:
         doc = [

@@ -38,7 +38,7 @@ from typing import Any
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from ltmem.models import Vec3
+from ..models import Vec3
 
 GEOMETRIC_THRESHOLD_M = 0.5
 """Displacement beyond which the geometric baseline calls a change (the no-volatility ablation's threshold)."""
@@ -112,7 +112,11 @@ def geometric_export(documents: Sequence[dict[str, Any]], threshold_m: float = G
             kept: list[_Entry] = []
 
             def emit(
-                kind: str, entry: _Entry, obs: dict[str, Any] | None, previous: Vec3 | None, env: str = env,
+                kind: str,
+                entry: _Entry,
+                obs: dict[str, Any] | None,
+                previous: Vec3 | None,
+                env: str = env,
                 session: int = session,
             ) -> None:
                 events.append(_event(env, session, kind, entry.track_id, entry.position, obs, previous))
@@ -202,7 +206,11 @@ def naive_export(documents: Sequence[dict[str, Any]], threshold_m: float = NAIVE
             boxes = (doc.get("coverage") or {}).get("boxes") or []
 
             def emit(
-                kind: str, track: _Entry, obs: dict[str, Any] | None, previous: Vec3 | None, env: str = env,
+                kind: str,
+                track: _Entry,
+                obs: dict[str, Any] | None,
+                previous: Vec3 | None,
+                env: str = env,
                 session: int = session,
             ) -> None:
                 events.append(_event(env, session, kind, track.track_id, track.position, obs, previous))

@@ -73,11 +73,11 @@ class RunResult:
 
 
 def _run(n: int, mode: str, queue: Any) -> None:
-    from ltmem.commands.shipped import Ingestor
-    from ltmem.config import Config, ReidConfig
-    from ltmem.ingestion.session_files import session_from_document
-    from ltmem.store.sqlite import SqliteStore
-    from ltmem.store.vectors import ChromaIndex
+    from ..commands.shipped import Ingestor
+    from ..config import Config, ReidConfig
+    from ..ingestion.session_files import session_from_document
+    from ..store.sqlite import SqliteStore
+    from ..store.vectors import ChromaIndex
 
     docs = synthetic_sessions(n)
     loaded = [session_from_document(d) for d in docs]
@@ -107,11 +107,11 @@ def run_isolated(n: int, mode: str) -> RunResult:
 
 def judge_prompt_sizes(n: int = 300, frame_factor: int = 10) -> tuple[list[int], list[int]]:
     """Judge prompt characters per session, for the sessions as generated and with frames x factor."""
-    from ltmem.ingestion.session_files import session_from_document
-    from ltmem.llm.judge import case_document
-    from ltmem.memory.engine import process_session
-    from ltmem.memory.judge import DeterministicJudge, JudgeCase, JudgeVerdict
-    from ltmem.memory.state import EnvironmentState
+    from ..ingestion.session_files import session_from_document
+    from ..llm.judge import case_document
+    from ..memory.engine import process_session
+    from ..memory.judge import DeterministicJudge, JudgeCase, JudgeVerdict
+    from ..memory.state import EnvironmentState
 
     class Recording(DeterministicJudge):
         def __init__(self) -> None:

@@ -28,8 +28,8 @@ from pathlib import Path
 from queue import Empty
 from typing import Any
 
-from ltmem.evals.bench import synthetic_sessions
-from ltmem.store.location import PgLocation
+from ..store.location import PgLocation
+from .bench import synthetic_sessions
 
 ENVIRONMENTS = 4
 
@@ -48,8 +48,9 @@ def scratch(location: PgLocation, parts: list[str]) -> Iterator[dict[str, PgLoca
         try:
             yield {
                 part: replace(
-                    location, url=make_conninfo(location.url, options=f"-c search_path={name}"), shown=f"{location} "
-                    f"(schema {name})"
+                    location,
+                    url=make_conninfo(location.url, options=f"-c search_path={name}"),
+                    shown=f"{location} (schema {name})",
                 )
                 for part, name in names.items()
             }
@@ -63,17 +64,17 @@ def say(message: str) -> None:
 
 
 def _warm_text_model() -> None:
-    from ltmem.tools.embedding import label_similarity
+    from ..tools.embedding import label_similarity
 
     label_similarity(["chair"], ["stool"])
 
 
 def ingest_seconds(memory: Path | PgLocation, docs: list[dict[str, Any]], chroma_dir: Path) -> list[float]:
     """Seconds per session, ingested one at a time (with the embedded index in `chroma_dir`)."""
-    from ltmem.commands.shipped import Ingestor
-    from ltmem.ingestion.session_files import session_from_document
-    from ltmem.store.location import open_store
-    from ltmem.store.vectors import ChromaIndex
+    from ..commands.shipped import Ingestor
+    from ..ingestion.session_files import session_from_document
+    from ..store.location import open_store
+    from ..store.vectors import ChromaIndex
 
     out = []
     with open_store(memory) as store:
@@ -104,9 +105,9 @@ def _worker(memory: Path | PgLocation, jobs: Jobs, start: Any, queue: Any) -> No
     """Ingest each environment's sessions in turn (exact search); report (start, end) wall-clock times."""
     import torch
 
-    from ltmem.commands.shipped import Ingestor
-    from ltmem.ingestion.session_files import session_from_document
-    from ltmem.store.location import open_store
+    from ..commands.shipped import Ingestor
+    from ..ingestion.session_files import session_from_document
+    from ..store.location import open_store
 
     torch.set_num_threads(1)
     _warm_text_model()
@@ -172,9 +173,9 @@ def wall_seconds(memory: Path | PgLocation, jobs_per_process: list[Jobs]) -> tup
 
 
 def main(location: PgLocation, n: int, sessions: int, tracks: int, repeat: int, out_json: Path | None) -> dict:
-    from ltmem.evals.bench_tools import bench_in_process, build_memory
-    from ltmem.store.copy import copy_memory
-    from ltmem.store.location import open_store
+    from ..store.copy import copy_memory
+    from ..store.location import open_store
+    from .bench_tools import bench_in_process, build_memory
 
     report: dict[str, Any] = {"observations_per_session": n, "sessions": sessions, "tracks": tracks}
     with tempfile.TemporaryDirectory() as tmp, scratch(location, ["ingest", "tools", "serial", "parallel"]) as pg:
@@ -217,8 +218,14 @@ def main(location: PgLocation, n: int, sessions: int, tracks: int, repeat: int, 
         ingest_seconds=ingest,
         tool_p50_ms={k: {c: v[0] for c, v in t.items()} for k, t in tools.items()},
         parallel={
-            k: {"serial_s": s[0], "parallel_s": p[0], "serial_cpu_s": s[1], "parallel_cpu_s": p[1],
-                "lock_wait_samples": p[2], "busy_samples": p[3]}
+            k: {
+                "serial_s": s[0],
+                "parallel_s": p[0],
+                "serial_cpu_s": s[1],
+                "parallel_cpu_s": p[1],
+                "lock_wait_samples": p[2],
+                "busy_samples": p[3],
+            }
             for k, (s, p) in parallel.items()
         },
     )

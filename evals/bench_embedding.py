@@ -122,7 +122,7 @@ def summary(kinds: dict[str, list[float]]) -> dict[str, Any]:
 
 def variants(onnx_model: Path | None = None) -> dict[str, Callable[[], Any]]:
     """Descriptor variants by name (factories; the default first)."""
-    from ltmem.perception.embedding import ClassicalEmbedder, OnnxEmbedder
+    from ..perception.embedding import ClassicalEmbedder, OnnxEmbedder
 
     out: dict[str, Callable[[], Any]] = {
         f"centre sigma {ClassicalEmbedder.CENTRE_SIGMA:g} (default)": ClassicalEmbedder,
@@ -137,8 +137,8 @@ def variants(onnx_model: Path | None = None) -> dict[str, Callable[[], Any]]:
 
 def evaluate(root: Path, names: Sequence[str] | None = None, onnx_model: Path | None = None) -> dict[str, Any]:
     """Per variant and environment (and both pooled): the summary figures and the named pairs' cosines."""
-    from ltmem.evals.ltmem_demo import ENVIRONMENTS
-    from ltmem.perception.embedding import read_image
+    from ..perception.embedding import read_image
+    from .ltmem_demo import ENVIRONMENTS
 
     items = frames(root, ENVIRONMENTS)
     images = [read_image(f.path) for f in items]
@@ -198,7 +198,7 @@ def report(results: dict[str, Any]) -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    from ltmem.evals.ltmem_demo import demo_root
+    from .ltmem_demo import demo_root
 
     ap = argparse.ArgumentParser(
         prog="python -m ltmem.evals.bench_embedding", description="Separability of visual descriptors on real frames."

@@ -36,10 +36,10 @@ import numpy as np
 
 def _scene(kind: str, seed: int, objects: int, sessions: int) -> Any:
     if kind == "lab":
-        from ltmem.evals.simulate import simulate
+        from .simulate import simulate
 
         return simulate(seed, sessions=sessions, objects=objects, misaligned=0).scene
-    from ltmem.evals.synthetic import make_scene
+    from .synthetic import make_scene
 
     return make_scene(objects=objects, sessions=sessions, seed=seed)
 
@@ -66,9 +66,9 @@ def _match_errors(docs: list[dict[str, Any]], truth: dict[str, Any], frames: int
 
 
 def bench_accuracy(kind: str, seed: int, frames: int, sessions: int, work: Path) -> dict[str, Any]:
-    from ltmem.evals.render import render_scene
-    from ltmem.perception.geometry import sim3_error
-    from ltmem.perception.pipeline import perceive
+    from ..perception.geometry import sim3_error
+    from ..perception.pipeline import perceive
+    from .render import render_scene
 
     scene = _scene(kind, seed, 12, sessions)
     t0 = time.perf_counter()
@@ -111,10 +111,10 @@ def bench_accuracy(kind: str, seed: int, frames: int, sessions: int, work: Path)
 
 
 def bench_lift_speed(seed: int, frames: int, work: Path) -> dict[str, Any]:
-    from ltmem.evals.render import RenderConfig, render_scene
-    from ltmem.evals.synthetic import make_scene
-    from ltmem.perception.lift import lift_recording
-    from ltmem.perception.recording import Recording
+    from ..perception.lift import lift_recording
+    from ..perception.recording import Recording
+    from .render import RenderConfig, render_scene
+    from .synthetic import make_scene
 
     scene = make_scene(objects=20, sessions=1, seed=seed, room_m=(8.0, 7.0, 2.8))
     # every visible object's mask split in two: about 20 mask instances per frame
@@ -146,11 +146,11 @@ def bench_lift_speed(seed: int, frames: int, work: Path) -> dict[str, Any]:
 
 
 def bench_align_speed(seed: int, sessions: int, frames: int, work: Path) -> dict[str, Any]:
-    from ltmem.evals.render import render_scene
-    from ltmem.evals.synthetic import make_scene
-    from ltmem.perception.align import align_sessions
-    from ltmem.perception.lift import lift_recording
-    from ltmem.perception.recording import Recording
+    from ..perception.align import align_sessions
+    from ..perception.lift import lift_recording
+    from ..perception.recording import Recording
+    from .render import render_scene
+    from .synthetic import make_scene
 
     scene = make_scene(objects=12, sessions=sessions, seed=seed)
     t0 = time.perf_counter()
@@ -191,10 +191,10 @@ def map_observations(docs: list[dict[str, Any]], truth: dict[str, Any]) -> dict[
 def bench_end_to_end(seed: int, frames: int, work: Path) -> dict[str, Any]:
     import shutil
 
-    from ltmem.evals.harness import load_scenario, run_method
-    from ltmem.evals.render import render_scene
-    from ltmem.evals.simulate import simulate, write_simulation
-    from ltmem.perception.pipeline import perceive
+    from ..perception.pipeline import perceive
+    from .harness import load_scenario, run_method
+    from .render import render_scene
+    from .simulate import simulate, write_simulation
 
     sim = simulate(seed)
     write_simulation(sim, work / "e2e-sim")

@@ -40,7 +40,7 @@ class Timing:
 
 def scene_memory(root: Path, objects: int) -> Path:
     """The simulated lab with `objects` objects over 10 sessions, ingested once into `root` and reused."""
-    from ltmem.store.schema import SCHEMA_VERSION
+    from ..store.schema import SCHEMA_VERSION
 
     folder = root / f"lab-{objects}-seed{SEED}-schema{SCHEMA_VERSION}"  # a newer ltmem builds its own
     mem = folder / "memory"
@@ -48,15 +48,15 @@ def scene_memory(root: Path, objects: int) -> Path:
         return mem
     # An unfinished build of ours holds only what we write there; anything else is not ours to remove.
     if folder.is_symlink() or (folder.exists() and {p.name for p in folder.iterdir()} - {"scene", "memory"}):
-        from ltmem.errors import InputError
+        from ..errors import InputError
 
         raise InputError(f"{folder} holds files the benchmark did not write: move them away or remove it yourself")
     shutil.rmtree(folder, ignore_errors=True)
-    from ltmem.commands.shipped import Ingestor
-    from ltmem.evals.simulate import simulate, write_simulation
-    from ltmem.ingestion.ingestor import load_all
-    from ltmem.store.sqlite import SqliteStore
-    from ltmem.store.vectors import ChromaIndex
+    from ..commands.shipped import Ingestor
+    from ..ingestion.ingestor import load_all
+    from ..store.sqlite import SqliteStore
+    from ..store.vectors import ChromaIndex
+    from .simulate import simulate, write_simulation
 
     result = simulate(SEED, scene="lab", objects=objects, sessions=SESSIONS)
     paths = [p for p in write_simulation(result, folder / "scene") if p.parent.name == "sessions"]
@@ -67,7 +67,7 @@ def scene_memory(root: Path, objects: int) -> Path:
 
 
 def _call(memory: Any, name: str, args: dict[str, Any]) -> dict[str, Any]:
-    from ltmem.tools import registry
+    from ..tools import registry
 
     spec = registry.get(name)
     return spec.run(memory, spec.validate(args))
@@ -75,9 +75,9 @@ def _call(memory: Any, name: str, args: dict[str, Any]) -> dict[str, Any]:
 
 def scene_facts(mem: Path) -> tuple[list[Question], list[dict[str, Any]], list[str]]:
     """The questions, the reference server's entities, and the ask questions for one memory."""
-    from ltmem.evals import reference_server
-    from ltmem.store.sqlite import SqliteStore
-    from ltmem.tools.memory import Memory
+    from ..store.sqlite import SqliteStore
+    from ..tools.memory import Memory
+    from . import reference_server
 
     with SqliteStore(mem, read_only=True) as store:
         memory = Memory(store)
@@ -98,21 +98,39 @@ def scene_facts(mem: Path) -> tuple[list[Question], list[dict[str, Any]], list[s
     changes = ["APPEAR", "DISAPPEAR", "MOVE", "REAPPEAR"]
     questions = [
         Question(f"Where is the {mover.label} now?", ("get_live", {"object": m}), search(mover)),
-        Question(f"How many times did the {mover.label} move?",
-                 ("answer_query", {"type": "move_count", "object": m}), search(mover)),
-        Question(f"When did the {mover.label} first appear?",
-                 ("answer_query", {"type": "first_appearance", "object": m}), search(mover)),
-        Question(f"What happened to the {mover.label} in session {mid}?",
-                 ("list_events", {"object": m, "session_from": mid, "session_to": mid}), search(mover)),
-        Question(f"Was the {mover.label} in the same place in S1 and S{last}?",
-                 ("compare_sessions", {"object": m, "session_a": 1, "session_b": last}), search(mover)),
-        Question(f"Can I use the {steady.label} as a landmark?",
-                 ("answer_query", {"type": "landmark", "object": s}), search(steady)),
+        Question(
+            f"How many times did the {mover.label} move?",
+            ("answer_query", {"type": "move_count", "object": m}),
+            search(mover),
+        ),
+        Question(
+            f"When did the {mover.label} first appear?",
+            ("answer_query", {"type": "first_appearance", "object": m}),
+            search(mover),
+        ),
+        Question(
+            f"What happened to the {mover.label} in session {mid}?",
+            ("list_events", {"object": m, "session_from": mid, "session_to": mid}),
+            search(mover),
+        ),
+        Question(
+            f"Was the {mover.label} in the same place in S1 and S{last}?",
+            ("compare_sessions", {"object": m, "session_a": 1, "session_b": last}),
+            search(mover),
+        ),
+        Question(
+            f"Can I use the {steady.label} as a landmark?",
+            ("answer_query", {"type": "landmark", "object": s}),
+            search(steady),
+        ),
         Question("Which object moved most frequently?", ("volatility_rank", {"by": "moves", "top_n": 3}), graph),
-        Question(f"What changed in session {mid}?",
-                 ("list_events", {"session_from": mid, "session_to": mid, "types": changes}), graph),
+        Question(
+            f"What changed in session {mid}?",
+            ("list_events", {"session_from": mid, "session_to": mid, "types": changes}),
+            graph,
+        ),
         Question("Every event (first page, unfiltered)", ("list_events", {}), graph),
-    ]  # fmt: skip
+    ]
     ask = [  # worded unlike the router's prototypes, so that the sentence model runs on each
         "What gets moved around the most?",
         f"How often has the {mover.label} been moved?",
@@ -130,7 +148,7 @@ def _result_text(result: Any) -> str:
 async def _measure(params: Any, questions: list[Question], side: str, repeat: int, load: Any) -> list[Timing]:
     from mcp import Client
 
-    from ltmem.evals.tokens import count_tokens
+    from .tokens import count_tokens
 
     out = []
     async with Client(params, read_timeout_seconds=120) as client:
@@ -162,8 +180,9 @@ def raw_p50s(params: Any, questions: list[Question], side: str, repeat: int) -> 
     import json
 
     cmd = [params.command, *params.args]
-    proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
-                            env=params.env)  # fmt: skip
+    proc = subprocess.Popen(
+        cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, env=params.env
+    )
     assert proc.stdin is not None and proc.stdout is not None
     ids = iter(range(1, 10**9))
 
@@ -181,8 +200,10 @@ def raw_p50s(params: Any, questions: list[Question], side: str, repeat: int) -> 
 
     out = []
     try:
-        request("initialize", {"protocolVersion": "2025-06-18", "capabilities": {},
-                               "clientInfo": {"name": "bench", "version": "0"}})  # fmt: skip
+        request(
+            "initialize",
+            {"protocolVersion": "2025-06-18", "capabilities": {}, "clientInfo": {"name": "bench", "version": "0"}},
+        )
         send({"jsonrpc": "2.0", "method": "notifications/initialized"})
         for q in questions:
             name, args = q.ours if side == "ours" else q.reference
@@ -253,8 +274,10 @@ def cli_figures(mem: Path, ask: list[str], runs: int, cache: Path) -> None:
     router's prototypes, the labels and one other question), and `ltmem tool`."""
     ltmem = [sys.executable, "-m", "ltmem"]
     base = cache / "base"
-    cold = measured_run([*ltmem, "ask", "--memory", str(mem), "Where did the things end up?"],
-                        {**os.environ, "LTMEM_CACHE_DIR": str(base)})  # fmt: skip
+    cold = measured_run(
+        [*ltmem, "ask", "--memory", str(mem), "Where did the things end up?"],
+        {**os.environ, "LTMEM_CACHE_DIR": str(base)},
+    )
     walls, rss, failed = [], [], 0
     for r in range(runs):
         for i, question in enumerate(ask):
@@ -265,28 +288,33 @@ def cli_figures(mem: Path, ask: list[str], runs: int, cache: Path) -> None:
             walls.append(wall)
             rss.append(peak)
             failed += code != 0
-    print(f"  ltmem ask (deterministic), {len(walls)} runs of {len(ask)} questions new to the vector cache: wall "
-          f"median {statistics.median(walls):.2f} s (max {max(walls):.2f}), peak RSS median "
-          f"{statistics.median(rss):.0f} MB (max {max(rss):.0f}); {failed} exited non-zero")  # fmt: skip
+    print(
+        f"  ltmem ask (deterministic), {len(walls)} runs of {len(ask)} questions new to the vector cache: wall "
+        f"median {statistics.median(walls):.2f} s (max {max(walls):.2f}), peak RSS median "
+        f"{statistics.median(rss):.0f} MB (max {max(rss):.0f}); {failed} exited non-zero"
+    )
     again = [measured_run([*ltmem, "ask", "--memory", str(mem), ask[0]], env)[0] for _ in range(runs)]
     print(f"  ltmem ask, a question asked before: wall median {statistics.median(again):.2f} s")
     print(f"  ltmem ask, first run on an empty vector cache: {cold[0]:.2f} s, {cold[1]:.0f} MB")
     tool_walls, tool_rss = [], []
     for _ in range(max(5, runs)):
-        wall, peak, code = measured_run([*ltmem, "tool", "get_live", "--memory", str(mem), "--args",
-                                         '{"object": "T0001"}'], env)  # fmt: skip
+        wall, peak, code = measured_run(
+            [*ltmem, "tool", "get_live", "--memory", str(mem), "--args", '{"object": "T0001"}'], env
+        )
         tool_walls.append(wall)
         tool_rss.append(peak)
-    print(f"  ltmem tool get_live, {len(tool_walls)} runs: wall median {statistics.median(tool_walls):.2f} s "
-          f"(max {max(tool_walls):.2f}), peak RSS median {statistics.median(tool_rss):.0f} MB")
+    print(
+        f"  ltmem tool get_live, {len(tool_walls)} runs: wall median {statistics.median(tool_walls):.2f} s "
+        f"(max {max(tool_walls):.2f}), peak RSS median {statistics.median(tool_rss):.0f} MB"
+    )
 
 
 def run_side_by_side(sizes: list[int], *, repeat: int = 50, runs: int = 3, reference: bool = True) -> int:
     import anyio
 
-    from ltmem.evals import reference_server
-    from ltmem.evals.tokens import TOKENIZER
-    from ltmem.tools.cachedir import cache_dir
+    from ..tools.cachedir import cache_dir
+    from . import reference_server
+    from .tokens import TOKENIZER
 
     root = Path(tempfile.gettempdir()) / "ltmem-bench-scenes"
     work = Path(tempfile.mkdtemp(prefix="ltmem-bench-"))
@@ -300,8 +328,10 @@ def run_side_by_side(sizes: list[int], *, repeat: int = 50, runs: int = 3, refer
     else:
         print("reference server: skipped (--no-reference)")
     load = os.getloadavg()[0]
-    print(f"{os.cpu_count()} cores, load average {load:.1f} at start; {repeat} calls per question after 3 "
-          f"warm-up calls; tokens: {TOKENIZER}")
+    print(
+        f"{os.cpu_count()} cores, load average {load:.1f} at start; {repeat} calls per question after 3 "
+        f"warm-up calls; tokens: {TOKENIZER}"
+    )
     if entry is not None:
         print(f"reference: {reference_server.PACKAGE} {reference_server.version(entry)} (node)")
     try:
@@ -343,8 +373,10 @@ def run_side_by_side(sizes: list[int], *, repeat: int = 50, runs: int = 3, refer
 
 def _table(questions: list[Question], ours: list[Timing], ref: list[Timing | None]) -> None:
     w = max(len(q.text) for q in questions) + 2
-    print(f"  {'question':<{w}}{'ltmem call':<18}{'p50':>7}{'p95':>7}{'tokens':>8}   "
-          f"{'reference call':<15}{'p50':>7}{'p95':>7}{'tokens':>8}   (ms)")  # fmt: skip
+    print(
+        f"  {'question':<{w}}{'ltmem call':<18}{'p50':>7}{'p95':>7}{'tokens':>8}   "
+        f"{'reference call':<15}{'p50':>7}{'p95':>7}{'tokens':>8}   (ms)"
+    )
     for q, a, b in zip(questions, ours, ref, strict=True):
         right = f"{q.reference[0]:<15}{b.p50_ms:>7.2f}{b.p95_ms:>7.2f}{b.tokens:>8}" if b else "-"
         print(f"  {q.text:<{w}}{q.ours[0]:<18}{a.p50_ms:>7.2f}{a.p95_ms:>7.2f}{a.tokens:>8}   {right}")

@@ -25,23 +25,41 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 if TYPE_CHECKING:
-    from ltmem.store.location import PgLocation
+    from ..store.location import PgLocation
 
 COLOURS = ("red", "green", "blue", "white", "black", "brown", "grey", "yellow", "orange", "purple")
 NOUNS = (
-    "chair", "table", "box", "basket", "bag", "lamp", "bin", "cart", "monitor", "crate",
-    "shelf", "stool", "bottle", "backpack", "printer", "sofa", "desk", "bucket", "ladder", "fan",
-)  # fmt: skip
+    "chair",
+    "table",
+    "box",
+    "basket",
+    "bag",
+    "lamp",
+    "bin",
+    "cart",
+    "monitor",
+    "crate",
+    "shelf",
+    "stool",
+    "bottle",
+    "backpack",
+    "printer",
+    "sofa",
+    "desk",
+    "bucket",
+    "ladder",
+    "fan",
+)
 
 
 def build_memory(path: Path, tracks: int, sessions: int, seed: int = 0) -> float:
     """A synthetic memory: `tracks` tracks, one event per track and session (APPEAR first, then mostly NONE,
     some MOVE, DISAPPEAR, REAPPEAR). Returns the build time in seconds."""
-    from ltmem.memory.engine import SessionOutcome
-    from ltmem.memory.integrity import IntegrityCheck
-    from ltmem.memory.state import EnvironmentState, TrackState
-    from ltmem.models import Event, EventType, IntegrityStatus, SessionRecord, Status
-    from ltmem.store.sqlite import SqliteStore
+    from ..memory.engine import SessionOutcome
+    from ..memory.integrity import IntegrityCheck
+    from ..memory.state import EnvironmentState, TrackState
+    from ..models import Event, EventType, IntegrityStatus, SessionRecord, Status
+    from ..store.sqlite import SqliteStore
 
     t0 = time.perf_counter()
     rng = np.random.default_rng(seed)
@@ -143,9 +161,9 @@ def tool_name(case: str) -> str:
 
 
 def bench_in_process(mem: Path | PgLocation, repeat: int) -> dict[str, tuple[float, float]]:
-    from ltmem.store.location import open_store
-    from ltmem.tools import registry
-    from ltmem.tools.memory import Memory
+    from ..store.location import open_store
+    from ..tools import registry
+    from ..tools.memory import Memory
 
     store = open_store(mem, read_only=True)
     memory = Memory(store)
@@ -169,8 +187,8 @@ def bench_stdio(mem: Path, repeat: int) -> dict[str, tuple[float, float]]:
     from mcp import Client
     from mcp.client.stdio import StdioServerParameters
 
-    from ltmem.store.sqlite import SqliteStore
-    from ltmem.tools.memory import Memory
+    from ..store.sqlite import SqliteStore
+    from ..tools.memory import Memory
 
     store = SqliteStore(mem, read_only=True)
     case_args = cases(Memory(store))
@@ -205,7 +223,7 @@ def tokens(text: str) -> int:
 
 def wordpiece_tokens(text: str) -> int:
     """A second estimate: the bundled all-MiniLM-L6-v2 WordPiece tokenizer (offline)."""
-    from ltmem.evals.tokens import count_tokens
+    from .tokens import count_tokens
 
     return count_tokens(text)
 
@@ -213,11 +231,11 @@ def wordpiece_tokens(text: str) -> int:
 def llm_tokens(mem: Path) -> list[tuple[str, int, int, int]]:
     """Tokens per question on the LLM path: (question, one-turn, two-turn) where one turn is system prompt + tool
     schemas + question + the answer_query call, and two turns add a `find_objects` round (schemas resent)."""
-    from ltmem import prompts
-    from ltmem.store.sqlite import SqliteStore
-    from ltmem.tools import registry
-    from ltmem.tools.ask import AGENT_TOOLS, SUBMIT_TOOL
-    from ltmem.tools.memory import Memory
+    from .. import prompts
+    from ..store.sqlite import SqliteStore
+    from ..tools import registry
+    from ..tools.ask import AGENT_TOOLS, SUBMIT_TOOL
+    from ..tools.memory import Memory
 
     store = SqliteStore(mem, read_only=True)
     memory = Memory(store)
@@ -228,11 +246,13 @@ def llm_tokens(mem: Path) -> list[tuple[str, int, int, int]]:
     wp_fixed = wordpiece_tokens(prompts.load("agent")) + wordpiece_tokens(schema_text) + 40
     questions = [
         (f"How many times did {mover.track_id} move?", {"type": "move_count", "object": mover.track_id}),
-        (f"What happened to {mover.track_id} at Session 6?", {"type": "event_at", "object": mover.track_id,
-                                                              "sessions": [6]}),
+        (
+            f"What happened to {mover.track_id} at Session 6?",
+            {"type": "event_at", "object": mover.track_id, "sessions": [6]},
+        ),
         ("Which object moved most frequently?", {"type": "most_moved"}),
         (f"Where has {mover.track_id} been across all sessions?", {"type": "trajectory", "object": mover.track_id}),
-    ]  # fmt: skip
+    ]
     out = []
     for question, call in questions:
         completion = tokens(json.dumps(call)) + 10
@@ -246,7 +266,7 @@ def llm_tokens(mem: Path) -> list[tuple[str, int, int, int]]:
 
 
 def main_synthetic(args: argparse.Namespace) -> int:
-    from ltmem.store.sqlite import SqliteStore
+    from ..store.sqlite import SqliteStore
 
     if not (args.memory / "ltmem.sqlite").exists():
         print(f"building {args.tracks} tracks x {args.sessions} sessions in {args.memory} ...", flush=True)
@@ -286,7 +306,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.synthetic:
         args.repeat = args.repeat or 200
         return main_synthetic(args)
-    from ltmem.evals.bench_reference import run_side_by_side
+    from .bench_reference import run_side_by_side
 
     try:
         sizes = [int(x) for x in args.objects.split(",") if x.strip()]

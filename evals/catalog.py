@@ -8,8 +8,8 @@ from typing import Literal
 
 import numpy as np
 
-from ltmem.evals.scene import SceneObject, Shape, VolatilityClass
-from ltmem.models import Vec3
+from ..models import Vec3
+from .scene import SceneObject, Shape, VolatilityClass
 
 Mount = Literal["floor", "wall", "table"]
 """Where an object rests: on the floor, against a wall, or on a table top (TABLE_HEIGHT_M)."""

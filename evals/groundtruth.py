@@ -44,8 +44,8 @@ import math
 from collections.abc import Iterable
 from typing import Any
 
-from ltmem.evals.scene import Box6, Placement, Scene, SessionTruth
-from ltmem.models import Vec3
+from ..models import Vec3
+from .scene import Box6, Placement, Scene, SessionTruth
 
 GROUNDTRUTH_SCHEMA = "ltmem.groundtruth/v1"
 

@@ -14,8 +14,8 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from ltmem.errors import InputError
-from ltmem.evals.scoring import (
+from ..errors import InputError
+from .scoring import (
     EXTRA_METHODS,
     METHODS,
     PAPER,
@@ -30,7 +30,7 @@ from ltmem.evals.scoring import (
     pooled_by_type,
     run_method,
 )
-from ltmem.evals.sweep import THRESHOLDS_M, TUNING_SEEDS, Sweep, sweep_all
+from .sweep import THRESHOLDS_M, TUNING_SEEDS, Sweep, sweep_all
 
 __all__ = [
     "EXTRA_METHODS",
@@ -79,13 +79,21 @@ class Evaluation:
 
     def llm_row(self) -> dict[str, Any]:
         """What the `full+llm` row measures and how its tokens were counted."""
-        from ltmem.evals.tokens import TOKENIZER
+        from .tokens import TOKENIZER
 
         if self.llm_base_url is None:
-            return {"label": SCRIPTED, "endpoint": "scripted", "tokens_counted_by": TOKENIZER,
-                    "compared_with_paper": False}
-        return {"label": f"LLM judge at {self.llm_base_url}", "endpoint": self.llm_base_url,
-                "tokens_counted_by": "the endpoint's own usage figures", "compared_with_paper": False}
+            return {
+                "label": SCRIPTED,
+                "endpoint": "scripted",
+                "tokens_counted_by": TOKENIZER,
+                "compared_with_paper": False,
+            }
+        return {
+            "label": f"LLM judge at {self.llm_base_url}",
+            "endpoint": self.llm_base_url,
+            "tokens_counted_by": "the endpoint's own usage figures",
+            "compared_with_paper": False,
+        }
 
     def label(self, method: str, kind: str = "instance") -> str:
         if method == "full+llm":
@@ -135,12 +143,9 @@ class Evaluation:
             ],
             "methods": self._with_llm_row(self.figures("instance")),
             "statistics": self._with_llm_row(self.figures("statistics")),
-            "paper": {
-                m: dict(zip(("event_f1", "qa_event", "qa_freq"), v, strict=True)) for m, v in PAPER.items()
-            },
+            "paper": {m: dict(zip(("event_f1", "qa_event", "qa_freq"), v, strict=True)) for m, v in PAPER.items()},
             "sweeps": [sw.to_json() for sw in self.sweeps.values()],
         }
-
 
     def _with_llm_row(self, figures: dict[str, dict[str, Any]]) -> dict[str, dict[str, Any]]:
         if "full+llm" in figures:

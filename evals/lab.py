@@ -14,13 +14,13 @@ from typing import Any
 
 import numpy as np
 
-from ltmem.errors import InputError
-from ltmem.evals import catalog
-from ltmem.evals.catalog import CatalogEntry
-from ltmem.evals.scene import Box6, Misalignment, Placement, Scene, SceneObject, SessionTruth
-from ltmem.evals.sessions import START, TIMES_OF_DAY, aabb, full_box, session_truth, stamp
-from ltmem.evals.variations import Variations
-from ltmem.models import Vec3
+from ..errors import InputError
+from ..models import Vec3
+from . import catalog
+from .catalog import CatalogEntry
+from .scene import Box6, Misalignment, Placement, Scene, SceneObject, SessionTruth
+from .sessions import START, TIMES_OF_DAY, aabb, full_box, session_truth, stamp
+from .variations import Variations
 
 ENVIRONMENT = "lab-sim"
 ROOM_HEIGHT_M = 3.0
@@ -271,10 +271,7 @@ class LabBuilder:
         candidates = [
             o
             for o, p in self.plans.items()
-            if p.obj.volatility_class != "static"
-            and p.twin is None
-            and not p.most_moved
-            and p.forced_disappear is None
+            if p.obj.volatility_class != "static" and p.twin is None and not p.most_moved and p.forced_disappear is None
         ]
         n_late = min(len(candidates), max(1, round(0.15 * len(self.plans)))) if T >= 3 else 0
         scissors = [o for o in candidates if self.plans[o].obj.label == "scissors"]
@@ -362,7 +359,11 @@ class LabBuilder:
         return False
 
     def _move(
-        self, oid: str, state: dict[str, Placement], region: _Region | None, min_d: float | None = None,
+        self,
+        oid: str,
+        state: dict[str, Placement],
+        region: _Region | None,
+        min_d: float | None = None,
         hidden: bool = False,
     ) -> bool:
         """Move a present object by a scripted distance to a free place (`hidden`: inside the unobserved region)."""
@@ -541,7 +542,6 @@ class LabBuilder:
         if back:
             del self.gone_from[oid]
             plan.forced_reappear = None
-
 
 
 def _placement(oid: str, pos: Vec3, yaw: float) -> Placement:

@@ -24,10 +24,10 @@ from dataclasses import dataclass, field, fields
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from typing import Any, Self
 
-from ltmem.config import ReidConfig
-from ltmem.evals.tokens import count_tokens
-from ltmem.memory.judge import CandidateEvidence, DeterministicJudge, JudgeCase
-from ltmem.models import Decision
+from ..config import ReidConfig
+from ..memory.judge import CandidateEvidence, DeterministicJudge, JudgeCase
+from ..models import Decision
+from .tokens import count_tokens
 
 EVEN_ODDS = 0.5
 """A calibrated appearance posterior P(same | appearance) below this says "more likely another object"."""

@@ -13,7 +13,7 @@ from collections import Counter, defaultdict
 from dataclasses import dataclass
 from typing import Any
 
-from ltmem.models import STATE_CHANGES
+from ..models import STATE_CHANGES
 
 SCORED: tuple[str, ...] = tuple(t.value for t in STATE_CHANGES)
 
@@ -59,8 +59,9 @@ def event_score(export: dict[str, Any], ground_truth: dict[str, Any]) -> EventSc
     p = tp / len(predicted) if predicted else 1.0
     r = tp / len(actual) if actual else 1.0
     f1 = 2 * p * r / (p + r) if p + r else 0.0
-    return EventScore(p, r, f1, tp, len(predicted), len(actual), tuple(sorted(actual - predicted)),
-                      tuple(sorted(predicted - actual)))
+    return EventScore(
+        p, r, f1, tp, len(predicted), len(actual), tuple(sorted(actual - predicted)), tuple(sorted(predicted - actual))
+    )
 
 
 def identity_scores(export: dict[str, Any], ground_truth: dict[str, Any]) -> dict[str, float]:

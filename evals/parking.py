@@ -16,10 +16,10 @@ from datetime import timedelta
 
 import numpy as np
 
-from ltmem.evals import catalog
-from ltmem.evals.scene import Placement, Scene, SceneObject, SessionTruth
-from ltmem.evals.sessions import START, full_box, session_truth, stamp
-from ltmem.models import Vec3
+from ..models import Vec3
+from . import catalog
+from .scene import Placement, Scene, SceneObject, SessionTruth
+from .sessions import START, full_box, session_truth, stamp
 
 ENVIRONMENT = "parking"
 SLOTS_PER_ROW = 12
@@ -75,7 +75,7 @@ def _counts(rng: np.random.Generator, rates: list[float], slots: int) -> list[in
 
 def build_parking_scene(rng: np.random.Generator, *, slots: int, sessions: int, dim: int) -> Scene:
     if not 4 <= slots <= 2000:
-        from ltmem.errors import InputError
+        from ..errors import InputError
 
         raise InputError("a parking lot holds between 4 and 2000 bays", field="objects")
     bays = bay_centres(slots)

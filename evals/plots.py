@@ -24,8 +24,8 @@ if TYPE_CHECKING:
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
-    from ltmem.evals.harness import Evaluation, MethodRun, Scenario
-    from ltmem.evals.stress import StressReport
+    from .harness import Evaluation, MethodRun, Scenario
+    from .stress import StressReport
 
 EVENT_STYLE: dict[str, tuple[str, str]] = {
     "APPEAR": ("o", "#2ca02c"),
@@ -59,7 +59,7 @@ def _slug(text: str) -> str:
 
 def _track_labels(run: MethodRun, scenario: Scenario) -> dict[str, str]:
     """Display name per track: its ground-truth object's label (with the object id when labels repeat)."""
-    from ltmem.evals.metrics import track_to_object
+    from .metrics import track_to_object
 
     mapping = track_to_object(run.export, scenario.ground_truth)
     objects = {o["id"]: o for o in scenario.ground_truth.get("objects", [])}
@@ -79,7 +79,7 @@ def _track_labels(run: MethodRun, scenario: Scenario) -> dict[str, str]:
 def plot_volatility(run: MethodRun, scenario: Scenario, path: Path) -> Path:
     plt = _pyplot()
     objects = {o["id"]: o for o in scenario.ground_truth.get("objects", [])}
-    from ltmem.evals.metrics import track_to_object
+    from .metrics import track_to_object
 
     mapping = track_to_object(run.export, scenario.ground_truth)
     names = _track_labels(run, scenario)
@@ -96,8 +96,16 @@ def plot_volatility(run: MethodRun, scenario: Scenario, path: Path) -> Path:
         colour = CLASS_COLOURS.get(cls)
         xs, ys = zip(*series, strict=True)
         ax.plot(xs, ys, marker="o", ms=3, lw=1.5, color=colour, alpha=0.85)
-        ax.annotate(names[tid], (xs[-1], ys[-1]), xytext=(sessions + 0.35, y - overflow), textcoords="data",
-                    fontsize=7, va="center", color=colour, arrowprops={"arrowstyle": "-", "color": "#bbb", "lw": 0.6})
+        ax.annotate(
+            names[tid],
+            (xs[-1], ys[-1]),
+            xytext=(sessions + 0.35, y - overflow),
+            textcoords="data",
+            fontsize=7,
+            va="center",
+            color=colour,
+            arrowprops={"arrowstyle": "-", "color": "#bbb", "lw": 0.6},
+        )
     for s in scenario.ground_truth.get("misaligned_sessions", []):
         ax.axvspan(s - 0.5, s + 0.5, color="#bbbbbb", alpha=0.3, lw=0)
     ax.set_xlim(0.7, sessions + 2.4)
@@ -111,8 +119,16 @@ def plot_volatility(run: MethodRun, scenario: Scenario, path: Path) -> Path:
     ax.text(0.75, 0.25, "static below", fontsize=7, ha="left", va="bottom", color="#666")
     ax.text(0.75, 0.6, "volatile above", fontsize=7, ha="left", va="bottom", color="#666")
     handles = [plt.Line2D([], [], color=c, lw=2, label=k) for k, c in CLASS_COLOURS.items()]
-    ax.legend(handles=handles, title="true class", loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=3,
-              fontsize=8, title_fontsize=8, frameon=False)
+    ax.legend(
+        handles=handles,
+        title="true class",
+        loc="upper center",
+        bbox_to_anchor=(0.5, -0.13),
+        ncol=3,
+        fontsize=8,
+        title_fontsize=8,
+        frameon=False,
+    )
     ax.grid(alpha=0.25)
     return _save(fig, path)
 
@@ -120,7 +136,7 @@ def plot_volatility(run: MethodRun, scenario: Scenario, path: Path) -> Path:
 def plot_timeline(run: MethodRun, scenario: Scenario, path: Path) -> Path:
     """Rows: ground-truth objects; filled markers: the memory's events; open rings: the true events."""
     plt = _pyplot()
-    from ltmem.evals.metrics import SCORED, track_to_object
+    from .metrics import SCORED, track_to_object
 
     mapping = track_to_object(run.export, scenario.ground_truth)
     objects = scenario.ground_truth.get("objects", [])
@@ -133,8 +149,15 @@ def plot_timeline(run: MethodRun, scenario: Scenario, path: Path) -> Path:
         ax.scatter(present, [i] * len(present), s=6, color="#cccccc", zorder=1)
     for e in scenario.ground_truth["events"]:
         if e["type"] in SCORED and e["object"] in row:
-            ax.scatter(e["session"], row[e["object"]], s=170, facecolors="none",
-                       edgecolors=EVENT_STYLE[e["type"]][1], linewidths=1.4, zorder=2)
+            ax.scatter(
+                e["session"],
+                row[e["object"]],
+                s=170,
+                facecolors="none",
+                edgecolors=EVENT_STYLE[e["type"]][1],
+                linewidths=1.4,
+                zorder=2,
+            )
     offsets: dict[tuple[int, int], int] = {}
     for e in run.export["events"]:
         if e["type"] not in SCORED or not e["track_id"]:
@@ -156,8 +179,9 @@ def plot_timeline(run: MethodRun, scenario: Scenario, path: Path) -> Path:
     ax.set_xlim(0.5, sessions + 0.8)
     ax.set_xlabel("session (grey dots: present; grey band: misaligned session)")
     ax.set_title(f"Events per object: {scenario.name}, {run.method} (filled) against the truth (rings)")
-    handles = [plt.Line2D([], [], marker=m, color=c, ls="", label=k) for k, (m, c) in EVENT_STYLE.items()
-               if k in SCORED]
+    handles = [
+        plt.Line2D([], [], marker=m, color=c, ls="", label=k) for k, (m, c) in EVENT_STYLE.items() if k in SCORED
+    ]
     handles.append(plt.Line2D([], [], marker="o", mfc="none", mec="#555", ls="", ms=10, label="true event"))
     ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.09), ncol=5, fontsize=8, frameon=False)
     ax.grid(axis="x", alpha=0.25)
@@ -220,8 +244,9 @@ def _object_panel(
             run_start: int | None = None
             for i, k in enumerate(ks):
                 kk = [x for x in kinds.get(k, []) if x != "NONE"]
-                quiet_next = i + 1 < len(ks) and ks[i + 1] == k + 1 and not [
-                    x for x in kinds.get(k + 1, []) if x != "NONE"]
+                quiet_next = (
+                    i + 1 < len(ks) and ks[i + 1] == k + 1 and not [x for x in kinds.get(k + 1, []) if x != "NONE"]
+                )
                 if kk:
                     names.append(f"S{k} {'+'.join(kk)}")
                 elif quiet_next:
@@ -230,9 +255,15 @@ def _object_panel(
                     names.append(f"S{run_start}-S{k}" if run_start is not None else f"S{k}")
                     run_start = None
             right = p[0] > (min(xs) + max(xs)) / 2  # labels point inwards, away from the colour bar
-            ax_xy.annotate(", ".join(names), (p[0], p[1]), xytext=(-6 if right else 6, -11 if right else 5),
-                           textcoords="offset points", fontsize=7, ha="right" if right else "left",
-                           fontweight="bold" if any("MOVE" in n for n in names) else "normal")
+            ax_xy.annotate(
+                ", ".join(names),
+                (p[0], p[1]),
+                xytext=(-6 if right else 6, -11 if right else 5),
+                textcoords="offset points",
+                fontsize=7,
+                ha="right" if right else "left",
+                fontweight="bold" if any("MOVE" in n for n in names) else "normal",
+            )
         ax_xy.margins(0.3)
         sm = plt.cm.ScalarMappable(cmap=cmap, norm=plt.Normalize(0, 1))
         ax_xy.figure.colorbar(sm, ax=ax_xy, fraction=0.04, pad=0.02, label="$V_t$")
@@ -265,7 +296,7 @@ def _object_panel(
 def plot_object(run: MethodRun, scenario: Scenario, object_id: str, path: Path) -> Path:
     """One object's positions (true, top view) coloured by our V_t, our events annotated (robot-dog figure)."""
     plt = _pyplot()
-    from ltmem.evals.metrics import track_to_object
+    from .metrics import track_to_object
 
     obj = next(o for o in scenario.ground_truth["objects"] if o["id"] == object_id)
     mapping = track_to_object(run.export, scenario.ground_truth)
@@ -276,15 +307,22 @@ def plot_object(run: MethodRun, scenario: Scenario, object_id: str, path: Path) 
     fig, (ax_xy, ax_v) = plt.subplots(1, 2, figsize=(11, 4.2), gridspec_kw={"width_ratios": [1.1, 1], "wspace": 0.45})
     title = f"{obj['label']} ({object_id}): true positions, colour = V_t (red static, blue volatile)"
     every = [p for o in scenario.ground_truth["objects"] for p in o.get("positions", [])]
-    _object_panel(ax_xy, ax_v, title, obj.get("positions", []), run.volatility.get(main or "", []), events,
-                  plane=plane_axes(every))
+    _object_panel(
+        ax_xy,
+        ax_v,
+        title,
+        obj.get("positions", []),
+        run.volatility.get(main or "", []),
+        events,
+        plane=plane_axes(every),
+    )
     fig.suptitle(f"{scenario.name}, {run.method}: Live / Delta / Meta memory of one object", fontsize=11)
     return _save(fig, path)
 
 
 def plot_metrics(evaluation: Evaluation, path: Path) -> Path:
     plt = _pyplot()
-    from ltmem.evals.harness import PAPER
+    from .harness import PAPER
 
     figures = evaluation.figures()
     keys = [("event_f1", "Event F1"), ("qa_event", "QA-Event"), ("qa_freq", "QA-Freq")]
@@ -328,17 +366,30 @@ def plot_occupancy(runs: Sequence[tuple[Scenario, MethodRun]], path: Path) -> Pa
         width = 0.4
         ax.bar([s - width / 2 for s in sessions], truth, width, color="#bbbbbb", label="true cars present")
         ax.bar([s + width / 2 for s in sessions], ours, width, color="#1f77b4", label=f"observed ({run.method} memory)")
-        labels = [f"S{i['index']}\n{i['metadata'].get('weekday', '')}\n{i['metadata'].get('time_of_day', '')}"
-                  for i in info]
+        labels = [
+            f"S{i['index']}\n{i['metadata'].get('weekday', '')}\n{i['metadata'].get('time_of_day', '')}" for i in info
+        ]
         ax.set_xticks(sessions)
         ax.set_xticklabels(labels, fontsize=7)
         if ours and max(ours) > 0:
             busiest = sessions[ours.index(max(ours))]
             quietest = sessions[ours.index(min(ours))]
-            ax.annotate("busiest", (busiest + width / 2, max(ours)), xytext=(0, 3), textcoords="offset points",
-                        ha="center", fontsize=7)
-            ax.annotate("quietest", (quietest + width / 2, min(ours)), xytext=(0, 3), textcoords="offset points",
-                        ha="center", fontsize=7)
+            ax.annotate(
+                "busiest",
+                (busiest + width / 2, max(ours)),
+                xytext=(0, 3),
+                textcoords="offset points",
+                ha="center",
+                fontsize=7,
+            )
+            ax.annotate(
+                "quietest",
+                (quietest + width / 2, min(ours)),
+                xytext=(0, 3),
+                textcoords="offset points",
+                ha="center",
+                fontsize=7,
+            )
         ax.set_ylabel("cars")
         ax.set_ylim(0, max([*truth, *ours, 1]) * 1.15)
         ax.set_title(f"Occupancy per session: {scenario.name}", fontsize=10)
@@ -378,8 +429,12 @@ def write_plots(evaluation: Evaluation, out_dir: str | Path) -> list[Path]:
 
 # -- replay --------------------------------------------------------------------------------------------------------
 
-REPLAY_VOLATILITY = (("lab-l", "brown basket"), ("lab-s", "fire extinguisher"), ("lab-l", "green chair"),
-                     ("lab-l", "printer"))
+REPLAY_VOLATILITY = (
+    ("lab-l", "brown basket"),
+    ("lab-s", "fire extinguisher"),
+    ("lab-l", "green chair"),
+    ("lab-l", "printer"),
+)
 """The paper's four representative volatility dynamics."""
 
 
@@ -419,8 +474,9 @@ def write_replay_plots(report: dict[str, Any], out_dir: str | Path) -> list[Path
         ax.grid(alpha=0.25)
     axes[0].set_ylabel("$V_t$")
     axes[0].legend(fontsize=8)
-    fig.suptitle("Volatility on the authors' data: ours against their published run (main track per object)",
-                 fontsize=11)
+    fig.suptitle(
+        "Volatility on the authors' data: ours against their published run (main track per object)", fontsize=11
+    )
     fig.tight_layout()
     written.append(_save(fig, out / "replay-volatility.png"))
     for env, name in (("lab-s", "robot dog"),):
@@ -433,10 +489,16 @@ def write_replay_plots(report: dict[str, Any], out_dir: str | Path) -> list[Path
             1, 2, figsize=(11, 4.2), gridspec_kw={"width_ratios": [1.1, 1], "wspace": 0.45}
         )
         events = [(k, ev) for k, ev in enumerate(obj["events_ours"], start=1) if ev]
-        _object_panel(ax_xy, ax_v, f"{name} ({env}): published positions (floor plane), colour = our V_t",
-                      obj["positions"], [tuple(p) for p in obj["volatility_history_ours"]],  # type: ignore[misc]
-                      events, other_volatility=[tuple(p) for p in obj["volatility_history_theirs"]],  # type: ignore[misc]
-                      plane=plane_axes(every))
+        _object_panel(
+            ax_xy,
+            ax_v,
+            f"{name} ({env}): published positions (floor plane), colour = our V_t",
+            obj["positions"],
+            [tuple(p) for p in obj["volatility_history_ours"]],  # type: ignore[misc]
+            events,
+            other_volatility=[tuple(p) for p in obj["volatility_history_theirs"]],  # type: ignore[misc]
+            plane=plane_axes(every),
+        )
         fig.suptitle(f"{env} {name} ({how}): our events (labels) and V_t against the authors' V_t", fontsize=11)
         written.append(_save(fig, out / f"replay-{env}-{_slug(name)}.png"))
     return written
@@ -448,7 +510,7 @@ def write_replay_plots(report: dict[str, Any], out_dir: str | Path) -> list[Path
 def plot_stress(report: StressReport, path: Path) -> Path:
     """Grouped bars: event F1 of each stress method per family / level; families separated by gaps."""
     plt = _pyplot()
-    from ltmem.evals.stress import STRESS_METHODS
+    from .stress import STRESS_METHODS
 
     results = report.results
     xs: list[float] = []

@@ -26,10 +26,10 @@ from typing import Any
 
 import numpy as np
 
-from ltmem.evals import catalog
-from ltmem.evals.groundtruth import observed, placements_by_object
-from ltmem.evals.scene import Scene
-from ltmem.models import ASK_TYPES, Vec3
+from ..models import ASK_TYPES, Vec3
+from . import catalog
+from .groundtruth import observed, placements_by_object
+from .scene import Scene
 
 QA_TYPES = ASK_TYPES
 
@@ -256,9 +256,7 @@ def lab_questions(
     (catalog.POSITION_QA_SIGMA_M); large objects still get every yes/no and count question."""
     f = _Facts(scene, events)
     out: list[dict[str, Any]] = []
-    precise = {
-        o.id for o in scene.objects if catalog.position_sigma_m(o.size_m, noise) <= catalog.POSITION_QA_SIGMA_M
-    }
+    precise = {o.id for o in scene.objects if catalog.position_sigma_m(o.size_m, noise) <= catalog.POSITION_QA_SIGMA_M}
 
     def ask(
         qtype: str,
@@ -511,6 +509,7 @@ def _last_known(f: _Facts, oid: str, t: int) -> tuple[bool, Vec3 | None]:
         if s in f.regular and f.pos[oid][s] is None and f.first(oid) is not None and f.first(oid) <= s:  # type: ignore[operator]
             return False, None
     return False, None
+
 
 def parking_questions(rng: np.random.Generator, scene: Scene) -> list[dict[str, Any]]:
     """Spatial statistics: the busiest and the quietest session, each in several wordings."""

@@ -31,9 +31,9 @@ from typing import Any
 
 import numpy as np
 
-from ltmem.evals.scene import Scene, SceneObject, SessionTruth
-from ltmem.perception.geometry import apply, inverse, make_sim3, rot_z
-from ltmem.perception.recording import Intrinsics, RecordingWriter
+from ..perception.geometry import apply, inverse, make_sim3, rot_z
+from ..perception.recording import Intrinsics, RecordingWriter
+from .scene import Scene, SceneObject, SessionTruth
 
 __all__ = ["RenderConfig", "render_scene", "render_session"]
 
@@ -71,11 +71,20 @@ def _box_mesh(size: tuple[float, float, float], centre: np.ndarray, yaw: float) 
     corners = np.array([[x, y, z] for x in (-0.5, 0.5) for y in (-0.5, 0.5) for z in (-0.5, 0.5)]) * [sx, sy, sz]
     tris = np.array(
         [
-            [0, 2, 1], [1, 2, 3], [4, 5, 6], [5, 7, 6],  # x faces
-            [0, 1, 4], [1, 5, 4], [2, 6, 3], [3, 6, 7],  # y faces
-            [0, 4, 2], [2, 4, 6], [1, 3, 5], [3, 7, 5],  # z faces
+            [0, 2, 1],
+            [1, 2, 3],
+            [4, 5, 6],
+            [5, 7, 6],  # x faces
+            [0, 1, 4],
+            [1, 5, 4],
+            [2, 6, 3],
+            [3, 6, 7],  # y faces
+            [0, 4, 2],
+            [2, 4, 6],
+            [1, 3, 5],
+            [3, 7, 5],  # z faces
         ]
-    )  # fmt: skip
+    )
     return corners @ rot_z(yaw).T + centre, tris
 
 

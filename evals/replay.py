@@ -24,7 +24,7 @@ from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
 
-from ltmem.evals import ltmem_demo, metrics
+from . import ltmem_demo, metrics
 
 SCORED = metrics.SCORED
 
@@ -63,7 +63,7 @@ APPEARANCES = ("image", "none")
 def documents(env: str, root: Path, appearance: str = "image") -> list[dict[str, Any]]:
     """Session documents; with `image`, visual embeddings computed from the observation frames replace the
     image paths."""
-    from ltmem.perception.embedding import embed_image_file
+    from ..perception.embedding import embed_image_file
 
     docs = ltmem_demo.sessions_from_memory(env, root, images=appearance == "image")
     for doc in docs:
@@ -108,20 +108,21 @@ def _facts(objects: list[dict[str, Any]]) -> dict[str, tuple[str, bool]]:
     if printer is not None and printer["volatility_ours"] is not None:
         ok = printer["volatility_ours"] < 0.25 and printer["moves_ours"] == 0
         out["printer is a usable landmark"] = (
-            f"V {printer['volatility_ours']:.2f}, {printer['moves_ours']} moves, {len(printer['tracks'])} track(s)", ok
+            f"V {printer['volatility_ours']:.2f}, {printer['moves_ours']} moves, {len(printer['tracks'])} track(s)",
+            ok,
         )
     return out
 
 
 def replay_environment(env: str, root: Path, workdir: Path, appearance: str = "image") -> dict[str, Any]:
     """Ingest one environment and compare it with the authors' run (see the module docstring)."""
-    from ltmem.commands.shipped import Ingestor
-    from ltmem.errors import LtMemError
-    from ltmem.ingestion.session_files import session_from_document
-    from ltmem.store.sqlite import SqliteStore
-    from ltmem.store.vectors import ChromaIndex
-    from ltmem.tools.ask import ask
-    from ltmem.tools.memory import Memory
+    from ..commands.shipped import Ingestor
+    from ..errors import LtMemError
+    from ..ingestion.session_files import session_from_document
+    from ..store.sqlite import SqliteStore
+    from ..store.vectors import ChromaIndex
+    from ..tools.ask import ask
+    from ..tools.memory import Memory
 
     memory = ltmem_demo.load_memory(env, root)
     truth = authors_truth(env, memory)
@@ -157,9 +158,9 @@ def replay_environment(env: str, root: Path, workdir: Path, appearance: str = "i
                 "moves_theirs": int(obj.get("moveCount", 0)),
                 "volatility_ours": None if ours_v is None else round(float(ours_v), 4),
                 "volatility_theirs": float(obj.get("finalVolatility", math.nan)),
-                "volatility_history_ours": [
-                    [s, round(v, 4)] for s, v in history.get(main["track_id"], [])
-                ] if main else [],
+                "volatility_history_ours": [[s, round(v, 4)] for s, v in history.get(main["track_id"], [])]
+                if main
+                else [],
                 "volatility_history_theirs": [
                     [k, (obj["sessions"].get(s) or {}).get("volatility")]
                     for k, s in enumerate(memory["sessions"], start=1)
@@ -168,9 +169,7 @@ def replay_environment(env: str, root: Path, workdir: Path, appearance: str = "i
                 "events_ours": [
                     "+".join(ours_events.get((name, k), [])) or None for k in range(1, len(memory["sessions"]) + 1)
                 ],
-                "positions": [
-                    (obj["sessions"].get(s) or {}).get("position") for s in memory["sessions"]
-                ],
+                "positions": [(obj["sessions"].get(s) or {}).get("position") for s in memory["sessions"]],
             }
         )
     disagreements = []
@@ -184,9 +183,15 @@ def replay_environment(env: str, root: Path, workdir: Path, appearance: str = "i
     rho = _spearman([a for a, _ in paired], [b for _, b in paired])
     facts = _facts(objects)
     qualitative = [
-        {"claim": claim, "question": question, "expected": expected, "answer": answers.get(claim),
-         "agrees": _matches(answers.get(claim), expected), "memory_fact": facts.get(claim, (None, False))[0],
-         "memory_agrees": facts.get(claim, (None, False))[1]}
+        {
+            "claim": claim,
+            "question": question,
+            "expected": expected,
+            "answer": answers.get(claim),
+            "agrees": _matches(answers.get(claim), expected),
+            "memory_fact": facts.get(claim, (None, False))[0],
+            "memory_agrees": facts.get(claim, (None, False))[1],
+        }
         for q_env, claim, question, expected in QUALITATIVE
         if q_env == env
     ]
@@ -217,7 +222,7 @@ def replay_demo(
 ) -> dict[str, Any]:
     """Replay Lab-S and Lab-L from the demo folder `root`, once per appearance mode (`image` first: the
     primary replay); InputError when the data is not there."""
-    from ltmem.errors import InputError
+    from ..errors import InputError
 
     root = Path(root)
     missing = [e for e in ltmem_demo.ENVIRONMENTS if not (root / f"{e}-memory.json").is_file()]

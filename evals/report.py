@@ -6,9 +6,9 @@ from __future__ import annotations
 from collections.abc import Iterator
 from typing import Any
 
-from ltmem.evals import metrics
-from ltmem.evals.harness import LABELS, Evaluation
-from ltmem.evals.scoring import PAPER, QA_TYPE_ORDER
+from . import metrics
+from .harness import LABELS, Evaluation
+from .scoring import PAPER, QA_TYPE_ORDER
 
 
 def _fmt(value: float | None, digits: int = 3) -> str:
@@ -72,8 +72,11 @@ def format_tables(evaluation: Evaluation) -> str:
         out += list(_rows(headers, [row(m) for m in main])) if main else ["(no main-table method run)"]
         if "full+llm" in main:
             llm = evaluation.llm_row()
-            out += ["", f"LLM judge row: {llm['label']}; not compared with the paper's Gemini figures; tokens "
-                    f"counted by {llm['tokens_counted_by']}."]
+            out += [
+                "",
+                f"LLM judge row: {llm['label']}; not compared with the paper's Gemini figures; tokens "
+                f"counted by {llm['tokens_counted_by']}.",
+            ]
         out += ["", "Ablation", ""]
         out += list(_rows(headers[:7], [row(m)[:7] for m in ablation])) if ablation else ["(no ablation method run)"]
     extra_headers = ["Method", "Precision", "Recall", "QA-Live", "QA-More", "QA-Stats", "Purity", "Tracks/object"]

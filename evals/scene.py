@@ -7,7 +7,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
-from ltmem.models import Vec3
+from ..models import Vec3
 
 Box6 = tuple[float, float, float, float, float, float]
 Shape = Literal["box", "cylinder", "sphere"]

@@ -18,10 +18,10 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from ltmem.config import DEFAULT_CONFIG, Config
-from ltmem.errors import InputError, LtMemError
-from ltmem.evals import metrics
-from ltmem.evals.metrics import EventScore, QaScore
+from ..config import DEFAULT_CONFIG, Config
+from ..errors import InputError, LtMemError
+from . import metrics
+from .metrics import EventScore, QaScore
 
 log = logging.getLogger(__name__)
 
@@ -150,8 +150,8 @@ class MethodRun:
 
 
 def _answer_questions(store: Any, items: list[dict[str, Any]], environment: str) -> tuple[dict[str, Any], int]:
-    from ltmem.tools.ask import ask
-    from ltmem.tools.memory import Memory
+    from ..tools.ask import ask
+    from ..tools.memory import Memory
 
     memory = Memory(store)
     answers: dict[str, Any] = {}
@@ -188,7 +188,7 @@ def run_method(
     started = time.perf_counter()
     truth = scenario.ground_truth
     if method in ("geometric", "naive"):
-        from ltmem.evals.baselines import geometric_export, naive_export
+        from .baselines import geometric_export, naive_export
 
         docs = [json.loads(p.read_text(encoding="utf-8")) for p in scenario.session_paths]
         if method == "geometric":
@@ -208,27 +208,27 @@ def run_method(
 
     import tempfile
 
-    from ltmem.commands.shipped import Ingestor
-    from ltmem.ingestion.ingestor import load_all
-    from ltmem.store.sqlite import SqliteStore
+    from ..commands.shipped import Ingestor
+    from ..ingestion.ingestor import load_all
+    from ..store.sqlite import SqliteStore
 
     workdir.mkdir(parents=True, exist_ok=True)
     workdir = Path(tempfile.mkdtemp(prefix=method.replace("+", "-") + "-", dir=workdir))
     judge = None
     with ExitStack() as stack:
         if method == "full+llm":
-            from ltmem.llm.client import LlmClient, LlmConfig
-            from ltmem.llm.judge import LlmJudge
+            from ..llm.client import LlmClient, LlmConfig
+            from ..llm.judge import LlmJudge
 
             if llm_base_url is None:
-                from ltmem.evals.llm_endpoint import ScriptedJudgeEndpoint
+                from .llm_endpoint import ScriptedJudgeEndpoint
 
                 llm_base_url = stack.enter_context(ScriptedJudgeEndpoint()).base_url
             client = stack.enter_context(LlmClient(LlmConfig(base_url=llm_base_url, model="scripted")))
             judge = LlmJudge(client)
         index = None
         if use_chroma:
-            from ltmem.store.vectors import ChromaIndex
+            from ..store.vectors import ChromaIndex
 
             index = ChromaIndex(workdir)
         store = stack.enter_context(SqliteStore(workdir))
@@ -312,6 +312,10 @@ def pooled_by_type(runs: Sequence[MethodRun]) -> dict[str, dict[str, Any]] | Non
     }
 
 
-QA_TYPE_ORDER = {t: i for i, t in enumerate(metrics.QA_EVENT_TYPES + metrics.QA_FREQ_TYPES + metrics.QA_LIVE_TYPES
-                                          + metrics.QA_STATS_TYPES)}
+QA_TYPE_ORDER = {
+    t: i
+    for i, t in enumerate(
+        metrics.QA_EVENT_TYPES + metrics.QA_FREQ_TYPES + metrics.QA_LIVE_TYPES + metrics.QA_STATS_TYPES
+    )
+}
 """The order in which tables list query types."""

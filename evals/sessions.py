@@ -10,8 +10,8 @@ from typing import Any
 
 import numpy as np
 
-from ltmem.evals.scene import Box6, Misalignment, Placement, SessionTruth
-from ltmem.models import Vec3
+from ..models import Vec3
+from .scene import Box6, Misalignment, Placement, SessionTruth
 
 COVERAGE_MARGIN_M = 1.0
 START = datetime(2026, 3, 2)  # a Monday

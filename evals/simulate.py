@@ -31,17 +31,17 @@ from typing import Any
 
 import numpy as np
 
-from ltmem.errors import InputError
-from ltmem.evals import catalog, lab
-from ltmem.evals.groundtruth import build_ground_truth, derive_events, observed
-from ltmem.evals.parking import ENVIRONMENT as PARKING_ENVIRONMENT
-from ltmem.evals.parking import build_parking_scene
-from ltmem.evals.qa import lab_questions, parking_questions
-from ltmem.evals.scene import Misalignment, Placement, Scene, SceneObject, SimulationResult
-from ltmem.evals.sessions import aabb
-from ltmem.evals.variations import Embed, Embedder, Variations, default_embed
-from ltmem.evals.writer import readable_json, session_filename, summary, write_simulation
-from ltmem.models import SESSION_SCHEMA, Vec3
+from ..errors import InputError
+from ..models import SESSION_SCHEMA, Vec3
+from . import catalog, lab
+from .groundtruth import build_ground_truth, derive_events, observed
+from .parking import ENVIRONMENT as PARKING_ENVIRONMENT
+from .parking import build_parking_scene
+from .qa import lab_questions, parking_questions
+from .scene import Misalignment, Placement, Scene, SceneObject, SimulationResult
+from .sessions import aabb
+from .variations import Embed, Embedder, Variations, default_embed
+from .writer import readable_json, session_filename, summary, write_simulation
 
 __all__ = [
     "LAB_ENVIRONMENT",

@@ -28,10 +28,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ltmem.errors import InputError
-from ltmem.evals import scoring
-from ltmem.evals.scoring import MethodRun, Scenario
-from ltmem.evals.simulate import simulate, write_simulation
+from ..errors import InputError
+from . import scoring
+from .scoring import MethodRun, Scenario
+from .simulate import simulate, write_simulation
 
 STRESS_METHODS = ("full", "no-appearance", "naive")
 """The three methods of every row, in column order."""
@@ -283,8 +283,18 @@ def _run(method: str, scenario: Scenario, plain: Scenario, memories: Path) -> Me
 
 # -- reporting ---------------------------------------------------------------------------------------------------
 
-HEADERS = ["Family", "Level", "Events", "full", "no-appearance", "naive", "Tracks/object", "Misaligned caught",
-           "Healthy held", "(no-appearance)"]
+HEADERS = [
+    "Family",
+    "Level",
+    "Events",
+    "full",
+    "no-appearance",
+    "naive",
+    "Tracks/object",
+    "Misaligned caught",
+    "Healthy held",
+    "(no-appearance)",
+]
 
 
 def _ratio(a: int, b: int) -> str:

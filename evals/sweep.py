@@ -57,8 +57,8 @@ class Sweep:
 
 def tuning_scenarios(kind: str, workdir: Path, seeds: Sequence[int] = TUNING_SEEDS) -> list[Any]:
     """Simulate the tuning scenes of one kind into `workdir` (lab scenes for `instance`, parking for `statistics`)."""
-    from ltmem.evals.scoring import load_scenario
-    from ltmem.evals.simulate import simulate, write_simulation
+    from .scoring import load_scenario
+    from .simulate import simulate, write_simulation
 
     scene = "lab" if kind == "instance" else "parking"
     out = []
@@ -80,7 +80,7 @@ def sweep(
     """Run `method` at every threshold on the tuning `scenarios` and pool its Event F1 per threshold."""
     from tqdm import tqdm
 
-    from ltmem.evals.scoring import pooled, run_method
+    from .scoring import pooled, run_method
 
     f1 = []
     # a bar on a terminal only (disable=None): the sweep is the longest part of a default `ltmem eval`

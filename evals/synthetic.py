@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 
-from ltmem.evals.scene import Placement, Scene, SceneObject, SessionTruth, Shape
+from .scene import Placement, Scene, SceneObject, SessionTruth, Shape
 
 __all__ = ["make_scene"]
 

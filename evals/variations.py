@@ -14,8 +14,8 @@ from typing import Literal
 
 import numpy as np
 
-from ltmem.errors import InputError
-from ltmem.evals import catalog, label_variants
+from ..errors import InputError
+from . import catalog, label_variants
 
 Embedder = Literal["default", "clip-like"]
 EMBEDDERS: tuple[str, ...] = ("default", "clip-like")

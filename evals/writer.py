@@ -8,7 +8,7 @@ import re
 from pathlib import Path
 from typing import Any
 
-from ltmem.evals.scene import SimulationResult
+from .scene import SimulationResult
 
 
 def session_filename(environment: str, index: int, total: int) -> str:

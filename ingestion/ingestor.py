@@ -19,16 +19,16 @@ from typing import Any
 
 import numpy as np
 
-from ltmem.config import DEFAULT_CONFIG, Config
-from ltmem.errors import ConflictError, InputError
-from ltmem.ingestion.session_files import LoadedSession, load_session, session_from_document
-from ltmem.memory import volatility as vol
-from ltmem.memory.engine import SessionOutcome, process_session
-from ltmem.memory.judge import Judge
-from ltmem.memory.labels import LabelSimilarity
-from ltmem.memory.reid import ExactRetriever
-from ltmem.memory.state import EnvironmentState
-from ltmem.store.base import SqlStore
+from ..config import DEFAULT_CONFIG, Config
+from ..errors import ConflictError, InputError
+from ..memory import volatility as vol
+from ..memory.engine import SessionOutcome, process_session
+from ..memory.judge import Judge
+from ..memory.labels import LabelSimilarity
+from ..memory.reid import ExactRetriever
+from ..memory.state import EnvironmentState
+from ..store.base import SqlStore
+from .session_files import LoadedSession, load_session, session_from_document
 
 log = logging.getLogger(__name__)
 

@@ -16,9 +16,9 @@ from typing import Any
 import numpy as np
 import pydantic
 
-from ltmem.errors import InputError
-from ltmem.models import Coverage, Observation, SessionFile, SessionInfo
-from ltmem.schemas import load_schema
+from ..errors import InputError
+from ..models import Coverage, Observation, SessionFile, SessionInfo
+from ..schemas import load_schema
 
 MAX_FILE_BYTES = 512 * 1024 * 1024
 MAX_COORDINATE_M = 1.0e6
@@ -200,9 +200,7 @@ def validate_document(document: Any, file: str, base_dir: Path | None = None) ->
             value = obs.get(key)
             values = value if isinstance(value, list) else [] if value is None else [value]
             if any(abs(x) > MAX_COORDINATE_M for x in values):
-                raise InputError(
-                    f"{key} must lie within +-{MAX_COORDINATE_M:g} m", file=file, field=f"{where}.{key}"
-                )
+                raise InputError(f"{key} must lie within +-{MAX_COORDINATE_M:g} m", file=file, field=f"{where}.{key}")
         image = obs.get("image")
         if image is not None:
             p = Path(image)

@@ -15,7 +15,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
-from ltmem.errors import LtMemError
+from ..errors import LtMemError
 
 if TYPE_CHECKING:  # httpx costs ~70 ms to import; only the LLM path needs it
     import httpx

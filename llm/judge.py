@@ -17,11 +17,11 @@ from typing import Any
 
 import jsonschema
 
-from ltmem import prompts
-from ltmem.llm.client import LlmClient, LlmError
-from ltmem.memory.judge import JudgeCase, JudgeVerdict
-from ltmem.memory.labels import label_key, normalise
-from ltmem.models import Decision
+from .. import prompts
+from ..memory.judge import JudgeCase, JudgeVerdict
+from ..memory.labels import label_key, normalise
+from ..models import Decision
+from .client import LlmClient, LlmError
 
 log = logging.getLogger(__name__)
 

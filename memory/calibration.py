@@ -35,11 +35,11 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ltmem.memory.labels import LabelMatcher, label_key
-from ltmem.models import Observation, Status
+from ..models import Observation, Status
+from .labels import LabelMatcher, label_key
 
 if TYPE_CHECKING:  # the state holds the samples; only the types are needed here
-    from ltmem.memory.state import EnvironmentState, TrackState
+    from .state import EnvironmentState, TrackState
 
 MAX_POSITIVES = 2000
 MAX_NEGATIVES = 4000
@@ -151,9 +151,7 @@ class Calibration:
             return cls(positives=n_pos, negatives=n_neg, compatible_negatives=n_comp)
         alpha = n_comp / (n_comp + COMPATIBLE_PRIOR) if n_neg else 1.0
         neg = np.concatenate([neg_all, comp])
-        neg_w = np.concatenate(
-            [np.full(n_neg, (1.0 - alpha) / max(n_neg, 1)), np.full(n_comp, alpha / max(n_comp, 1))]
-        )
+        neg_w = np.concatenate([np.full(n_neg, (1.0 - alpha) / max(n_neg, 1)), np.full(n_comp, alpha / max(n_comp, 1))])
         auc = _auc(pos, neg, neg_w)
         informativeness = max(0.0, 2.0 * auc - 1.0) * n_pos / (n_pos + POSITIVE_PRIOR)
         # Class-balanced density ratio on Fisher's z = atanh(cos), smoothed by kernels (so that a cosine just

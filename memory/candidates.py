@@ -13,8 +13,8 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from ltmem.errors import InputError
-from ltmem.memory import queries as q
+from ..errors import InputError
+from . import queries as q
 
 _NEAR = re.compile(r"\b(?:near|next to|beside|by|close to)\s+(?:the\s+)?([a-z][a-z ]{1,40}?)\s*[?.!,]?$", re.I)
 _TRACK = re.compile(r"\bT\d{3,}\b")

@@ -13,18 +13,8 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from ltmem.config import DEFAULT_CONFIG, Config
-from ltmem.memory import volatility as vol
-from ltmem.memory.calibration import collect_samples
-from ltmem.memory.geometry import Box6, as_vec3, unit
-from ltmem.memory.integrity import IntegrityCheck, RigidCorrection, check
-from ltmem.memory.judge import DeterministicJudge, Judge
-from ltmem.memory.labels import LabelMatcher, LabelSimilarity
-from ltmem.memory.policy import Policy, tolerance_m
-from ltmem.memory.queries import environment_sigma_m
-from ltmem.memory.reid import Assignment, AssociationResult, Retriever, associate
-from ltmem.memory.state import EnvironmentState, TrackState
-from ltmem.models import (
+from ..config import DEFAULT_CONFIG, Config
+from ..models import (
     Action,
     Decision,
     Event,
@@ -36,6 +26,16 @@ from ltmem.models import (
     SessionRecord,
     Status,
 )
+from . import volatility as vol
+from .calibration import collect_samples
+from .geometry import Box6, as_vec3, unit
+from .integrity import IntegrityCheck, RigidCorrection, check
+from .judge import DeterministicJudge, Judge
+from .labels import LabelMatcher, LabelSimilarity
+from .policy import Policy, tolerance_m
+from .queries import environment_sigma_m
+from .reid import Assignment, AssociationResult, Retriever, associate
+from .state import EnvironmentState, TrackState
 
 
 @dataclass

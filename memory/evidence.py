@@ -17,11 +17,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ltmem.config import ReidConfig
-from ltmem.memory.calibration import Calibration
-from ltmem.memory.geometry import distance
-from ltmem.memory.state import TrackState
-from ltmem.models import Status
+from ..config import ReidConfig
+from ..models import Status
+from .calibration import Calibration
+from .geometry import distance
+from .state import TrackState
 
 
 @dataclass(frozen=True)

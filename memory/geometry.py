@@ -7,7 +7,7 @@ from collections.abc import Iterable, Sequence
 
 import numpy as np
 
-from ltmem.models import Vec3
+from ..models import Vec3
 
 Box6 = Sequence[float]
 

@@ -35,11 +35,11 @@ from scipy.stats import chi2
 from scipy.stats import norm as normal
 from scipy.stats import t as student_t
 
-from ltmem.config import AlignmentConfig
-from ltmem.memory.labels import LabelMatcher, label_key
-from ltmem.memory.queries import CHI3_MEDIAN
-from ltmem.memory.state import EnvironmentState
-from ltmem.models import IntegrityStatus, Observation, Status
+from ..config import AlignmentConfig
+from ..models import IntegrityStatus, Observation, Status
+from .labels import LabelMatcher, label_key
+from .queries import CHI3_MEDIAN
+from .state import EnvironmentState
 
 
 @dataclass(frozen=True)
@@ -242,8 +242,7 @@ def _anchor_noise(tracks: Sequence[Any], fallback: float, floor: float) -> tuple
     A lucky anchor is not shrunk toward the others (objects of different sizes differ by a factor of ten): the
     verdict's drop-one test keeps it from deciding alone."""
     own = [
-        max(float(np.median(t.residuals_m)) / CHI3_MEDIAN, floor) if len(t.residuals_m) >= 2 else None
-        for t in tracks
+        max(float(np.median(t.residuals_m)) / CHI3_MEDIAN, floor) if len(t.residuals_m) >= 2 else None for t in tracks
     ]
     known = [x for x in own if x is not None]
     typical = float(np.median(known)) if known else max(fallback, floor)

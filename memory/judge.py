@@ -9,8 +9,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Protocol
 
-from ltmem.config import ReidConfig
-from ltmem.models import Decision
+from ..config import ReidConfig
+from ..models import Decision
 
 
 @dataclass(frozen=True)

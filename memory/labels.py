@@ -24,7 +24,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from ltmem.config import ReidConfig
+from ..config import ReidConfig
 
 _ARTICLES = {"the", "a", "an", "my", "our", "that", "this"}
 _WORD = re.compile(r"[a-z0-9]+")

@@ -24,12 +24,12 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from ltmem.config import ChangeConfig, Config
-from ltmem.memory import volatility as vol
-from ltmem.memory.geometry import Box6, as_vec3, distance, mean_vec3, observed
-from ltmem.memory.queries import CHI3_MEDIAN
-from ltmem.memory.state import PendingSession, TrackState
-from ltmem.models import Action, Event, EventType, Hypothesis, Observation, Status, Vec3
+from ..config import ChangeConfig, Config
+from ..models import Action, Event, EventType, Hypothesis, Observation, Status, Vec3
+from . import volatility as vol
+from .geometry import Box6, as_vec3, distance, mean_vec3, observed
+from .queries import CHI3_MEDIAN
+from .state import PendingSession, TrackState
 
 
 def motion_tolerance_m(

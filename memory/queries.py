@@ -12,13 +12,14 @@ from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, Protocol
 
+from ..models import STATE_CHANGES, EventType, Vec3
+
 # Re-exported: the query side names labels through here, with the one key of ltmem.memory.labels.
-from ltmem.memory.labels import label_key as label_key
-from ltmem.memory.labels import normalise as normalise
-from ltmem.memory.labels import singular as singular
-from ltmem.memory.labels import squash as squash
-from ltmem.memory.volatility import stability as stability
-from ltmem.models import STATE_CHANGES, EventType, Vec3
+from .labels import label_key as label_key
+from .labels import normalise as normalise
+from .labels import singular as singular
+from .labels import squash as squash
+from .volatility import stability as stability
 
 PLACING_EVENTS = (EventType.APPEAR, EventType.REAPPEAR, EventType.MOVE)
 

@@ -22,13 +22,13 @@ from typing import Any, Protocol
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from ltmem.config import Config
-from ltmem.memory import evidence as ev
-from ltmem.memory.calibration import Calibration
-from ltmem.memory.judge import CandidateEvidence, Judge, JudgeCase
-from ltmem.memory.labels import LabelMatcher, label_key
-from ltmem.memory.state import EnvironmentState, TrackState
-from ltmem.models import Decision, Observation
+from ..config import Config
+from ..models import Decision, Observation
+from . import evidence as ev
+from .calibration import Calibration
+from .judge import CandidateEvidence, Judge, JudgeCase
+from .labels import LabelMatcher, label_key
+from .state import EnvironmentState, TrackState
 
 
 class Retriever(Protocol):

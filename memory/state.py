@@ -9,8 +9,8 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from ltmem.memory.calibration import CalibrationSamples
-from ltmem.models import Hypothesis, Status, Vec3
+from ..models import Hypothesis, Status, Vec3
+from .calibration import CalibrationSamples
 
 
 @dataclass

@@ -14,9 +14,9 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from ltmem.config import VolatilityConfig
-from ltmem.memory.labels import label_words
-from ltmem.models import EventType, Stability
+from ..config import VolatilityConfig
+from ..models import EventType, Stability
+from .labels import label_words
 
 # V0 by label: how often such an object is moved in an ordinary indoor space. Matched by whole words
 # on the label's words (ltmem.memory.labels), longest key first, so "office chair" beats "chair".

@@ -36,7 +36,7 @@ from typing import Any
 
 import numpy as np
 
-from ltmem.perception.geometry import (
+from .geometry import (
     apply,
     compose,
     from_gtsam,
@@ -47,7 +47,7 @@ from ltmem.perception.geometry import (
     to_gtsam,
     umeyama,
 )
-from ltmem.perception.lift import LiftedSession
+from .lift import LiftedSession
 
 log = logging.getLogger(__name__)
 

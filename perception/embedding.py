@@ -23,7 +23,7 @@ from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from ltmem.errors import InputError
+from ..errors import InputError
 
 if TYPE_CHECKING:
     import onnxruntime

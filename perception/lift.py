@@ -25,8 +25,8 @@ from typing import Any
 
 import numpy as np
 
-from ltmem.perception.embedding import ClassicalEmbedder, Embedder
-from ltmem.perception.recording import Frame, Recording
+from .embedding import ClassicalEmbedder, Embedder
+from .recording import Frame, Recording
 
 log = logging.getLogger(__name__)
 

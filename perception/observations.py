@@ -19,8 +19,8 @@ from typing import Any
 
 import numpy as np
 
-from ltmem.perception.geometry import apply
-from ltmem.perception.lift import LiftedObject, LiftedSession
+from .geometry import apply
+from .lift import LiftedObject, LiftedSession
 
 __all__ = ["coverage_boxes", "object_geometry", "session_document"]
 

@@ -13,12 +13,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ltmem.errors import InputError
-from ltmem.perception.align import AlignConfig, AlignmentResult, align_sessions
-from ltmem.perception.embedding import ClassicalEmbedder, Embedder, describe
-from ltmem.perception.lift import LiftConfig, LiftedSession, lift_recording
-from ltmem.perception.observations import session_document
-from ltmem.perception.recording import Recording
+from ..errors import InputError
+from .align import AlignConfig, AlignmentResult, align_sessions
+from .embedding import ClassicalEmbedder, Embedder, describe
+from .lift import LiftConfig, LiftedSession, lift_recording
+from .observations import session_document
+from .recording import Recording
 
 log = logging.getLogger(__name__)
 
@@ -76,7 +76,7 @@ def perceive(
     the session files."""
     from tqdm import tqdm
 
-    from ltmem.ingestion.session_files import validate_document
+    from ..ingestion.session_files import validate_document
 
     paths = expand_recordings(recordings)
     recs = [Recording(p) for p in paths]
@@ -102,9 +102,14 @@ def perceive(
     with tqdm(total=len(recs), desc="sessions", unit="session", file=sys.stderr, disable=disable, position=0) as bar:
         for rec in sorted(recs, key=lambda r: (r.environment, r.index)):
             with tqdm(
-                total=len(rec), desc=f"{rec.session_id} frames", unit="frame", file=sys.stderr, leave=False,
-                disable=disable, position=1,
-            ) as fbar:  # fmt: skip
+                total=len(rec),
+                desc=f"{rec.session_id} frames",
+                unit="frame",
+                file=sys.stderr,
+                leave=False,
+                disable=disable,
+                position=1,
+            ) as fbar:
                 lifted.append(lift_recording(rec, config=lift_config, embedder=emb, progress=fbar.update))
             bar.update(1)
     seconds["lift"] = time.perf_counter() - t0

@@ -41,7 +41,7 @@ from typing import Any
 
 import numpy as np
 
-from ltmem.errors import InputError
+from ..errors import InputError
 
 __all__ = [
     "FORMAT",

@@ -25,15 +25,15 @@ from mcp.server.mcpserver.resources import FunctionResource
 from mcp.server.mcpserver.tools import Tool
 from mcp_types import CallToolResult, TextContent, ToolAnnotations
 
-from ltmem import __version__, prompts
-from ltmem.config import Config
-from ltmem.errors import LtMemError
-from ltmem.store.location import Location, parse_location
-from ltmem.tools import registry
-from ltmem.tools.calls import LocalResult, failure_message
-from ltmem.tools.embedding import TextEmbedder, get_embedder
-from ltmem.tools.memory import Memory, StoreReader
-from ltmem.tools.registry import ToolSpec
+from .. import __version__, prompts
+from ..config import Config
+from ..errors import LtMemError
+from ..store.location import Location, parse_location
+from ..tools import registry
+from ..tools.calls import LocalResult, failure_message
+from ..tools.embedding import TextEmbedder, get_embedder
+from ..tools.memory import Memory, StoreReader
+from ..tools.registry import ToolSpec
 
 log = logging.getLogger(__name__)
 
@@ -56,7 +56,7 @@ class AppState:
 
 
 def _open_store(memory: Location) -> Any:
-    from ltmem.store.location import open_store
+    from ..store.location import open_store
 
     return open_store(memory, read_only=True)
 

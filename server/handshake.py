@@ -42,7 +42,7 @@ _SOURCE_DIRS = ("", "server", "tools", "memory", "store", "prompts")
 def fingerprint() -> str:
     """What the kept answers are valid for: this Python, the name, size and modification time of ltmem's source
     files, and the installed SDK's distributions (their folder names carry the versions)."""
-    from ltmem import __version__
+    from .. import __version__
 
     parts = [sys.version, __version__]
     root = Path(__file__).resolve().parent.parent
@@ -89,7 +89,7 @@ class Answers:
 
     @classmethod
     def default(cls) -> Answers:
-        from ltmem.tools.cachedir import cache_dir
+        from ..tools.cachedir import cache_dir
 
         return cls(cache_dir() / FILE_NAME, fingerprint())
 

@@ -18,7 +18,7 @@ from collections.abc import Awaitable, Callable, MutableMapping
 from pathlib import Path
 from typing import Any
 
-from ltmem.errors import InputError
+from ..errors import InputError
 
 log = logging.getLogger(__name__)
 

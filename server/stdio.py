@@ -20,7 +20,7 @@ import stat
 from collections.abc import AsyncIterator, Callable, Iterator
 from typing import Any
 
-from ltmem.server.handshake import Answers, Replies, build_in_background, front
+from .handshake import Answers, Replies, build_in_background, front
 
 MAX_LINE_BYTES = 64 * 1024 * 1024
 """Longest JSON-RPC line read (asyncio's default of 64 KiB is too small for a client's long arguments)."""

@@ -7,10 +7,10 @@ connection (`ltmem.store.sql`), and the export (`ltmem.store.export`).
 
 from __future__ import annotations
 
-from ltmem.models import Export
-from ltmem.store.export import export_memory
-from ltmem.store.readers import Readers
-from ltmem.store.writer import Writer
+from ..models import Export
+from .export import export_memory
+from .readers import Readers
+from .writer import Writer
 
 
 class SqlStore(Readers, Writer):

@@ -8,9 +8,9 @@ from __future__ import annotations
 import sqlite3
 from dataclasses import dataclass, field
 
-from ltmem.store.base import SqlStore
-from ltmem.store.sql import named
-from ltmem.store.sqlite import SqliteStore, damaged, is_damage
+from .base import SqlStore
+from .sql import named
+from .sqlite import SqliteStore, damaged, is_damage
 
 MAX_REPORTED = 20
 """Problems listed per check: a badly damaged file would give thousands of lines."""

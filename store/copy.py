@@ -9,9 +9,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ltmem.errors import ConflictError, StoreError
-from ltmem.store.base import SqlStore
-from ltmem.store.sql import TABLES
+from ..errors import ConflictError, StoreError
+from .base import SqlStore
+from .sql import TABLES
 
 BATCH_ROWS = 2000
 """Rows read and written at a time: a large memory is copied in bounded memory."""

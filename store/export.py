@@ -4,9 +4,9 @@ from __future__ import annotations
 
 from typing import Any
 
-from ltmem.config import config_to_dict
-from ltmem.models import EXPORT_SCHEMA, Export, ExportEvent, ExportSession, ExportTrack, ExportTrackState
-from ltmem.store.readers import Readers
+from ..config import config_to_dict
+from ..models import EXPORT_SCHEMA, Export, ExportEvent, ExportSession, ExportTrack, ExportTrackState
+from .readers import Readers
 
 
 def export_memory(store: Readers, env: str | None = None) -> Export:

@@ -10,10 +10,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from ltmem.errors import InputError
+from ..errors import InputError
 
 if TYPE_CHECKING:
-    from ltmem.store.base import SqlStore
+    from .base import SqlStore
 
 SCHEMES = ("postgresql://", "postgres://")
 
@@ -72,9 +72,9 @@ def open_store(location: Location | str, *, read_only: bool = False) -> SqlStore
     """The store at `location`: PostgreSQL for a URL, SQLite in a folder otherwise."""
     where = parse_location(location)
     if isinstance(where, PgLocation):
-        from ltmem.store.postgres import PostgresStore
+        from .postgres import PostgresStore
 
         return PostgresStore(where, read_only=read_only)
-    from ltmem.store.sqlite import SqliteStore
+    from .sqlite import SqliteStore
 
     return SqliteStore(where, read_only=read_only)

@@ -19,10 +19,10 @@ from typing import Any
 import psycopg
 from psycopg.conninfo import conninfo_to_dict
 
-from ltmem.errors import NotFoundError, StoreError
-from ltmem.store.base import SqlStore
-from ltmem.store.location import PgLocation
-from ltmem.store.schema import check_version, migrate_postgres
+from ..errors import NotFoundError, StoreError
+from .base import SqlStore
+from .location import PgLocation
+from .schema import check_version, migrate_postgres
 
 CONNECT_TIMEOUT_S = 10
 """Unless the URL says otherwise: a server that does not answer is an error, not a hang."""

@@ -11,12 +11,12 @@ from typing import Any
 import numpy as np
 from pydantic import BaseModel
 
-from ltmem.config import Config, config_from_dict
-from ltmem.errors import NotFoundError, StoreError
-from ltmem.memory.calibration import Calibration, CalibrationSamples
-from ltmem.memory.state import EnvironmentState, PendingSession, TrackState
-from ltmem.models import Decision, Event, EventType, Hypothesis, ObservationRecord, SessionRecord, Status, Vec3
-from ltmem.store.sql import Backend, named, named_one, unblob, vec_from_json
+from ..config import Config, config_from_dict
+from ..errors import NotFoundError, StoreError
+from ..memory.calibration import Calibration, CalibrationSamples
+from ..memory.state import EnvironmentState, PendingSession, TrackState
+from ..models import Decision, Event, EventType, Hypothesis, ObservationRecord, SessionRecord, Status, Vec3
+from .sql import Backend, named, named_one, unblob, vec_from_json
 
 
 class StoredTrack(BaseModel):
@@ -251,9 +251,7 @@ class Readers(Backend):
         return [
             StoredTrack(environment=env, **live_fields(r))
             for r in named(
-                self.conn.execute(
-                    f"SELECT {LIVE_COLUMNS} FROM tracks WHERE environment = ? ORDER BY track_id", (env,)
-                )
+                self.conn.execute(f"SELECT {LIVE_COLUMNS} FROM tracks WHERE environment = ? ORDER BY track_id", (env,))
             )
         ]
 

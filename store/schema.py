@@ -8,7 +8,7 @@ import sqlite3
 from datetime import UTC, datetime
 from typing import Any
 
-from ltmem.errors import StoreError
+from ..errors import StoreError
 
 MIGRATIONS: list[tuple[str, str]] = [
     (

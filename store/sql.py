@@ -16,7 +16,7 @@ from typing import Any, Protocol, Self
 
 import numpy as np
 
-from ltmem.models import Vec3
+from ..models import Vec3
 
 
 class Connection(Protocol):
@@ -62,8 +62,16 @@ class Backend:
 
 
 TABLES = (
-    "environments", "sessions", "tracks", "observations", "events", "volatility", "label_counts",
-    "indexed_vectors", "calibration", "label_similarity",
+    "environments",
+    "sessions",
+    "tracks",
+    "observations",
+    "events",
+    "volatility",
+    "label_counts",
+    "indexed_vectors",
+    "calibration",
+    "label_similarity",
 )
 """Every table of a memory (schema_migrations aside), parents first: what `ltmem migrate` copies."""
 

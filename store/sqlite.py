@@ -13,11 +13,11 @@ from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 
-from ltmem.errors import DamagedStoreError, NotFoundError, StoreError
-from ltmem.models import SessionRecord
-from ltmem.store.base import SqlStore
-from ltmem.store.schema import SCHEMA_VERSION, migrate
-from ltmem.store.sql import to_json
+from ..errors import DamagedStoreError, NotFoundError, StoreError
+from ..models import SessionRecord
+from .base import SqlStore
+from .schema import SCHEMA_VERSION, migrate
+from .sql import to_json
 
 __all__ = ["DB_NAME", "SqliteStore", "damaged", "is_damage"]
 

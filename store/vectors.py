@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from ltmem.errors import StoreError, VectorIndexError
+from ..errors import StoreError, VectorIndexError
 
 log = logging.getLogger(__name__)
 

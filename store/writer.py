@@ -10,20 +10,34 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ltmem.config import Config, config_to_dict
-from ltmem.store.sql import Backend, Connection, blob, to_json, upsert
+from ..config import Config, config_to_dict
+from .sql import Backend, Connection, blob, to_json, upsert
 
 if TYPE_CHECKING:  # the write side's engine pulls in scipy (~0.5 s); readers never need it
-    from ltmem.memory.engine import SessionOutcome
+    from ..memory.engine import SessionOutcome
 
 _TRACK_COLUMNS = (
-    "environment", "track_id", "label", "created_session", "v0", "volatility", "status", "position_json",
-    "last_seen_session", "appearance", "support", "move_count", "change_count", "hypotheses_json", "pending_json",
+    "environment",
+    "track_id",
+    "label",
+    "created_session",
+    "v0",
+    "volatility",
+    "status",
+    "position_json",
+    "last_seen_session",
+    "appearance",
+    "support",
+    "move_count",
+    "change_count",
+    "hypotheses_json",
+    "pending_json",
     "residuals_json",
 )
 UPSERT_TRACK = upsert("tracks", _TRACK_COLUMNS, ("environment", "track_id"))
-UPSERT_VOLATILITY = upsert("volatility", ("environment", "track_id", "session", "value"),
-                           ("environment", "track_id", "session"))
+UPSERT_VOLATILITY = upsert(
+    "volatility", ("environment", "track_id", "session", "value"), ("environment", "track_id", "session")
+)
 UPSERT_CALIBRATION = upsert("calibration", ("environment", "samples_json"), ("environment",))
 UPSERT_INDEXED = upsert("indexed_vectors", ("environment", "track_id", "vector"), ("environment", "track_id"))
 

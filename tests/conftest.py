@@ -1,23 +1,19 @@
-"""Shared fixtures. `tests/` is put on sys.path so that `support.*` helpers import (importlib mode)."""
+"""Shared fixtures. The `support.*` helpers import because pyproject puts `tests/` on the path (`pythonpath`)."""
 
 from __future__ import annotations
 
 import atexit
 import os
 import shutil
-import sys
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+from support.backends import Backend
+from support.postgres import PostgresServer
 
 TESTS = Path(__file__).resolve().parent
-if str(TESTS) not in sys.path:
-    sys.path.insert(0, str(TESTS))
-
-from support.backends import Backend  # noqa: E402
-from support.postgres import PostgresServer  # noqa: E402
 
 # Nothing may reach a model hub or phone home during tests.
 os.environ.setdefault("HF_HUB_OFFLINE", "1")

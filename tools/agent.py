@@ -8,14 +8,14 @@ import json
 import logging
 from typing import Any
 
-from ltmem import prompts
-from ltmem.errors import InputError, LtMemError
-from ltmem.llm.client import LlmClient, LlmError
-from ltmem.models import ANSWER_MODELS, AskResult, AskTokens, AskToolCall, UnsupportedValue
-from ltmem.tools import registry
-from ltmem.tools.answers import Composer
-from ltmem.tools.ask import tool_output_tokens
-from ltmem.tools.memory import Memory
+from .. import prompts
+from ..errors import InputError, LtMemError
+from ..llm.client import LlmClient, LlmError
+from ..models import ANSWER_MODELS, AskResult, AskTokens, AskToolCall, UnsupportedValue
+from . import registry
+from .answers import Composer
+from .ask import tool_output_tokens
+from .memory import Memory
 
 log = logging.getLogger(__name__)
 

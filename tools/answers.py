@@ -15,10 +15,10 @@ from typing import Annotated, Any
 
 from pydantic import Field
 
-from ltmem.errors import InputError, NotFoundError
-from ltmem.memory import queries as q
-from ltmem.memory.candidates import Narrowing, narrowed, nearest_static, parse_narrowing, position
-from ltmem.models import (
+from ..errors import InputError, NotFoundError
+from ..memory import queries as q
+from ..memory.candidates import Narrowing, narrowed, nearest_static, parse_narrowing, position
+from ..models import (
     ANSWER_MODELS,
     ASK_TYPES,
     PER_OBJECT_TYPES,
@@ -49,8 +49,8 @@ from ltmem.models import (
     TrajectoryValue,
     _Body,
 )
-from ltmem.tools import queries as tq
-from ltmem.tools.memory import Memory, Snapshot
+from . import queries as tq
+from .memory import Memory, Snapshot
 
 SESSIONS_NEEDED = {
     "event_at": 1,
@@ -457,9 +457,7 @@ class Composer:
     def _session_diff(self, t: Any, s: list[int]) -> tuple[_Body, str]:
         # two sessions: what changed after the first, up to the second; one: what changed in it
         after, upto = (min(s), max(s)) if len(set(s)) > 1 else (s[0] - 1, s[0])
-        res = self.call(
-            tq.list_events, types=list(STATE_CHANGES), session_from=after + 1, session_to=upto, limit=500
-        )
+        res = self.call(tq.list_events, types=list(STATE_CHANGES), session_from=after + 1, session_to=upto, limit=500)
         grouped = q.changes_between(res.events, after, upto)
         changes = {
             kind.value: [

@@ -12,18 +12,18 @@ from typing import Annotated, Any
 
 from pydantic import Field
 
-from ltmem.errors import AmbiguousError, InputError, NotFoundError
-from ltmem.models import ANSWER_MODELS, AskResult, AskTokens, UnsupportedValue
-from ltmem.tools.answers import NEEDS_OBJECT, Composer
-from ltmem.tools.memory import Memory
-from ltmem.tools.router import CONFIDENCE_MIN, OBJECT_MIN_SCORE, find_object, mask_sessions, route, unsupported
+from ..errors import AmbiguousError, InputError, NotFoundError
+from ..models import ANSWER_MODELS, AskResult, AskTokens, UnsupportedValue
+from .answers import NEEDS_OBJECT, Composer
+from .memory import Memory
+from .router import CONFIDENCE_MIN, OBJECT_MIN_SCORE, find_object, mask_sessions, route, unsupported
 
 log = logging.getLogger(__name__)
 
 
 def tool_output_tokens(outputs: list[str]) -> int:
     """WordPiece tokens of the tool results an answer read (the counter of the evaluation's LLM figures)."""
-    from ltmem.evals.tokens import count_tokens
+    from ..evals.tokens import count_tokens
 
     return sum(count_tokens(text) for text in outputs)
 
@@ -102,8 +102,8 @@ def ask(
         raise
     if llm == "none":
         return _ask_router(memory, question, env)
-    from ltmem.llm.client import LlmClient
-    from ltmem.tools.agent import ask_agent  # httpx and the tool registry only when an LLM is asked
+    from ..llm.client import LlmClient
+    from .agent import ask_agent  # httpx and the tool registry only when an LLM is asked
 
     return ask_agent(memory, question, env, client or LlmClient.from_env())
 
@@ -155,7 +155,7 @@ def ask_question(
 def __getattr__(name: str) -> Any:
     # the agent loop's tool lists, for callers that read them here (loaded with the registry on first use)
     if name in ("AGENT_TOOLS", "SUBMIT_TOOL"):
-        from ltmem.tools import agent
+        from . import agent
 
         return getattr(agent, name)
     raise AttributeError(name)

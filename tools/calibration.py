@@ -11,9 +11,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ltmem.tools.embedding import TextEmbedder, get_embedder
-from ltmem.tools.router import route
-from ltmem.tools.router_data import CALIBRATION_IN_SCOPE, CALIBRATION_LABELS, CALIBRATION_OUT_OF_SCOPE
+from .embedding import TextEmbedder, get_embedder
+from .router import route
+from .router_data import CALIBRATION_IN_SCOPE, CALIBRATION_LABELS, CALIBRATION_OUT_OF_SCOPE
 
 CALIBRATION_SESSIONS = 10
 """The calibration questions' memory has sessions 1..10 (for "the last session")."""

@@ -9,9 +9,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from ltmem.errors import LtMemError
-from ltmem.tools.memory import Memory
-from ltmem.tools.registry import ToolSpec
+from ..errors import LtMemError
+from .memory import Memory
+from .registry import ToolSpec
 
 log = logging.getLogger(__name__)
 
@@ -21,7 +21,7 @@ def failure_message(exc: BaseException, store: Any) -> str | None:
     if isinstance(exc, LtMemError):
         return str(exc)
     if isinstance(exc, sqlite3.DatabaseError):
-        from ltmem.store.sqlite import DB_NAME, damaged, is_damage
+        from ..store.sqlite import DB_NAME, damaged, is_damage
 
         if is_damage(exc):
             return str(damaged(getattr(store, "db_path", Path(DB_NAME)), exc))

@@ -18,9 +18,9 @@ from typing import Protocol
 
 import numpy as np
 
-from ltmem.errors import LtMemError
-from ltmem.tools.cachedir import cache_dir
-from ltmem.tools.vector_cache import VectorCache
+from ..errors import LtMemError
+from .cachedir import cache_dir
+from .vector_cache import VectorCache
 
 log = logging.getLogger(__name__)
 
@@ -45,8 +45,13 @@ class SentenceTransformersEncoder:
     """The fallback: the same model through sentence-transformers (imports torch: seconds and ~500 MB)."""
 
     def __init__(self, model_dir: Path) -> None:
-        for key, value in (("HF_HUB_OFFLINE", "1"), ("TRANSFORMERS_OFFLINE", "1"), ("TOKENIZERS_PARALLELISM", "false"),
-                           ("HF_HUB_DISABLE_PROGRESS_BARS", "1"), ("TRANSFORMERS_VERBOSITY", "error")):  # fmt: skip
+        for key, value in (
+            ("HF_HUB_OFFLINE", "1"),
+            ("TRANSFORMERS_OFFLINE", "1"),
+            ("TOKENIZERS_PARALLELISM", "false"),
+            ("HF_HUB_DISABLE_PROGRESS_BARS", "1"),
+            ("TRANSFORMERS_VERBOSITY", "error"),
+        ):
             os.environ.setdefault(key, value)
         from sentence_transformers import SentenceTransformer
         from transformers.utils import logging as hf_logging
@@ -120,7 +125,7 @@ def model_key(folder: Path, backend: str) -> str:
 
 def load_encoder(folder: Path, backend: str | None = None) -> tuple[Encoder, str]:
     """The encoder for the model in `folder` and the name of its backend: numpy, else sentence-transformers."""
-    from ltmem.tools.minilm import MiniLM, ModelFormatError
+    from .minilm import MiniLM, ModelFormatError
 
     backend = backend or os.environ.get(ENCODER_ENV, "numpy")
     if backend not in ("numpy", "sentence-transformers"):
@@ -161,4 +166,3 @@ def label_similarity(left: Sequence[str], right: Sequence[str]) -> np.ndarray:
     label compatibility, ltmem.memory.labels); the model loads on the first call only."""
     emb = get_embedder()
     return emb.encode(list(left)) @ emb.encode(list(right)).T  # type: ignore[no-any-return]
-

@@ -19,12 +19,12 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from ltmem.config import DEFAULT_CONFIG, Config
-from ltmem.errors import AmbiguousError, InputError, NotFoundError
-from ltmem.memory import queries as q
-from ltmem.memory.labels import LabelMatcher
-from ltmem.models import EventType, SessionRecord
-from ltmem.tools.embedding import TextEmbedder, get_embedder
+from ..config import DEFAULT_CONFIG, Config
+from ..errors import AmbiguousError, InputError, NotFoundError
+from ..memory import queries as q
+from ..memory.labels import LabelMatcher
+from ..models import EventType, SessionRecord
+from .embedding import TextEmbedder, get_embedder
 
 log = logging.getLogger(__name__)
 
@@ -90,6 +90,7 @@ class Snapshot:
         if self._noise is None:
             self._noise = (q.environment_sigma_m(t.residuals_m for t in self.tracks),)
         return self._noise[0]
+
     _summary: dict[str, Any] | None = field(default=None, repr=False)
 
     @property

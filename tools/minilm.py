@@ -127,13 +127,24 @@ class MiniLM:
         self._tokenizer.enable_padding(pad_id=0 if pad is None else pad, pad_token="[PAD]")
 
     def _names(self) -> list[str]:
-        parts = ("word_embeddings.weight", "position_embeddings.weight", "token_type_embeddings.weight",
-                 "LayerNorm.weight", "LayerNorm.bias")  # fmt: skip
+        parts = (
+            "word_embeddings.weight",
+            "position_embeddings.weight",
+            "token_type_embeddings.weight",
+            "LayerNorm.weight",
+            "LayerNorm.bias",
+        )
         names = [f"embeddings.{n}" for n in parts]
         for i in range(self.layers):
             p = f"encoder.layer.{i}."
-            for part in ("attention.self.query", "attention.self.key", "attention.self.value",
-                         "attention.output.dense", "intermediate.dense", "output.dense"):  # fmt: skip
+            for part in (
+                "attention.self.query",
+                "attention.self.key",
+                "attention.self.value",
+                "attention.output.dense",
+                "intermediate.dense",
+                "output.dense",
+            ):
                 names += [f"{p}{part}.weight", f"{p}{part}.bias"]
             names += [f"{p}{ln}.LayerNorm.{wb}" for ln in ("attention.output", "output") for wb in ("weight", "bias")]
         return names
@@ -197,4 +208,3 @@ class MiniLM:
         pooled = (x * mask[:, :, None]).sum(1) / np.maximum(mask.sum(1, keepdims=True), 1e-9)
         norms = np.maximum(np.linalg.norm(pooled, axis=1, keepdims=True), 1e-12)
         return (pooled / norms).astype(np.float32)  # type: ignore[no-any-return]
-

@@ -11,11 +11,11 @@ from typing import Annotated, Any, Literal
 
 from pydantic import Field
 
-from ltmem.config import Config
-from ltmem.errors import InputError
-from ltmem.memory import queries as q
-from ltmem.memory.policy import tolerance_m
-from ltmem.models import (
+from ..config import Config
+from ..errors import InputError
+from ..memory import queries as q
+from ..memory.policy import tolerance_m
+from ..models import (
     EventPage,
     EventType,
     EventView,
@@ -38,7 +38,7 @@ from ltmem.models import (
     VolatilityEntry,
     VolatilityRank,
 )
-from ltmem.tools.memory import Memory
+from .memory import Memory
 
 ObjectRef = Annotated[str, Field(description="track id or description, e.g. 'robot dog'", max_length=200)]
 OptionalObject = Annotated[str | None, Field(description="track id or description; omit for all", max_length=200)]

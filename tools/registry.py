@@ -14,9 +14,9 @@ from typing import Annotated, Any, Union, get_args, get_origin
 
 from pydantic import BaseModel, ConfigDict, Field, Strict, ValidationError, create_model
 
-from ltmem.errors import InputError, NotFoundError
-from ltmem.tools import answers, ask, queries
-from ltmem.tools.memory import Memory
+from ..errors import InputError, NotFoundError
+from . import answers, ask, queries
+from .memory import Memory
 
 MAX_INT = 2**31 - 1
 """Largest integer any tool argument takes (session indices included), unless the tool documents less: beyond

@@ -20,12 +20,12 @@ from functools import cache
 
 import numpy as np
 
-from ltmem.memory import queries as q
-from ltmem.models import ASK_TYPES, UnsupportedValue
-from ltmem.tools.answers import MAX_SESSIONS, NEEDS_OBJECT, SESSIONS_NEEDED
-from ltmem.tools.embedding import TextEmbedder
-from ltmem.tools.memory import SEMANTIC_MARGIN
-from ltmem.tools.router_data import ATTRIBUTES, CUES, ENGLISH, ORDINALS, PROTOTYPES, STOP
+from ..memory import queries as q
+from ..models import ASK_TYPES, UnsupportedValue
+from .answers import MAX_SESSIONS, NEEDS_OBJECT, SESSIONS_NEEDED
+from .embedding import TextEmbedder
+from .memory import SEMANTIC_MARGIN
+from .router_data import ATTRIBUTES, CUES, ENGLISH, ORDINALS, PROTOTYPES, STOP
 
 CUE_BONUS = 0.05
 """Score added per unit of cue weight (capped at MAX_CUE_BONUS)."""

@@ -1,11 +1,4 @@
-"""Make `tests/support` importable as `support` (pytest runs with --import-mode=importlib)."""
-
-import sys
-from pathlib import Path
-
-_TESTS = str(Path(__file__).resolve().parents[1])
-if _TESTS not in sys.path:
-    sys.path.insert(0, _TESTS)
+"""The ask tests print the routing and answer accuracies they record."""
 
 
 def pytest_terminal_summary(terminalreporter) -> None:  # type: ignore[no-untyped-def]

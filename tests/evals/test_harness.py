@@ -256,8 +256,12 @@ def test_positions_match_within_0_3_m_and_track_ids_are_not_compared() -> None:
 
 
 def test_an_answer_counts_when_it_matches_any_accepted_answer_and_none_is_wrong() -> None:
-    item = {"id": "q1", "type": "most_stable", "answer": {"object": "fridge", "track_id": None, "count": 0},
-            "accept": [{"object": "sofa", "track_id": None, "count": 0}]}
+    item = {
+        "id": "q1",
+        "type": "most_stable",
+        "answer": {"object": "fridge", "track_id": None, "count": 0},
+        "accept": [{"object": "sofa", "track_id": None, "count": 0}],
+    }
     assert metrics.answer_correct({"object": "sofa", "track_id": "T1", "count": 0}, item)
     assert not metrics.answer_correct({"object": "lamp", "track_id": "T1", "count": 0}, item)
     assert not metrics.answer_correct(None, item)
@@ -319,7 +323,9 @@ def test_scripted_verdict_follows_the_reasoning_layers_rules_not_copied_threshol
 
     assert judge_verdict(candidate(0.65, 0.45, 1.0))["decision"] == "HOLD"  # appearance: more likely another object
     assert judge_verdict(candidate(0.65, 0.1, 0.0)) == {  # appearance uninformative here: the score decides
-        "decision": "MATCH", "track_id": "T1", "reason": "score 0.65 supports the proposed track"
+        "decision": "MATCH",
+        "track_id": "T1",
+        "reason": "score 0.65 supports the proposed track",
     }
     stricter = ReidConfig(judge_match_score=0.7, judge_new_track_score=0.66)
     assert judge_verdict(candidate(0.65, 0.9, 1.0), stricter)["decision"] == "NEW_TRACK"

@@ -5,27 +5,12 @@ not remove it."""
 
 from __future__ import annotations
 
-import ast
-from pathlib import Path
-
-import ltmem
-
-ROOT = Path(ltmem.__file__).parent
+from support.imports import imports_of, package_modules
 
 
 def _imports(package: str) -> dict[str, set[str]]:
-    """Module name -> the ltmem modules it imports, for every module of `package` (e.g. "evals")."""
-    graph: dict[str, set[str]] = {}
-    for path in sorted((ROOT / package).glob("*.py")):
-        name = f"ltmem.{package}" if path.stem == "__init__" else f"ltmem.{package}.{path.stem}"
-        found: set[str] = set()
-        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
-            if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("ltmem"):
-                found |= {node.module} | {f"{node.module}.{a.name}" for a in node.names}
-            elif isinstance(node, ast.Import):
-                found |= {a.name for a in node.names if a.name.startswith("ltmem")}
-        graph[name] = found - {name}
-    return graph
+    """Module name -> the ltmem names it imports, for every module of `package` (e.g. "evals")."""
+    return {m: imports_of(m) for m in package_modules(package)}
 
 
 def test_no_perception_module_imports_the_evaluation_side() -> None:

@@ -31,8 +31,16 @@ def test_lab_l_replay_reports_agreement_moves_volatility_and_the_papers_claims(d
     # their side comes from their file: 26 scored events, these move counts
     assert agreement["theirs"] == 26 == sum(len(_scored(e)) for o in objects.values() for e in o["events_theirs"])
     assert {name: o["moves_theirs"] for name, o in objects.items()} == {
-        "brown basket": 4, "green chair": 1, "plant with white pot": 1, "printer": 0, "robot dog": 3, "scissor": 3,
-        "silver headphone": 1, "sofa": 0, "vacuum": 0, "white board": 1,
+        "brown basket": 4,
+        "green chair": 1,
+        "plant with white pot": 1,
+        "printer": 0,
+        "robot dog": 3,
+        "scissor": 3,
+        "silver headphone": 1,
+        "sofa": 0,
+        "vacuum": 0,
+        "white board": 1,
     }
     # the ratios follow from the counts
     assert agreement["f1"] == pytest.approx(2 * agreement["agreed"] / (agreement["theirs"] + agreement["ours"]))
@@ -55,8 +63,11 @@ def test_lab_l_replay_reports_agreement_moves_volatility_and_the_papers_claims(d
     # our volatility ranks the objects roughly as theirs does (measured rho 0.59)
     assert report["volatility_spearman"] is not None and report["volatility_spearman"] >= 0.3
     claims = {q["claim"]: q for q in report["qualitative"]}
-    assert set(claims) == {"scissors first appear at session 3", "brown basket moved most",
-                           "printer is a usable landmark"}
+    assert set(claims) == {
+        "scissors first appear at session 3",
+        "brown basket moved most",
+        "printer is a usable landmark",
+    }
     assert all(q["agrees"] for q in claims.values()), claims
     assert claims["scissors first appear at session 3"]["answer"] == {"session": 3}
     text = format_report({"environments": [report]})

@@ -305,8 +305,9 @@ def _check_answer_shape(qtype: str, answer: dict[str, Any], sessions: int) -> No
         assert 1 <= answer["session_from"] < answer["session_to"] <= sessions
         assert answer["total"] == sum(len(v) for v in answer["changes"].values())
         assert set(answer["changes"]) <= {"APPEAR", "DISAPPEAR", "MOVE", "REAPPEAR"}
-        assert all(answer["session_from"] < c["session"] <= answer["session_to"] for v in answer["changes"].values()
-                   for c in v)  # fmt: skip
+        assert all(
+            answer["session_from"] < c["session"] <= answer["session_to"] for v in answer["changes"].values() for c in v
+        )
     elif qtype == "inventory":
         assert set(answer) == {"as_of_session", "count"} and answer["as_of_session"] == sessions
     elif qtype == "disappearance":
@@ -468,7 +469,7 @@ def test_cli_render_hands_the_scene_to_the_renderer(
     fake.render_scene = lambda scene, out, seed: calls.append((scene, out, seed))  # type: ignore[attr-defined]
     monkeypatch.setitem(sys.modules, "ltmem.evals.render", fake)
     assert main(["simulate", "--seed", "9", "--out", str(tmp_path / "r"), "--render", "--sessions", "4"]) == 0
-    (scene, out, seed), = calls
+    ((scene, out, seed),) = calls
     assert seed == 9 and out == tmp_path / "r" / "recordings"
     assert scene.environment == "lab-sim" and len(scene.sessions) == 4
 
@@ -506,8 +507,16 @@ def _pair_cosines(results: list[SimulationResult]) -> dict[str, list[float]]:
 
 def test_stress_options_at_their_defaults_leave_the_output_unchanged() -> None:
     explicit = simulate(
-        3, appearance_cos=None, embedder="default", label_variants=0.0, misalign_shift_m=None, misalign_yaw_deg=None,
-        move_range_m=None, unobserved_changes=True, change_in_misaligned=True, twins_mixed=False,
+        3,
+        appearance_cos=None,
+        embedder="default",
+        label_variants=0.0,
+        misalign_shift_m=None,
+        misalign_yaw_deg=None,
+        move_range_m=None,
+        unobserved_changes=True,
+        change_in_misaligned=True,
+        twins_mixed=False,
     )
     plain = simulate(3)
     assert explicit.sessions == plain.sessions and explicit.ground_truth == plain.ground_truth
@@ -669,7 +678,9 @@ def test_mixed_twins_are_one_static_and_one_volatile_twin() -> None:
         result = simulate(seed, twins_mixed=True, twins=2)
         objects = {o.id: o for o in result.scene.objects}
         pairs = [
-            (a, b) for a in objects.values() for b in objects.values()
+            (a, b)
+            for a in objects.values()
+            for b in objects.values()
             if a.id < b.id and a.label == b.label and float(np.dot(a.appearance, b.appearance)) > 0.98
         ]
         assert len(pairs) == 2
@@ -697,15 +708,41 @@ def test_impossible_stress_options_raise_a_clear_input_error(kwargs: dict[str, A
 
 
 def test_cli_stress_options_reach_the_simulator(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    args = ["--misaligned", "2", "--misalign-yaw", "6", "--misalign-shift", "0.5", "--move-range", "0.3", "1.2",
-            "--embedder", "clip-like", "--label-variants", "0.1", "--appearance-cos", "0.8", "--unobserved-changes",
-            "--change-in-misaligned", "--twins-mixed"]
+    args = [
+        "--misaligned",
+        "2",
+        "--misalign-yaw",
+        "6",
+        "--misalign-shift",
+        "0.5",
+        "--move-range",
+        "0.3",
+        "1.2",
+        "--embedder",
+        "clip-like",
+        "--label-variants",
+        "0.1",
+        "--appearance-cos",
+        "0.8",
+        "--unobserved-changes",
+        "--change-in-misaligned",
+        "--twins-mixed",
+    ]
     assert main(["simulate", "--seed", "2", "--out", str(tmp_path / "s"), *args]) == 0
     assert "misaligned sessions: " in capsys.readouterr().out
     written = _files(tmp_path / "s")
     expected = simulate(
-        2, misaligned=2, misalign_yaw_deg=6.0, misalign_shift_m=0.5, move_range_m=(0.3, 1.2), embedder="clip-like",
-        label_variants=0.1, appearance_cos=0.8, unobserved_changes=True, change_in_misaligned=True, twins_mixed=True,
+        2,
+        misaligned=2,
+        misalign_yaw_deg=6.0,
+        misalign_shift_m=0.5,
+        move_range_m=(0.3, 1.2),
+        embedder="clip-like",
+        label_variants=0.1,
+        appearance_cos=0.8,
+        unobserved_changes=True,
+        change_in_misaligned=True,
+        twins_mixed=True,
     )
     write_simulation(expected, tmp_path / "lib")
     assert written == _files(tmp_path / "lib")

@@ -42,12 +42,18 @@ def test_naive_calls_a_small_displacement_none_and_one_beyond_the_threshold_a_mo
         ]
     )
     assert _events(export) == [
-        ("N0001", 1, "APPEAR"), ("N0002", 1, "APPEAR"), ("N0001", 2, "NONE"), ("N0002", 2, "MOVE"),
+        ("N0001", 1, "APPEAR"),
+        ("N0002", 1, "APPEAR"),
+        ("N0001", 2, "NONE"),
+        ("N0002", 2, "MOVE"),
     ]
     assert [t["observation_ids"] for t in export["tracks"]] == [["1/a", "2/a"], ["1/b", "2/b"]]
-    assert naive_export(
-        [_doc(1, [("1/b", "mug", [3, 0, 0])]), _doc(2, [("2/b", "mug", [3.6, 0, 0])])], threshold_m=1.0
-    )["events"][-1]["type"] == "NONE"
+    assert (
+        naive_export([_doc(1, [("1/b", "mug", [3, 0, 0])]), _doc(2, [("2/b", "mug", [3.6, 0, 0])])], threshold_m=1.0)[
+            "events"
+        ][-1]["type"]
+        == "NONE"
+    )
 
 
 def test_naive_remembers_what_left_so_a_return_reappears_on_the_same_track() -> None:
@@ -60,7 +66,10 @@ def test_naive_remembers_what_left_so_a_return_reappears_on_the_same_track() -> 
         ]
     )
     assert _events(export) == [
-        ("N0001", 1, "APPEAR"), ("N0001", 2, "DISAPPEAR"), ("N0001", 3, "REAPPEAR"), ("N0001", 4, "NONE"),
+        ("N0001", 1, "APPEAR"),
+        ("N0001", 2, "DISAPPEAR"),
+        ("N0001", 3, "REAPPEAR"),
+        ("N0001", 4, "NONE"),
     ]
     assert len(export["tracks"]) == 1
 
@@ -87,10 +96,17 @@ def test_naive_pairs_nearest_first_over_present_and_absent_tracks_of_the_lower_c
         ]
     )
     assert _events(export) == [
-        ("N0001", 1, "APPEAR"), ("N0002", 1, "APPEAR"),
-        ("N0001", 2, "DISAPPEAR"), ("N0002", 2, "NONE"),
-        ("N0001", 3, "REAPPEAR"), ("N0002", 3, "NONE"), ("N0003", 3, "APPEAR"),
-        ("N0001", 4, "DISAPPEAR"), ("N0002", 4, "DISAPPEAR"), ("N0003", 4, "DISAPPEAR"), ("N0004", 4, "APPEAR"),
+        ("N0001", 1, "APPEAR"),
+        ("N0002", 1, "APPEAR"),
+        ("N0001", 2, "DISAPPEAR"),
+        ("N0002", 2, "NONE"),
+        ("N0001", 3, "REAPPEAR"),
+        ("N0002", 3, "NONE"),
+        ("N0003", 3, "APPEAR"),
+        ("N0001", 4, "DISAPPEAR"),
+        ("N0002", 4, "DISAPPEAR"),
+        ("N0003", 4, "DISAPPEAR"),
+        ("N0004", 4, "APPEAR"),
     ]
     assert {t["label"] for t in export["tracks"]} == {"mug", "mugs"}
     assert [s["held"] for s in export["sessions"]] == [False] * 4
@@ -127,8 +143,17 @@ def test_integrity_counts_caught_misaligned_and_held_healthy_sessions() -> None:
 def test_the_suite_covers_every_family_the_issue_names_with_valid_options() -> None:
     names = [f.name for f in stress.FAMILIES]
     assert names == [
-        "default", "appearance", "clip-like", "labels", "shift", "yaw", "gross", "two misaligned", "moves",
-        "unobserved", "twins",
+        "default",
+        "appearance",
+        "clip-like",
+        "labels",
+        "shift",
+        "yaw",
+        "gross",
+        "two misaligned",
+        "moves",
+        "unobserved",
+        "twins",
     ]
     for family in stress.FAMILIES:
         assert 1 <= len(family.levels) <= 4
@@ -194,7 +219,8 @@ def test_a_family_filter_runs_only_the_named_families(tmp_path: Path) -> None:
     report = stress.run_stress(2, quick=True, families=["yaw"], workdir=tmp_path)
     assert [(r.family, r.level, r.seeds) for r in report.results] == [("yaw", "6 deg", [1])]
     assert sorted(p.name for p in tmp_path.iterdir() if p.name.startswith("yaw")) == [
-        "yaw-6-deg-seed1", "yaw-6-deg-seed1-plain",
+        "yaw-6-deg-seed1",
+        "yaw-6-deg-seed1-plain",
     ], "--workdir keeps the scenario folders"
     with pytest.raises(InputError, match="unknown stress family yawn"):
         stress.run_stress(1, families=["yawn"])

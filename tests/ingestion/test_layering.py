@@ -5,7 +5,6 @@ Every import statement counts (function-level and TYPE_CHECKING ones too), as in
 
 from __future__ import annotations
 
-import ast
 import subprocess
 import sys
 from pathlib import Path
@@ -13,10 +12,10 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+from support.imports import ROOT, module_imports
 from support.scenes import look, obs, session_doc
 from support.scripted import write_documents
 
-import ltmem
 from ltmem.commands.shipped import Ingestor
 from ltmem.errors import InputError
 from ltmem.ingestion import ingestor
@@ -24,30 +23,7 @@ from ltmem.ingestion.ingestor import load_all
 from ltmem.perception.embedding import embed_image_file
 from ltmem.store.sqlite import SqliteStore
 
-ROOT = Path(ltmem.__file__).parent
 FORBIDDEN = ("ltmem.perception", "ltmem.tools", "ltmem.server", "ltmem.evals", "ltmem.commands")
-
-
-def _file(module: str) -> Path | None:
-    """The source file of an ltmem module, or None when `module` names no module (e.g. a class)."""
-    parts = module.split(".")[1:]
-    for path in (ROOT.joinpath(*parts).with_suffix(".py"), ROOT.joinpath(*parts, "__init__.py")):
-        if parts and path.is_file():
-            return path
-    return ROOT / "__init__.py" if not parts else None
-
-
-def _imports(module: str) -> set[str]:
-    """The ltmem modules that `module`'s source imports."""
-    path = _file(module)
-    assert path is not None, module
-    found: set[str] = set()
-    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
-        if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("ltmem"):
-            found |= {node.module} | {f"{node.module}.{a.name}" for a in node.names}
-        elif isinstance(node, ast.Import):
-            found |= {a.name for a in node.names if a.name.startswith("ltmem")}
-    return {m for m in found if _file(m) is not None}
 
 
 def _reachable(start: list[str]) -> dict[str, list[str]]:
@@ -56,7 +32,7 @@ def _reachable(start: list[str]) -> dict[str, list[str]]:
     todo = list(start)
     while todo:
         module = todo.pop()
-        for dep in sorted(_imports(module)):
+        for dep in sorted(module_imports(module)):
             if dep not in chains:
                 chains[dep] = [*chains[module], dep]
                 todo.append(dep)

@@ -47,8 +47,9 @@ def context(index: int) -> list[dict]:  # type: ignore[type-arg]
 def test_an_object_moves_while_another_of_its_label_appears_in_its_old_place() -> None:
     red, blue = look(2), look(3)
     history = [session(k, [obs(f"red{k}", "chair", (0, 0, 0.4), red), *context(k)]) for k in (1, 2, 3)]
-    s4 = session(4, [obs("blue4", "chair", (0, 0.05, 0.4), blue), obs("red4", "chair", (2.5, 1.0, 0.4), red),
-                     *context(4)])  # fmt: skip
+    s4 = session(
+        4, [obs("blue4", "chair", (0, 0.05, 0.4), blue), obs("red4", "chair", (2.5, 1.0, 0.4), red), *context(4)]
+    )
     _, outs = run(*history, s4)
     red_track, o4 = track_of(outs[0], "red1"), outs[3]
     assert track_of(o4, "red4") == red_track
@@ -74,8 +75,7 @@ def test_assignment_is_globally_consistent_not_first_come() -> None:
     a, b = look(4), look(5)
     mid = look(6, like=a, cos=0.85)
     s1 = session(1, [obs("A1", "box", (0, 0, 0), a), obs("B1", "box", (1, 0, 0), b)])
-    s2 = session(2, [obs("x2", "box", (0.5, 0, 0), look(7, like=mid, cos=0.99)),
-                     obs("y2", "box", (0.02, 0, 0), a)])
+    s2 = session(2, [obs("x2", "box", (0.5, 0, 0), look(7, like=mid, cos=0.99)), obs("y2", "box", (0.02, 0, 0), a)])
     _, (o1, o2) = run(s1, s2)
     assert track_of(o2, "y2") == track_of(o1, "A1")
     assert track_of(o2, "x2") != track_of(o1, "A1")

@@ -45,8 +45,9 @@ def test_render_is_reproducible_from_the_seed(tmp_path: Path) -> None:
 
 def test_render_of_ten_sessions_is_fast(tmp_path: Path) -> None:
     start = time.perf_counter()
-    render_scene(make_scene(objects=8, sessions=10, seed=3), tmp_path, seed=3, width=160, height=120,
-                 frames_per_session=6)  # fmt: skip
+    render_scene(
+        make_scene(objects=8, sessions=10, seed=3), tmp_path, seed=3, width=160, height=120, frames_per_session=6
+    )
     assert time.perf_counter() - start < 30
 
 

@@ -16,8 +16,9 @@ INTR = Intrinsics(60.0, 60.0, 31.5, 23.5, 64, 48)
 
 
 def _write(root: Path, frames: int = 2, pointmaps: bool = False) -> Path:
-    w = RecordingWriter(root, index=2, intrinsics=INTR, environment="lab", recorded_at="2026-03-02T10:00:00Z",
-                        pointmaps=pointmaps)  # fmt: skip
+    w = RecordingWriter(
+        root, index=2, intrinsics=INTR, environment="lab", recorded_at="2026-03-02T10:00:00Z", pointmaps=pointmaps
+    )
     rng = np.random.default_rng(0)
     for i in range(frames):
         rgb = rng.integers(0, 255, (48, 64, 3), dtype=np.uint8)

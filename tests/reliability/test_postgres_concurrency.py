@@ -108,7 +108,9 @@ def test_parallel_writers_on_four_environments_and_two_on_one_equal_serial_inges
     # the readers need the tables: the first session of the first environment goes in before they start
     first = subprocess.run(
         [PYTHON, "-m", "ltmem", "ingest", "-q", "--memory", pg_url, str(files["room-0"][0])],
-        capture_output=True, env=child_env(), timeout=TIMEOUT_S,
+        capture_output=True,
+        env=child_env(),
+        timeout=TIMEOUT_S,
     )
     assert first.returncode == 0, first.stderr.decode()
     reads, stop = Reads(reference), threading.Event()
@@ -123,7 +125,9 @@ def test_parallel_writers_on_four_environments_and_two_on_one_equal_serial_inges
         writers = [
             subprocess.Popen(
                 [PYTHON, "-m", "ltmem", "ingest", "--memory", pg_url, *map(str, paths)],
-                stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=child_env(),
+                stdout=subprocess.PIPE,
+                stderr=subprocess.PIPE,
+                env=child_env(),
             )
             for paths in jobs
         ]
@@ -151,5 +155,3 @@ def test_parallel_writers_on_four_environments_and_two_on_one_equal_serial_inges
             f"\npostgresql concurrency: {len(jobs)} writers on {ENVIRONMENTS} environments, {dict(reads.count)} reads"
             f" during the writes, {len(reads.seen)} distinct (environment, sessions) states seen; 0 errors"
         )
-
-

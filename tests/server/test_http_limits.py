@@ -33,9 +33,12 @@ MCP_HEADERS = {"Accept": "application/json, text/event-stream", "Authorization":
 def _serve(mem: Path, *args: str, env: dict[str, str] | None = None) -> subprocess.Popen[str]:
     return subprocess.Popen(
         [sys.executable, "-m", "ltmem", "serve", "--no-preload", "--memory", str(mem), "--transport", "http", *args],
-        env={**os.environ, **(env or {})}, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+        env={**os.environ, **(env or {})},
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
         text=True,
-    )  # fmt: skip
+    )
 
 
 @pytest.mark.parametrize(

@@ -14,13 +14,25 @@ from support.processes import read_replies
 def test_stdout_is_pure_json_rpc_and_logs_go_to_stderr(lab_memory: tuple[Path, dict[str, Any]]) -> None:
     mem, _ = lab_memory
     messages = [
-        {"jsonrpc": "2.0", "id": 1, "method": "initialize", "params": {
-            "protocolVersion": "2025-06-18", "capabilities": {}, "clientInfo": {"name": "t", "version": "0"}}},
+        {
+            "jsonrpc": "2.0",
+            "id": 1,
+            "method": "initialize",
+            "params": {
+                "protocolVersion": "2025-06-18",
+                "capabilities": {},
+                "clientInfo": {"name": "t", "version": "0"},
+            },
+        },
         {"jsonrpc": "2.0", "method": "notifications/initialized"},
-        {"jsonrpc": "2.0", "id": 2, "method": "tools/call", "params": {"name": "get_live", "arguments": {
-            "environment": "attic"}}},
+        {
+            "jsonrpc": "2.0",
+            "id": 2,
+            "method": "tools/call",
+            "params": {"name": "get_live", "arguments": {"environment": "attic"}},
+        },
         {"jsonrpc": "2.0", "id": 3, "method": "tools/call", "params": {"name": "list_sessions", "arguments": {}}},
-    ]  # fmt: skip
+    ]
     proc = subprocess.Popen(
         [sys.executable, "-m", "ltmem", "-v", "serve", "--no-preload", "--memory", str(mem)],
         stdin=subprocess.PIPE,

@@ -83,8 +83,11 @@ def test_serve_refuses_a_damaged_memory_or_reports_it_per_call(damaged: tuple[Pa
     mem, _ = damaged
     run = subprocess.run(
         [sys.executable, "-m", "ltmem", "serve", "--memory", str(mem), "--no-preload"],
-        stdin=subprocess.DEVNULL, capture_output=True, text=True, timeout=120,
-    )  # fmt: skip
+        stdin=subprocess.DEVNULL,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert "Traceback" not in run.stderr
     if run.returncode:
         assert "is damaged" in run.stderr

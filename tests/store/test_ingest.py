@@ -119,10 +119,12 @@ BAD = {
     ),
     "bad-schema.json": lambda d: json.dumps({**d, "schema": "ltmem.session/v0"}),
     "index-zero.json": lambda d: json.dumps({**d, "session": {"index": 0}}),
-    "escaping-image.json": lambda d: json.dumps({**d, "observations": [{"id": "x", "label": "y", "centroid": [0, 0, 0],
-                                                                        "image": "../../etc/passwd"}]}),
-    "control-char-label.json": lambda d: json.dumps({**d, "observations": [{"id": "x", "label": "mu\u0007g",
-                                                                            "centroid": [0, 0, 0]}]}),
+    "escaping-image.json": lambda d: json.dumps(
+        {**d, "observations": [{"id": "x", "label": "y", "centroid": [0, 0, 0], "image": "../../etc/passwd"}]}
+    ),
+    "control-char-label.json": lambda d: json.dumps(
+        {**d, "observations": [{"id": "x", "label": "mu\u0007g", "centroid": [0, 0, 0]}]}
+    ),
 }
 
 
@@ -151,9 +153,7 @@ def test_an_embedding_dimension_change_against_memory_names_the_field(tmp_path: 
         ingest(mem, write(tmp_path / "x", [doc]))
 
 
-def test_cli_ingest_and_export_round_trip(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str], backend: Backend
-) -> None:
+def test_cli_ingest_and_export_round_trip(tmp_path: Path, capsys: pytest.CaptureFixture[str], backend: Backend) -> None:
     paths = [str(p) for p in write(tmp_path / "in", scene())]
     assert main(["ingest", "--memory", backend.arg, *paths]) == 0
     out = capsys.readouterr().out
@@ -164,8 +164,9 @@ def test_cli_ingest_and_export_round_trip(
     assert {"environment", "index", "id", "recorded_at", "held", "integrity"} == set(doc["sessions"][0])
     assert doc["sessions"][0]["integrity"]["status"] == "unverifiable"  # the first session has nothing to compare
     assert {"track_id", "label", "observation_ids", "volatility", "move_count", "state"} <= set(doc["tracks"][0])
-    assert {"track_id", "session", "type", "observation_id", "position", "previous_position",
-            "displacement_m"} <= set(doc["events"][0])
+    assert {"track_id", "session", "type", "observation_id", "position", "previous_position", "displacement_m"} <= set(
+        doc["events"][0]
+    )
 
 
 def test_cli_errors_are_one_line_and_exit_non_zero(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

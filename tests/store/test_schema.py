@@ -44,8 +44,12 @@ def test_a_reader_names_an_older_memory_and_the_command_that_upgrades_it(
 
     from ltmem.cli import main
 
-    doc = {"schema": "ltmem.session/v1", "environment": "room", "session": {"index": 1},
-           "observations": [{"id": "a", "label": "mug", "centroid": [1, 2, 0.5]}]}  # fmt: skip
+    doc = {
+        "schema": "ltmem.session/v1",
+        "environment": "room",
+        "session": {"index": 1},
+        "observations": [{"id": "a", "label": "mug", "centroid": [1, 2, 0.5]}],
+    }
     (tmp_path / "s1.json").write_text(json.dumps(doc))
     mem = tmp_path / "mem"
     assert main(["ingest", "--memory", str(mem), str(tmp_path / "s1.json")]) == 0

@@ -77,17 +77,50 @@ class PostgresServer:
             for p in (self.root, sockets, pwfile):
                 os.chown(p, entry.pw_uid, entry.pw_gid)
         subprocess.run(
-            [*wrap, str(bin_ / "initdb"), "-D", str(data), "-U", self.user, "--pwfile", str(pwfile), "-E", "UTF8",
-             "--locale=C.UTF-8", "--auth-local=scram-sha-256", "--auth-host=scram-sha-256", "--no-sync"],
-            check=True, capture_output=True,
+            [
+                *wrap,
+                str(bin_ / "initdb"),
+                "-D",
+                str(data),
+                "-U",
+                self.user,
+                "--pwfile",
+                str(pwfile),
+                "-E",
+                "UTF8",
+                "--locale=C.UTF-8",
+                "--auth-local=scram-sha-256",
+                "--auth-host=scram-sha-256",
+                "--no-sync",
+            ],
+            check=True,
+            capture_output=True,
         )
         self.port = _free_port()
         # Durability of the test server's own files is not under test (the clients are killed, not the server).
         self.proc = subprocess.Popen(
-            [*wrap, str(bin_ / "postgres"), "-D", str(data), "-p", str(self.port), "-k", str(sockets),
-             "-c", "listen_addresses=127.0.0.1", "-c", "fsync=off", "-c", "full_page_writes=off",
-             "-c", "max_connections=200", "-c", "shared_buffers=32MB"],
-            stdout=subprocess.DEVNULL, stderr=open(self.root / "server.log", "wb"),  # noqa: SIM115
+            [
+                *wrap,
+                str(bin_ / "postgres"),
+                "-D",
+                str(data),
+                "-p",
+                str(self.port),
+                "-k",
+                str(sockets),
+                "-c",
+                "listen_addresses=127.0.0.1",
+                "-c",
+                "fsync=off",
+                "-c",
+                "full_page_writes=off",
+                "-c",
+                "max_connections=200",
+                "-c",
+                "shared_buffers=32MB",
+            ],
+            stdout=subprocess.DEVNULL,
+            stderr=open(self.root / "server.log", "wb"),  # noqa: SIM115
             start_new_session=True,
         )
         self._wait_ready()

@@ -149,7 +149,7 @@ def _probe(body: str, cache: Path) -> tuple[subprocess.CompletedProcess[str], li
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=180, env=env)
     lines = [line for line in out.stderr.splitlines() if line.startswith("HEAVY=")]
     assert lines, out.stderr
-    return out, json.loads(lines[-1][len("HEAVY="):])
+    return out, json.loads(lines[-1][len("HEAVY=") :])
 
 
 @pytest.fixture(scope="module")

@@ -156,7 +156,9 @@ def test_volatility_rank_orders_and_classifies(memory: Memory, ids: dict[str, st
     assert set(labels[:5]) == MOVERS and labels[0] == "brown basket"
     assert labels[-3:] == NEVER_CHANGED
     assert {t["label"]: t["stability"] for t in full} == {
-        **dict.fromkeys(MOVERS, "volatile"), "white board": "static", "vacuum cleaner": "static",
+        **dict.fromkeys(MOVERS, "volatile"),
+        "white board": "static",
+        "vacuum cleaner": "static",
         **dict.fromkeys(NEVER_CHANGED, "static"),
     }
     most = call(memory, "volatility_rank", top_n=2)["tracks"]

@@ -60,9 +60,14 @@ def test_an_out_of_range_or_non_integer_value_is_refused_naming_the_field(
 
 @pytest.mark.parametrize(
     "args",
-    ['{"session_from": 9223372036854775808}', '{"session_from": true}', '{"session_from": NaN}',
-     '{"session_to": Infinity}', '{"session_to": -Infinity}'],
-)  # fmt: skip
+    [
+        '{"session_from": 9223372036854775808}',
+        '{"session_from": true}',
+        '{"session_from": NaN}',
+        '{"session_to": Infinity}',
+        '{"session_to": -Infinity}',
+    ],
+)
 def test_ltmem_tool_refuses_overflow_booleans_nan_and_infinity_in_one_line(
     mem: Path, args: str, capsys: pytest.CaptureFixture[str]
 ) -> None:
