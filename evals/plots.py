@@ -374,22 +374,10 @@ def plot_occupancy(runs: Sequence[tuple[Scenario, MethodRun]], path: Path) -> Pa
         if ours and max(ours) > 0:
             busiest = sessions[ours.index(max(ours))]
             quietest = sessions[ours.index(min(ours))]
-            ax.annotate(
-                "busiest",
-                (busiest + width / 2, max(ours)),
-                xytext=(0, 3),
-                textcoords="offset points",
-                ha="center",
-                fontsize=7,
-            )
-            ax.annotate(
-                "quietest",
-                (quietest + width / 2, min(ours)),
-                xytext=(0, 3),
-                textcoords="offset points",
-                ha="center",
-                fontsize=7,
-            )
+            for name, x, y in (("busiest", busiest, max(ours)), ("quietest", quietest, min(ours))):
+                ax.annotate(
+                    name, (x + width / 2, y), xytext=(0, 3), textcoords="offset points", ha="center", fontsize=7
+                )
         ax.set_ylabel("cars")
         ax.set_ylim(0, max([*truth, *ours, 1]) * 1.15)
         ax.set_title(f"Occupancy per session: {scenario.name}", fontsize=10)

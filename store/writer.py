@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..config import Config, config_to_dict
-from .sql import Backend, Connection, blob, to_json, upsert
+from .sql import TABLES, Backend, Connection, blob, to_json, upsert
 
 if TYPE_CHECKING:  # the write side's engine pulls in scipy (~0.5 s); readers never need it
     from ..memory.engine import SessionOutcome
@@ -194,16 +194,8 @@ class Writer(Backend):
         )
 
     def delete_environment(self, conn: Connection, env: str) -> None:
-        for table in (
-            "sessions",
-            "tracks",
-            "observations",
-            "events",
-            "volatility",
-            "label_counts",
-            "indexed_vectors",
-            "calibration",
-        ):
+        # Every per-environment table (label similarities are shared by all environments, keyed by label).
+        for table in (t for t in TABLES if t not in ("environments", "label_similarity")):
             conn.execute(f"DELETE FROM {table} WHERE environment = ?", (env,))
         conn.execute("DELETE FROM environments WHERE name = ?", (env,))
 
