@@ -1,4 +1,5 @@
-"""`ltmem tools`: the query tools with their input schemas."""
+"""`ltmem tools`: the query tools with their input schemas (and, with --json, the output schemas the MCP server
+publishes)."""
 
 from __future__ import annotations
 
@@ -21,7 +22,7 @@ def run(args: argparse.Namespace) -> int:
                 "name": t.name,
                 "description": t.description,
                 "input_schema": t.input_schema,
-                "output_schema": t.result_model.model_json_schema(),
+                "output_schema": t.output_schema,  # as the MCP server publishes it
             }
             for t in TOOLS
         ]

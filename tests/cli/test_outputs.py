@@ -108,3 +108,11 @@ def test_export_out_replaces_an_earlier_export_but_never_another_file(
     assert main(["export", "--memory", str(mem), "--out", str(out)]) == 0  # its own earlier output
     assert out.read_bytes() == first
     assert main(["export", "--memory", str(mem), "--out", str(tmp_path)]) == 1
+
+
+def test_ltmem_tools_json_prints_the_schemas_the_mcp_server_publishes(capsys: pytest.CaptureFixture[str]) -> None:
+    from ltmem.tools.registry import TOOLS
+
+    assert main(["tools", "--json"]) == 0
+    printed = {t["name"]: t["output_schema"] for t in json.loads(capsys.readouterr().out)}
+    assert printed == {t.name: t.output_schema for t in TOOLS}
