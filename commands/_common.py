@@ -66,7 +66,7 @@ def check_memory_opens(memory: Path | PgLocation) -> None:
     """Open the store read-only and close it: a missing or damaged memory is one line before any server starts
     (inside a server's lifespan it would be a traceback)."""
     from ..errors import NotFoundError
-    from ..store.location import open_store
+    from ..store.opening import open_store
 
     if isinstance(memory, Path) and not memory.exists():
         raise NotFoundError(f"no memory at {memory}: run `ltmem ingest --memory {memory} ...` first")

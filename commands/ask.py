@@ -29,7 +29,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from ..errors import LtMemError
-    from ..store.location import open_store
+    from ..store.opening import open_store
     from ..tools.ask import ask
     from ..tools.memory import Memory
     from ._common import check_memory_opens

@@ -16,7 +16,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from ..errors import DamagedStoreError
     from ..store.check import check_store
-    from ..store.location import open_store
+    from ..store.opening import open_store
 
     try:
         with open_store(args.memory, read_only=True) as store:

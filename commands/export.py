@@ -44,7 +44,7 @@ def write_atomically(path: Path, text: str) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from ..models import EXPORT_SCHEMA
-    from ..store.location import open_store
+    from ..store.opening import open_store
 
     if args.out:
         check_export_target(args.out, option="--out", schema=EXPORT_SCHEMA)

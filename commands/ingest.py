@@ -45,7 +45,7 @@ def run(args: argparse.Namespace) -> int:
 
     from ..config import DEFAULT_CONFIG
     from ..ingestion.ingestor import SessionSummary, load_all
-    from ..store.location import open_store
+    from ..store.opening import open_store
     from .shipped import Ingestor
 
     loaded = load_all(args.files)

@@ -32,7 +32,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from ..errors import InputError
     from ..store.copy import copy_memory
-    from ..store.location import open_store
+    from ..store.opening import open_store
     from ..store.sqlite import DB_NAME
     from ._common import check_memory_opens
 

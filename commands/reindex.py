@@ -41,7 +41,8 @@ def _move_aside(folder: Path) -> Path:
 
 def run(args: argparse.Namespace) -> int:
     from ..errors import InputError, VectorIndexError
-    from ..store.location import PgLocation, open_store
+    from ..store.location import PgLocation
+    from ..store.opening import open_store
 
     if isinstance(args.memory, PgLocation) and not args.chroma_url:
         raise InputError(

@@ -73,7 +73,7 @@ def ingest_seconds(memory: Path | PgLocation, docs: list[dict[str, Any]], chroma
     """Seconds per session, ingested one at a time (with the embedded index in `chroma_dir`)."""
     from ..commands.shipped import Ingestor
     from ..ingestion.session_files import session_from_document
-    from ..store.location import open_store
+    from ..store.opening import open_store
     from ..store.vectors import ChromaIndex
 
     out = []
@@ -107,7 +107,7 @@ def _worker(memory: Path | PgLocation, jobs: Jobs, start: Any, queue: Any) -> No
 
     from ..commands.shipped import Ingestor
     from ..ingestion.session_files import session_from_document
-    from ..store.location import open_store
+    from ..store.opening import open_store
 
     torch.set_num_threads(1)
     _warm_text_model()
@@ -174,7 +174,7 @@ def wall_seconds(memory: Path | PgLocation, jobs_per_process: list[Jobs]) -> tup
 
 def main(location: PgLocation, n: int, sessions: int, tracks: int, repeat: int, out_json: Path | None) -> dict:
     from ..store.copy import copy_memory
-    from ..store.location import open_store
+    from ..store.opening import open_store
     from .bench_tools import bench_in_process, build_memory
 
     report: dict[str, Any] = {"observations_per_session": n, "sessions": sessions, "tracks": tracks}

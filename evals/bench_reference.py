@@ -3,7 +3,7 @@ start-up cost of the question path (`ltmem ask`, `ltmem tool`). Prints figures; 
 
 Both servers run over stdio under the same Python MCP client. Each question is one call on each side: ours the
 tool an agent would pick, the reference's the `search_nodes` or `read_graph` call that finds the same facts in
-its graph. Tokens are the WordPiece tokens of the result text the model reads (ltmem.evals.tokens).
+its graph. Tokens are the WordPiece tokens of the result text the model reads (ltmem.tools.tokens).
 """
 
 from __future__ import annotations
@@ -148,7 +148,7 @@ def _result_text(result: Any) -> str:
 async def _measure(params: Any, questions: list[Question], side: str, repeat: int, load: Any) -> list[Timing]:
     from mcp import Client
 
-    from .tokens import count_tokens
+    from ..tools.tokens import count_tokens
 
     out = []
     async with Client(params, read_timeout_seconds=120) as client:
@@ -313,8 +313,8 @@ def run_side_by_side(sizes: list[int], *, repeat: int = 50, runs: int = 3, refer
     import anyio
 
     from ..tools.cachedir import cache_dir
+    from ..tools.tokens import TOKENIZER
     from . import reference_server
-    from .tokens import TOKENIZER
 
     root = Path(tempfile.gettempdir()) / "ltmem-bench-scenes"
     work = Path(tempfile.mkdtemp(prefix="ltmem-bench-"))

@@ -161,7 +161,7 @@ def tool_name(case: str) -> str:
 
 
 def bench_in_process(mem: Path | PgLocation, repeat: int) -> dict[str, tuple[float, float]]:
-    from ..store.location import open_store
+    from ..store.opening import open_store
     from ..tools import registry
     from ..tools.memory import Memory
 
@@ -223,7 +223,7 @@ def tokens(text: str) -> int:
 
 def wordpiece_tokens(text: str) -> int:
     """A second estimate: the bundled all-MiniLM-L6-v2 WordPiece tokenizer (offline)."""
-    from .tokens import count_tokens
+    from ..tools.tokens import count_tokens
 
     return count_tokens(text)
 

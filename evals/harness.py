@@ -79,7 +79,7 @@ class Evaluation:
 
     def llm_row(self) -> dict[str, Any]:
         """What the `full+llm` row measures and how its tokens were counted."""
-        from .tokens import TOKENIZER
+        from ..tools.tokens import TOKENIZER
 
         if self.llm_base_url is None:
             return {

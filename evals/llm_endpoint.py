@@ -9,7 +9,7 @@ sent.
 LLM judge's whole path (prompt, HTTP, JSON-Schema-constrained reply, validation, token accounting) runs offline.
 Its "model" is no new rule: it derives each verdict from the evidence the judge's prompt carries with the
 reasoning layer's own rules (see `judge_verdict`). Token usage is counted with the shipped MiniLM WordPiece
-tokenizer (`ltmem.evals.tokens.TOKENIZER`) over the request's messages and the reply. Any other request (a
+tokenizer (`ltmem.tools.tokens.TOKENIZER`) over the request's messages and the reply. Any other request (a
 volatility prior) gets `{"volatility": 0.3}`. This measures the plumbing and the token cost of judging only the
 ambiguous cases, not a real model's judgement.
 """
@@ -27,7 +27,7 @@ from typing import Any, Self
 from ..config import ReidConfig
 from ..memory.judge import CandidateEvidence, DeterministicJudge, JudgeCase
 from ..models import Decision
-from .tokens import count_tokens
+from ..tools.tokens import count_tokens
 
 EVEN_ODDS = 0.5
 """A calibrated appearance posterior P(same | appearance) below this says "more likely another object"."""

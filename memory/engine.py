@@ -27,7 +27,6 @@ from ..models import (
     Status,
 )
 from . import volatility as vol
-from .calibration import collect_samples
 from .geometry import Box6, as_vec3, unit
 from .integrity import IntegrityCheck, RigidCorrection, check
 from .judge import DeterministicJudge, Judge
@@ -35,6 +34,7 @@ from .labels import LabelMatcher, LabelSimilarity
 from .policy import Policy, tolerance_m
 from .queries import environment_sigma_m
 from .reid import Assignment, AssociationResult, Retriever, associate
+from .samples import collect_samples
 from .state import EnvironmentState, TrackState
 
 

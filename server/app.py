@@ -56,7 +56,7 @@ class AppState:
 
 
 def _open_store(memory: Location) -> Any:
-    from ..store.location import open_store
+    from ..store.opening import open_store
 
     return open_store(memory, read_only=True)
 

@@ -1,4 +1,4 @@
-"""Where a memory lives: a folder (SQLite, the default) or a PostgreSQL URL, and opening its store.
+"""Where a memory lives: a folder (SQLite, the default) or a PostgreSQL URL (`ltmem.store.opening` opens it).
 
 `--memory` and `$LTMEM_MEMORY` take either. A URL may carry a password (or take it from $PGPASSWORD, ~/.pgpass
 or a PG service file, as libpq does); it is shown only without it.
@@ -8,12 +8,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from ..errors import InputError
-
-if TYPE_CHECKING:
-    from .base import SqlStore
 
 SCHEMES = ("postgresql://", "postgres://")
 
@@ -66,15 +63,3 @@ def parse_location(text: str | Location) -> Location:
         # libpq's message may quote the URL, password included: say what is wrong without it
         raise InputError("not a valid PostgreSQL URL (postgresql://USER@HOST:PORT/DATABASE)") from None
     return PgLocation(text, _shown(params))
-
-
-def open_store(location: Location | str, *, read_only: bool = False) -> SqlStore:
-    """The store at `location`: PostgreSQL for a URL, SQLite in a folder otherwise."""
-    where = parse_location(location)
-    if isinstance(where, PgLocation):
-        from .postgres import PostgresStore
-
-        return PostgresStore(where, read_only=read_only)
-    from .sqlite import SqliteStore
-
-    return SqliteStore(where, read_only=read_only)

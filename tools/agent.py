@@ -14,8 +14,8 @@ from ..llm.client import LlmClient, LlmError
 from ..models import ANSWER_MODELS, AskResult, AskTokens, AskToolCall, UnsupportedValue
 from . import registry
 from .answers import Composer
-from .ask import tool_output_tokens
 from .memory import Memory
+from .tokens import tool_output_tokens
 
 log = logging.getLogger(__name__)
 

@@ -15,7 +15,7 @@ from typing import Annotated, Any, Union, get_args, get_origin
 from pydantic import BaseModel, ConfigDict, Field, Strict, ValidationError, create_model
 
 from ..errors import InputError, NotFoundError
-from . import answers, ask, queries
+from . import answers, queries, question
 from .memory import Memory
 
 MAX_INT = 2**31 - 1
@@ -146,7 +146,7 @@ TOOLS: tuple[ToolSpec, ...] = (
     ToolSpec("list_sessions", queries.list_sessions, "Sessions of an environment"),
     ToolSpec("memory_summary", queries.memory_summary, "Overview of the memory"),
     ToolSpec("answer_query", answers.answer_query, "Typed answer to one query type"),
-    ToolSpec("ask", ask.ask_question, "Answer a question in words"),
+    ToolSpec("ask", question.ask_question, "Answer a question in words"),
 )
 
 _BY_NAME = {t.name: t for t in TOOLS}

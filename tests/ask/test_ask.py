@@ -18,7 +18,6 @@ from support.scripted import shared_scripted_memory, track_ids
 from ltmem.errors import AmbiguousError, LtMemError, NotFoundError
 from ltmem.evals import metrics
 from ltmem.evals.llm_endpoint import Reply, ScriptedEndpoint
-from ltmem.evals.tokens import count_tokens
 from ltmem.llm.client import LlmClient, LlmConfig
 from ltmem.models import ask_json_schema
 from ltmem.store.sqlite import SqliteStore
@@ -26,6 +25,7 @@ from ltmem.tools import registry
 from ltmem.tools.ask import ask
 from ltmem.tools.memory import Memory
 from ltmem.tools.router import session_refs
+from ltmem.tools.tokens import count_tokens
 
 TRAJECTORY = [
     {"session": 1, "present": False, "position": None},

@@ -1,5 +1,5 @@
 """The token budget of an answer, as `ltmem ask --json` reports it (`tokens.tool_output`: WordPiece tokens of the
-tool results it read, counted by `evals.tokens`): a one-object answer reads at most 150, the landmark answer at
+tool results it read, counted by `tools.tokens`): a one-object answer reads at most 150, the landmark answer at
 most 250. A trajectory (one position per session) and the whole-room answers grow with the memory and are paged
 instead."""
 
@@ -10,11 +10,11 @@ from collections.abc import Iterator
 import pytest
 from support.scripted import shared_scripted_memory
 
-from ltmem.evals.tokens import count_tokens
 from ltmem.store.sqlite import SqliteStore
 from ltmem.tools import registry
 from ltmem.tools.ask import ask
 from ltmem.tools.memory import Memory
+from ltmem.tools.tokens import count_tokens
 
 ONE_OBJECT = [
     ("When did the scissors first appear?", "first_appearance"),

@@ -17,7 +17,7 @@ from ltmem.evals.harness import METHODS, SCRIPTED, Evaluation, evaluate, load_sc
 from ltmem.evals.llm_endpoint import ScriptedJudgeEndpoint
 from ltmem.evals.report import format_tables
 from ltmem.evals.simulate import simulate, write_simulation
-from ltmem.evals.tokens import TOKENIZER, count_tokens
+from ltmem.tools.tokens import TOKENIZER, count_tokens
 
 SEED = 1
 

@@ -21,7 +21,7 @@ def child_env() -> dict[str, str]:
 def export_text(mem: Path | str) -> str | None:
     """The memory's export (None when there is no memory yet); `mem` is a folder or a PostgreSQL URL."""
     from ltmem.errors import NotFoundError
-    from ltmem.store.location import open_store
+    from ltmem.store.opening import open_store
     from ltmem.store.sqlite import DB_NAME
 
     if isinstance(mem, Path) and not (mem / DB_NAME).exists():

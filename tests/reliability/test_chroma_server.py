@@ -21,7 +21,7 @@ from ltmem.commands.shipped import Ingestor
 from ltmem.errors import StoreError
 from ltmem.evals.simulate import simulate, write_simulation
 from ltmem.ingestion.ingestor import load_all
-from ltmem.store.location import open_store
+from ltmem.store.opening import open_store
 from ltmem.store.sqlite import SqliteStore
 from ltmem.store.vectors import ChromaIndex, collection_name
 

@@ -16,7 +16,7 @@ from reliability._helpers import PYTHON, child_env, clear_chroma_cache, referenc
 
 from ltmem.evals.simulate import simulate
 from ltmem.models import Export
-from ltmem.store.location import open_store
+from ltmem.store.opening import open_store
 
 SEED = 515
 ENVIRONMENTS = 4

@@ -22,7 +22,8 @@ from ltmem.errors import ConflictError, InputError, StoreError
 from ltmem.evals.simulate import simulate, write_simulation
 from ltmem.server.app import build_server, call_local
 from ltmem.store import schema
-from ltmem.store.location import PgLocation, open_store, parse_location
+from ltmem.store.location import PgLocation, parse_location
+from ltmem.store.opening import open_store
 from ltmem.store.postgres import environment_lock_key
 
 SEED = 11

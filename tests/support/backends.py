@@ -10,7 +10,7 @@ from typing import Any
 from ltmem.commands.shipped import Ingestor
 from ltmem.ingestion.ingestor import load_all
 from ltmem.store.base import SqlStore
-from ltmem.store.location import open_store
+from ltmem.store.opening import open_store
 from ltmem.store.vectors import ChromaIndex
 
 

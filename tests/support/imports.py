@@ -48,3 +48,37 @@ def package_modules(package: str) -> list[str]:
         f"ltmem.{package}" if p.stem == "__init__" else f"ltmem.{package}.{p.stem}"
         for p in (ROOT / package).glob("*.py")
     )
+
+
+def all_modules() -> list[str]:
+    """Every module of the package (tests and build output left out)."""
+    out = []
+    for path in sorted(ROOT.rglob("*.py")):
+        parts = list(path.relative_to(ROOT).with_suffix("").parts)
+        if parts[0] in {"tests", "build", ".venv"} or any(p.endswith(".egg-info") for p in parts):
+            continue
+        out.append(".".join(["ltmem", *(parts[:-1] if parts[-1] == "__init__" else parts)]))
+    return out
+
+
+def cycle(graph: dict[str, set[str]]) -> list[str] | None:
+    """One import cycle of `graph` (module -> modules it imports), or None."""
+    done: set[str] = set()
+
+    def visit(module: str, path: list[str]) -> list[str] | None:
+        if module in path:
+            return path[path.index(module) :] + [module]
+        if module in done:
+            return None
+        for dep in sorted(graph.get(module, ())):
+            found = visit(dep, path + [module])
+            if found:
+                return found
+        done.add(module)
+        return None
+
+    for module in sorted(graph):
+        found = visit(module, [])
+        if found:
+            return found
+    return None

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import json
 
-from ltmem.evals.tokens import count_tokens
+from ltmem.tools.tokens import count_tokens
 
 TEXTS = [
     "Where is the robot dog now?",

@@ -1,4 +1,5 @@
-"""Token counts for the evaluation's LLM figures: the shipped MiniLM WordPiece tokenizer (offline).
+"""Token counts of tool output (`ltmem ask --json`) and of the evaluation's LLM figures: the shipped MiniLM
+WordPiece tokenizer (offline).
 
 No tokenizer of a chat model ships with LT-Mem, so the scripted endpoint and the tools benchmark count with
 the sentence model's own WordPiece vocabulary; the count is that tokenizer's, named wherever it is reported,
@@ -31,3 +32,8 @@ def _tokenizer() -> Any:
 def count_tokens(text: str) -> int:
     """WordPiece tokens of `text` (no [CLS]/[SEP]); the tokenizer loads on the first call."""
     return len(_tokenizer().encode(text, add_special_tokens=False).ids)
+
+
+def tool_output_tokens(outputs: list[str]) -> int:
+    """WordPiece tokens of the tool results an answer read."""
+    return sum(count_tokens(text) for text in outputs)
