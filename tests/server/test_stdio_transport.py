@@ -9,15 +9,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from support.processes import read_replies
-
-INIT = {
-    "jsonrpc": "2.0",
-    "id": 1,
-    "method": "initialize",
-    "params": {"protocolVersion": "2025-06-18", "capabilities": {}, "clientInfo": {"name": "t", "version": "0"}},
-}
-READY = {"jsonrpc": "2.0", "method": "notifications/initialized"}
+from support.processes import INIT, READY, read_replies
 
 
 def _call(i: int, name: str, args: dict[str, Any]) -> dict[str, Any]:

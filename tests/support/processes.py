@@ -40,3 +40,13 @@ def read_replies(proc: subprocess.Popen[bytes], ids: set[Any], timeout_s: float 
         proc.stdin.close()
         proc.wait(timeout=30)
     return replies
+
+
+INIT = {
+    "jsonrpc": "2.0",
+    "id": 1,
+    "method": "initialize",
+    "params": {"protocolVersion": "2025-06-18", "capabilities": {}, "clientInfo": {"name": "t", "version": "0"}},
+}
+"""A client's opening request over stdio (JSON-RPC), and the notification that follows its answer."""
+READY = {"jsonrpc": "2.0", "method": "notifications/initialized"}
