@@ -116,6 +116,9 @@ class AlignmentConfig:
     """Observation and anchor of compatible labels farther apart than this are not paired (bounds the frame
     error the check can find). None: every compatible pair, so that a session registered the wrong way round
     (a 180 degree flip moves objects across the room) is still estimated, held and correctable."""
+    max_partners: int = 8
+    """Each observation is paired with at most this many label-compatible anchors, its nearest (the check's
+    work stays linear in the session's size)."""
     max_yaw_deg: float = 180.0
     """Frame hypotheses with a larger yaw are not considered (180: any)."""
     min_inlier_share: float = 0.6

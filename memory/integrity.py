@@ -296,7 +296,13 @@ def check(
             continue
         rows, cols = np.asarray(members), np.asarray(partners)
         d = np.linalg.norm(obs_pos[rows][:, None, :] - anchor_pos[cols][None, :, :], axis=2)
-        r, c = np.nonzero(d <= (math.inf if config.search_radius_m is None else config.search_radius_m))
+        if len(cols) > config.max_partners:
+            # Only each observation's nearest compatible anchors: the work stays linear in the session's size,
+            # and a label's few look-alikes are all kept however far a gross frame error carried them.
+            far = np.argpartition(d, config.max_partners - 1, axis=1)[:, config.max_partners :]
+            np.put_along_axis(d, far, math.inf, axis=1)
+        radius = math.inf if config.search_radius_m is None else config.search_radius_m
+        r, c = np.nonzero(np.isfinite(d) & (d <= radius))
         oi_parts.append(rows[r])
         ti_parts.append(cols[c])
     oi = np.concatenate(oi_parts) if oi_parts else np.zeros(0, dtype=np.int64)
