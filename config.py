@@ -125,7 +125,8 @@ class AlignmentConfig:
     """...and at least this share of the observations that have an anchor correspondence (so the check holds
     when up to a third of the anchors really moved, and is not fooled by a few objects moved alike)."""
     model_margin: int = 2
-    """A frame error must explain this many more correspondences than the identity to be preferred to it."""
+    """A frame error must explain this many more correspondences than the identity to be preferred to it (and
+    more again by as many remembered look-alikes as it maps onto each other)."""
     ransac_hypotheses: int = 300
     """Pairs of correspondences tried (besides every single one and the identity)."""
     max_anchors: int = 200

@@ -6,13 +6,17 @@ observations and stable tracks (volatility at most `anchor_max_volatility`, a co
 Correspondences come from label compatibility and geometry only (every compatible pair, or those within
 `search_radius_m`), so the check needs no appearance threshold and works without embeddings.
 
-1. Each anchor's noise comes from its own history of unchanged sessions (anchors without one take the typical
-   noise; with no history anywhere `inlier_radius_m` is the 3-sigma prior). A correspondence is explained by a
-   hypothesis when its residual is within a `z_inlier`-sigma deviation of its anchor's noise.
+1. Each anchor's noise comes from its own history of unchanged sessions; anchors without one take what the
+   environment's anchors say about objects of their size (`anchor_noise`), and with no history anywhere
+   `inlier_radius_m` is the 3-sigma prior. A correspondence is explained by a hypothesis when its residual is
+   within a `z_inlier`-sigma deviation of its anchor's noise.
 2. RANSAC, deterministic: hypotheses from one correspondence (a pure shift), from pairs of correspondences
    (yaw and shift; pairs whose lengths disagree are skipped), and the identity, scored by MSAC (squared
-   normalised residuals of the inliers plus a fixed cost per unexplained observation).
-3. The best hypothesis is refined by weighted least squares on its inliers, re-selecting them until they settle.
+   normalised residuals of the inliers plus a fixed cost per unexplained observation). A frame error must explain
+   most observations, and more than the identity by a margin plus what the memory's own symmetry under it
+   explains (remembered look-alikes it maps onto each other).
+3. The best hypothesis is refined by weighted least squares on its inliers, re-selecting them until they settle
+   (a set the re-fit grows must still explain most observations).
 4. Its shift at the anchors' centroid and its yaw are tested against the noise: the session is held when the
    error is significant (`z` standard errors, Student's t) and could reach tau_align (tau_rotation_m at the
    farthest anchor) within `tau_reach_se` standard errors. A memory with noisy positions needs more evidence
@@ -37,6 +41,7 @@ from scipy.stats import t as student_t
 
 from ..config import AlignmentConfig
 from ..models import IntegrityStatus, Observation, Status
+from .anchor_noise import anchor_noise
 from .labels import LabelMatcher, label_key
 from .queries import CHI3_MEDIAN
 from .state import EnvironmentState
@@ -236,20 +241,6 @@ def _cutoff(z: float) -> float:
     return math.sqrt(float(chi2.ppf(1.0 - 2.0 * normal.sf(z), 3)))
 
 
-def _anchor_noise(tracks: Sequence[Any], fallback: float, floor: float) -> tuple[np.ndarray, int]:
-    """Per-axis position noise of each anchor from its residual history (median), and how many residuals
-    that rests on; tracks with fewer than two residuals take the median noise of the others (or `fallback`).
-    A lucky anchor is not shrunk toward the others (objects of different sizes differ by a factor of ten): the
-    verdict's drop-one test keeps it from deciding alone."""
-    own = [
-        max(float(np.median(t.residuals_m)) / CHI3_MEDIAN, floor) if len(t.residuals_m) >= 2 else None for t in tracks
-    ]
-    known = [x for x in own if x is not None]
-    typical = float(np.median(known)) if known else max(fallback, floor)
-    samples = sum(len(t.residuals_m) for t, x in zip(tracks, own, strict=True) if x is not None)
-    return np.array([typical if x is None else x for x in own]), samples
-
-
 def _stable(state: EnvironmentState, config: AlignmentConfig) -> list[Any]:
     out = [
         t
@@ -265,6 +256,32 @@ def _stable(state: EnvironmentState, config: AlignmentConfig) -> list[Any]:
         step = len(out) / config.max_anchors
         out = [out[int(k * step)] for k in range(config.max_anchors)]
     return out
+
+
+def _look_alike_pairs(keys: Sequence[str], groups: dict[str, set[str]]) -> tuple[np.ndarray, np.ndarray]:
+    """Every ordered pair of distinct anchors with compatible labels."""
+    by_key: dict[str, list[int]] = {}
+    for j, k in enumerate(keys):
+        by_key.setdefault(k, []).append(j)
+    a, b = [], []
+    for j, k in enumerate(keys):
+        for other in sorted(groups.get(k, {k})):
+            for m in by_key.get(other, []):
+                if m != j:
+                    a.append(j)
+                    b.append(m)
+    return np.asarray(a, dtype=np.int64), np.asarray(b, dtype=np.int64)
+
+
+def _anchor_sizes(observations: Sequence[Observation], oi: np.ndarray, ti: np.ndarray, n: int) -> list[float | None]:
+    """Each anchor's horizontal size (the larger footprint side, as its compatible observations in this session
+    measure it: median), or None where no observation has an extent."""
+    seen: list[list[float]] = [[] for _ in range(n)]
+    for o, t in zip(oi.tolist(), ti.tolist(), strict=True):
+        extent = observations[o].extent
+        if extent is not None:
+            seen[t].append(max(float(extent[0]), float(extent[1])))
+    return [float(np.median(v)) if v else None for v in seen]
 
 
 def check(
@@ -321,7 +338,8 @@ def check(
     # sessions measured it (a sofa's centroid wanders more than a mug's); anchors without history take the typical
     # noise of those with one, and with no history anywhere the prior `inlier_radius_m` is the cut-off.
     cutoff = _cutoff(config.z_inlier)
-    noise, samples = _anchor_noise(anchors, config.inlier_radius_m / cutoff, config.noise_floor_m)
+    sizes = _anchor_sizes(observations, oi, ti, len(anchors))
+    noise, samples = anchor_noise(anchors, sizes, config.inlier_radius_m / cutoff, config.noise_floor_m)
     sigma = noise[ti]
     n_seen = len(set(oi.tolist()))
 
@@ -330,20 +348,29 @@ def check(
         return sse + cutoff**2 * (n_seen - len(idx))
 
     id_idx, id_sse = _inliers(None, p, q, oi, ti, sigma, cutoff)
+
     # A frame error replaces the identity only when it explains the correspondences better (lower cost), explains
     # `model_margin` more of them (a lattice of look-alikes fits a one-bay shift or a flip nearly as well), at least
     # two beyond the sample it was made from, and `min_inlier_share` of the observations with a correspondence: a
     # frame error moves everything, while a few objects that happened to move alike explain a minority.
+    def explains_most(idx: np.ndarray, sample: int) -> bool:
+        return len(idx) >= max(config.min_anchors, sample + 2, config.min_inlier_share * n_seen)
+
+    # The memory's own look-alike pairs: a frame error that maps many anchors onto other anchors (a shift by one
+    # bay of a car park) explains that many unchanged objects of a healthy session by coincidence, so it must
+    # explain that many more than the identity before it counts.
+    aj, ak = _look_alike_pairs(anchor_keys, groups)
+
+    def symmetry(h: RigidCorrection) -> int:
+        return len(_inliers(h, anchor_pos[aj], anchor_pos[ak], aj, ak, noise[ak], cutoff)[0]) if len(aj) else 0
+
     best_idx, best_cost = id_idx, cost(id_idx, id_sse)
     for h, sample in _hypotheses(p, q, unique, config, seed):
         idx, sse = _inliers(h, p, q, oi, ti, sigma, cutoff)
-        if (
-            len(idx) < max(config.min_anchors, sample + 2, config.min_inlier_share * n_seen)
-            or len(idx) < len(id_idx) + config.model_margin
-        ):
+        if not explains_most(idx, sample) or len(idx) < len(id_idx) + config.model_margin:
             continue
         total = cost(idx, sse)
-        if total < best_cost - 1e-9:
+        if total < best_cost - 1e-9 and len(idx) >= len(id_idx) + config.model_margin + symmetry(h):
             best_idx, best_cost = idx, total
     if len(best_idx) < config.min_anchors:
         return IntegrityCheck(
@@ -352,11 +379,15 @@ def check(
             n_corr,
             reason=f"only {len(best_idx)} anchors agree on any frame, fewer than {config.min_anchors}",
         )
-    # Refine: a weighted least-squares fit on the inliers, inliers again, until the set settles.
+    # Refine: a weighted least-squares fit on the inliers, inliers again, until the set settles. A set the fit grows
+    # must still explain most observations, as a hypothesis must: the identity's few inliers in a much-changed
+    # scene, re-fitted, must not recruit look-alikes into a frame error that no hypothesis could make stand.
     idx = best_idx
     for _ in range(3):
         settled, _sse = _inliers(_fit(p[idx], q[idx], 1.0 / sigma[idx] ** 2), p, q, oi, ti, sigma, cutoff)
         if len(settled) < config.min_anchors or np.array_equal(np.sort(settled), np.sort(idx)):
+            break
+        if len(settled) > len(idx) and not explains_most(settled, 0):
             break
         idx = settled
     if samples == 0:

@@ -7,6 +7,7 @@ import pytest
 from support.scenes import obs, session
 
 from ltmem.config import AlignmentConfig, Config
+from ltmem.memory.anchor_noise import anchor_noise
 from ltmem.memory.engine import process_session
 from ltmem.memory.integrity import RigidCorrection, check
 from ltmem.memory.labels import LabelMatcher
@@ -189,3 +190,98 @@ def test_a_lattice_of_look_alikes_with_half_the_bays_changed_is_not_mistaken_for
         observations = [Observation(id=f"c{k}", label="car", centroid=tuple(p)) for k, p in enumerate(pts)]  # type: ignore[arg-type]
         out = run_check(observations, state)
         assert not out.held, (trial, out.details())
+
+
+def test_anchors_without_a_history_take_the_noise_the_environment_shows_for_their_size() -> None:
+    tracks = [TrackState(f"T{k}", "x", 1, 0.1, 0.1, Status.PRESENT, (0.0, 0.0, 0.0), 1) for k in range(7)]
+    small, large = [0.05, 0.04, 0.06], [0.5, 0.45, 0.55]
+    for t, hist in zip(tracks, [small, small, large, large, large, [], [0.4]], strict=True):
+        t.residuals_m = hist
+    sizes = [0.3, 0.35, 2.0, 1.8, 2.2, 0.3, 0.3]
+    noise, samples = anchor_noise(tracks, sizes, 0.1, 0.01)
+    assert samples == 15
+    # The two new small anchors (no history, one residual) take a small object's noise, not the median's.
+    assert noise[5] == pytest.approx(noise[0], rel=0.3) and noise[6] == pytest.approx(noise[0], rel=0.3)
+    assert noise[2] > 5 * noise[5]
+    # Without extents nothing says how large they are: they take the median of the anchors with a history.
+    blind, _ = anchor_noise(tracks, [None] * 7, 0.1, 0.01)
+    assert blind[5] == pytest.approx(np.median(blind[:5]))
+    # With no history anywhere, the prior.
+    for t in tracks:
+        t.residuals_m = []
+    assert anchor_noise(tracks, sizes, 0.1, 0.01) == (pytest.approx(np.full(7, 0.1)), 0)
+
+
+def test_a_yaw_that_only_new_small_anchors_show_precisely_is_held_when_observations_carry_extents() -> None:
+    # Four sofas and shelves with a noisy history, two small objects with a precise one, three small ones new
+    # this memory: judged against the median noise (a sofa's) the new ones cannot show a 5 degree error.
+    state, places = room()
+    tracks = sorted(state.tracks.values(), key=lambda t: t.track_id)
+    big = {0, 1, 3, 5}
+    for k, t in enumerate(tracks):
+        t.residuals_m = [0.45, 0.5, 0.4] if k in big else ([0.04, 0.05] if k in (2, 4) else [])
+    rng = np.random.default_rng(21)
+    pts = places + rng.normal(0, 1, places.shape) * np.array([[0.25 if k in big else 0.02] for k in range(9)])
+    corr = RigidCorrection(math.radians(5.0), (0.0, 0.0, 0.0))
+    pts = corr.apply(pts - CENTRE) + CENTRE
+
+    def observations(with_extent: bool) -> list[Observation]:
+        return [
+            Observation(
+                id=f"o{k}",
+                label=LABELS[k],
+                centroid=tuple(p),  # type: ignore[arg-type]
+                extent=((2.0, 0.9, 0.8) if k in big else (0.3, 0.2, 0.2)) if with_extent else None,
+            )
+            for k, p in enumerate(pts)
+        ]
+
+    assert not run_check(observations(False), state).held
+    out = run_check(observations(True), state)
+    assert out.held and out.yaw_deg == pytest.approx(5.0, abs=1.5), out.details()
+
+
+BAYS = np.array([(2.6 * i, 5.0 * j, 0.7) for i in range(8) for j in range(4)])
+
+
+def changed_car_park(seed: int) -> tuple[EnvironmentState, list[Observation]]:
+    """A healthy session of a much-changed car park: 12 remembered cars, of which 3 stayed; 3 other cars took
+    remembered cars' bays and 8 took free ones. Positions wander 0.2 m within a bay, as the history says."""
+    rng = np.random.default_rng(seed)
+    state = EnvironmentState("park", last_session=1, last_applied_session=1)
+    parked = rng.choice(len(BAYS), size=12, replace=False)
+    for k, b in enumerate(parked):
+        tid = f"T{k + 1:04d}"
+        place = tuple(BAYS[b] + np.r_[rng.normal(0, 0.2, 2), 0])
+        state.tracks[tid] = TrackState(tid, "car", 1, 0.9, 0.9, Status.PRESENT, place, 1)  # type: ignore[arg-type]
+        history = np.linalg.norm(rng.normal(0, 0.28, (int(rng.integers(2, 4)), 2)), axis=1)
+        state.tracks[tid].residuals_m = [round(float(d), 3) for d in history]
+    stay = rng.choice(parked, size=3, replace=False)
+    taken = rng.choice(np.setdiff1d(parked, stay), size=3, replace=False)
+    free = rng.choice(np.setdiff1d(np.arange(len(BAYS)), parked), size=8, replace=False)
+    now = np.concatenate([stay, taken, free])
+    pts = BAYS[now] + np.column_stack([rng.normal(0, 0.2, (len(now), 2)), rng.normal(0, 0.02, len(now))])
+    return state, [Observation(id=f"c{k}", label="car", centroid=tuple(p)) for k, p in enumerate(pts)]  # type: ignore[arg-type]
+
+
+def test_a_much_changed_car_park_almost_never_holds_a_healthy_session() -> None:
+    # When only the few unchanged cars fit the identity, re-fitting them must not recruit look-alikes into a
+    # frame error no hypothesis could make stand (4 of these 300 sessions were held that way). What remains is the
+    # test's own false-alarm rate: five cars whose offsets happen to point one way.
+    held = [seed for seed in range(300) if run_check(*reversed(changed_car_park(seed))).held]
+    assert len(held) <= 1, held
+
+
+def test_a_frame_error_that_maps_the_memory_onto_itself_needs_that_much_more_evidence() -> None:
+    # A shift by one bay lands remembered cars on other remembered cars: in this session it explains 9 cars
+    # against the identity's 5, no more than the memory's own symmetry explains. Found among 1,000 such sessions.
+    state, observations = changed_car_park(977)
+    out = run_check(observations, state)
+    assert not out.held, out.details()
+    # A real frame error of one bay in the same car park, every car still there, is held all the same.
+    rng = np.random.default_rng(5)
+    places = np.array([t.position for t in state.tracks.values()])
+    pts = places + np.column_stack([rng.normal(0, 0.2, (len(places), 2)), np.zeros(len(places))]) + [2.6, 0, 0]
+    shifted = [Observation(id=f"c{k}", label="car", centroid=tuple(p)) for k, p in enumerate(pts)]  # type: ignore[arg-type]
+    out = run_check(shifted, state)
+    assert out.held and out.shift_m == pytest.approx(2.6, abs=0.2), out.details()
