@@ -130,6 +130,16 @@ FAMILIES: tuple[Family, ...] = (
             Level("2 pairs", {"twins_mixed": True, "twins": 2}),
         ),
     ),
+    Family(
+        "scale",
+        "fewer or more objects than the default 12: fewer anchors for the integrity check, more look-alikes",
+        (Level("6 objects", {"objects": 6}, True), Level("30 objects", {"objects": 30})),
+    ),
+    Family(
+        "noise",
+        "every observation's position and appearance noise, halved or doubled",
+        (Level("noise 0.5", {"noise": 0.5}), Level("noise 2", {"noise": 2.0}, True)),
+    ),
 )
 
 

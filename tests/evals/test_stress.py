@@ -154,6 +154,8 @@ def test_the_suite_covers_every_family_the_issue_names_with_valid_options() -> N
         "moves",
         "unobserved",
         "twins",
+        "scale",
+        "noise",
     ]
     for family in stress.FAMILIES:
         assert 1 <= len(family.levels) <= 4
