@@ -24,7 +24,13 @@ from typing import Any
 
 import numpy as np
 
-LABELS = [f"class-{i:02d}" for i in range(40)]
+LABELS = (
+    "chair table mug laptop monitor keyboard printer sofa fridge microwave backpack bottle book lamp plant"
+    " whiteboard cabinet shelf box phone clock umbrella suitcase bicycle helmet kettle toaster vase pillow"
+    " blanket scissors stapler projector speaker guitar drone tripod fan heater bucket"
+).split()
+"""40 object classes, no two of them compatible under the shipped label model (names such as class-01 and
+class-02 would read as variants of one label, and every track would be every observation's candidate)."""
 
 
 def synthetic_sessions(n: int, sessions: int = 10, seed: int = 0, dim: int = 32) -> list[dict[str, Any]]:
