@@ -2,9 +2,10 @@
 answer from memory".
 
 Session references come from patterns ("Session 6", "S6", "sessions 1 and 10", "S3-S6", "the first/last
-session"). The object is the known label the question names (exactly, or by sentence-embedding similarity of a
-phrase); a phrase that picks one of several such objects ("the other", "near the sofa", "the one that moved")
-is taken out first and passed on as the narrowing. The type is the nearest prototype question by sentence
+session"; not "the first session that ...", which asks for a session rather than naming one). The object is the
+known label the question names (exactly, or by sentence-embedding similarity of a phrase); a phrase that picks
+one of several such objects ("the other", "near the sofa", "the one that moved") is taken out first and passed
+on as the narrowing. The type is the nearest prototype question by sentence
 embedding, after masking the object and the sessions, nudged by cue words for the pairs that embeddings confuse
 (busiest / quietest, most moved / most stable), and restricted to the types that fit the number of sessions and
 whether an object is named. A question in another language, about an attribute the memory does not hold, or
@@ -52,6 +53,7 @@ _SESSION_LIST = re.compile(
 )
 _S_SHORT = re.compile(r"\bS\s?" + _NUM + r"\b")
 _ORDINAL_SESSION = re.compile(r"\b(" + "|".join(ORDINALS) + r"|last|latest|final|previous)\s+(?:session|visit)\b", re.I)
+_ASKS_WHICH = re.compile(r"\s+(?:that|which|in which|where|when|on which|at which|with)\b", re.I)
 _TRACK_ID = re.compile(r"\b(T\d{3,})\b")
 _SINCE = re.compile(r"\bsince\b", re.I)
 _OTHER = re.compile(r"\bthe other\b", re.I)
@@ -124,6 +126,8 @@ def session_refs(question: str, last_session: int | None) -> list[int]:
     for m in _S_SHORT.finditer(question):
         found.append((m.start(), int(m.group(1))))
     for m in _ORDINAL_SESSION.finditer(question):
+        if _ASKS_WHICH.match(question, m.end()):
+            continue  # "the first session that included it" asks for a session rather than naming one
         word = m.group(1).lower()
         if word in ORDINALS:
             found.append((m.start(), ORDINALS[word]))
@@ -139,7 +143,7 @@ def session_refs(question: str, last_session: int | None) -> list[int]:
 def mask_sessions(question: str) -> str:
     text = _SESSION_LIST.sub(lambda m: "session N" + (" and session M" if m.group(2) else ""), question)
     text = _S_SHORT.sub("session N", text)
-    return _ORDINAL_SESSION.sub("session N", text)
+    return _ORDINAL_SESSION.sub(lambda m: m.group(0) if _ASKS_WHICH.match(m.string, m.end()) else "session N", text)
 
 
 def _phrases(words: list[str], max_len: int = 4) -> list[tuple[int, int]]:

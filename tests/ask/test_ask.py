@@ -136,6 +136,33 @@ PARAPHRASES_2: list[tuple[str, str, str]] = [
     ("When is the best time to get a parking space?", "parking", "quietest_session"),
 ]
 
+# A third batch, written after the cue words for elsewhere / undisturbed / absent / fewest free were added and run
+# once, never tuned against: 21 of 22 (the router before that change: 20 of 22).
+PARAPHRASES_3: list[tuple[str, str, str]] = [
+    ("When was the white board first recorded?", "lab", "first_appearance"),
+    ("How did things go for the brown basket in session 6?", "lab", "event_at"),
+    ("Did anybody move the robot dog at S6?", "lab", "moved_at"),
+    ("Was there a vacuum cleaner in session 9?", "lab", "present_at"),
+    ("Did the green chair show up again in the ninth session?", "lab", "reappeared_at"),
+    ("Did the fridge hold its position during S4?", "lab", "stayed_at"),
+    ("Did the robot dog sit in the same place at session 1 and session 10?", "lab", "same_location"),
+    ("Can the robot navigate using the printer as a fixed point?", "lab", "landmark"),
+    ("How many times has the brown basket changed location?", "lab", "move_count"),
+    ("Which object is moved around most often?", "lab", "most_moved"),
+    ("Which object stays the most still?", "lab", "most_stable"),
+    ("When was the robot dog moved last?", "lab", "last_move"),
+    ("Where is the scissors located now?", "lab", "current_location"),
+    ("What route has the robot dog taken through the sessions?", "lab", "trajectory"),
+    ("When was the car park at its fullest?", "parking", "busiest_session"),
+    ("Which visit would have been the worst for finding a space?", "parking", "busiest_session"),
+    ("Which visit offered the most free bays?", "parking", "quietest_session"),
+    ("What's new or gone between S2 and S8?", "lab", "session_diff"),
+    ("What all is being tracked in the lab?", "lab", "inventory"),
+    ("When did the vacuum cleaner go out of sight?", "lab", "disappearance"),
+    ("Which objects have stayed exactly where they started?", "lab", "stable_set"),
+    ("Was the fridge in the lab continuously from session 2 until session 7?", "lab", "present_during"),
+]
+
 
 @pytest.fixture(scope="module")
 def store() -> Iterator[SqliteStore]:
@@ -186,12 +213,21 @@ def test_a_second_batch_of_reworded_questions(memory: Memory, record_property: C
     assert len(wrong) <= 2, wrong  # at least 14 of 16
 
 
+def test_a_third_batch_of_reworded_questions(memory: Memory, record_property: Callable[[str, object], None]) -> None:
+    wrong = _routed_wrong(memory, PARAPHRASES_3)
+    record_property("paraphrase_3_accuracy", f"{len(PARAPHRASES_3) - len(wrong)}/{len(PARAPHRASES_3)}")
+    assert len(wrong) <= 2, wrong  # at least 20 of 22
+
+
 def test_session_references_in_their_usual_forms() -> None:
     assert session_refs("in S1 and S10", 10) == [1, 10]
     assert session_refs("at Session 6", 10) == [6]
     assert session_refs("between sessions 3 and 5", 10) == [3, 5]
     assert session_refs("in the ninth session", 10) == [9]
     assert session_refs("in the last session", 12) == [12]
+    # "the first session that ..." asks which session; it names none
+    assert session_refs("What was the first session that included the printer?", 10) == []
+    assert session_refs("the last session in which the sofa moved", 10) == []
     assert session_refs("across all sessions", 10) == []
 
 
@@ -259,7 +295,8 @@ def test_ground_truth_questions_on_simulated_memories(
     record_property("ground_truth_accuracy", f"{right}/{total}")
     assert total >= 40
     # 52 of 59 on the router-independent wordings when they were introduced (lab seed 7 and parking seed 3); the
-    # questions about new types, shared labels, ties and held sessions came later (60 of 74 then)
+    # questions about new types, shared labels, ties and held sessions came later (60 of 74 then; 61 since "the first
+    # session that included it" no longer reads as a reference to session 1)
     assert right / total >= 0.8, misses
 
 
