@@ -28,6 +28,8 @@ PROTOTYPES: dict[str, tuple[str, ...]] = {
         "Did the position of the object change at session N?",
         "Was the object displaced during session N?",
         "Did someone shift the object in session N?",
+        "Was the object taken to a different place in session N?",
+        "Did the object get moved somewhere in session N?",
     ),
     "present_at": (
         "Was the object in the room at session N?",
@@ -48,6 +50,8 @@ PROTOTYPES: dict[str, tuple[str, ...]] = {
         "Was the object unchanged in session N?",
         "Did the object keep its location in session N?",
         "Did the object stay put in session N?",
+        "Was the object left alone in session N?",
+        "Did nobody touch the object in session N?",
     ),
     "same_location": (
         "Was the object in the same location in session N and session M?",
@@ -103,12 +107,16 @@ PROTOTYPES: dict[str, tuple[str, ...]] = {
         "When is the parking lot busiest?",
         "Which session had the most cars?",
         "When is the car park full?",
+        "When were almost no parking spaces left?",
+        "At which visit was the car park most occupied?",
     ),
     "quietest_session": (
         "When should I go if I want to find a parking spot?",
         "When is the parking lot emptiest?",
         "Which session had the fewest cars?",
         "When is parking easy?",
+        "When were the most parking spaces free?",
+        "At which visit was it easiest to park?",
     ),
     "session_diff": (
         "What changed between session N and session M?",
@@ -132,12 +140,16 @@ PROTOTYPES: dict[str, tuple[str, ...]] = {
         "When was the object lost?",
         "In which session did the object vanish?",
         "When did the object go away?",
+        "In which sessions was the object absent?",
+        "When was the object not in the room?",
+        "At which visits could the object not be found?",
     ),
     "stable_set": (
         "Which objects never moved?",
         "Which things stayed in place the whole time?",
         "List all the objects that have never been moved.",
         "What objects are always in the same place?",
+        "What has stayed where it was all along?",
     ),
     "present_during": (
         "Was the object here from session N to session M?",

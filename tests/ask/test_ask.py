@@ -137,7 +137,8 @@ PARAPHRASES_2: list[tuple[str, str, str]] = [
 ]
 
 # A third batch, written after the cue words for elsewhere / undisturbed / absent / fewest free were added and run
-# once, never tuned against: 21 of 22 (the router before that change: 20 of 22).
+# once, never tuned against: 21 of 22 (the router before that change: 20 of 22; 21 of 22 again after prototypes
+# were added for moved_at, stayed_at, disappearance, stable_set and the car park).
 PARAPHRASES_3: list[tuple[str, str, str]] = [
     ("When was the white board first recorded?", "lab", "first_appearance"),
     ("How did things go for the brown basket in session 6?", "lab", "event_at"),
@@ -295,8 +296,8 @@ def test_ground_truth_questions_on_simulated_memories(
     record_property("ground_truth_accuracy", f"{right}/{total}")
     assert total >= 40
     # 52 of 59 on the router-independent wordings when they were introduced (lab seed 7 and parking seed 3); the
-    # questions about new types, shared labels, ties and held sessions came later (60 of 74 then; 61 since "the first
-    # session that included it" no longer reads as a reference to session 1)
+    # questions about new types, shared labels, ties and held sessions came later (60 of 74 then; 70 since "the first
+    # session that included it" no longer names session 1 and prototypes were added for the types missed most)
     assert right / total >= 0.8, misses
 
 
