@@ -335,8 +335,8 @@ def check(
     unique = (o_count[oi] == 1) & (t_count[ti] == 1)
 
     # Each correspondence is judged against its anchor's own position noise, as the anchor's history of unchanged
-    # sessions measured it (a sofa's centroid wanders more than a mug's); anchors without history take the typical
-    # noise of those with one, and with no history anywhere the prior `inlier_radius_m` is the cut-off.
+    # sessions measured it (a sofa's centroid wanders more than a mug's); anchors without history take what the
+    # others say about objects of their size, and with no history anywhere the prior `inlier_radius_m` is the cut-off.
     cutoff = _cutoff(config.z_inlier)
     sizes = _anchor_sizes(observations, oi, ti, len(anchors))
     noise, samples = anchor_noise(anchors, sizes, config.inlier_radius_m / cutoff, config.noise_floor_m)
@@ -359,9 +359,12 @@ def check(
     # The memory's own look-alike pairs: a frame error that maps many anchors onto other anchors (a shift by one
     # bay of a car park) explains that many unchanged objects of a healthy session by coincidence, so it must
     # explain that many more than the identity before it counts.
-    aj, ak = _look_alike_pairs(anchor_keys, groups)
+    pairs: list[tuple[np.ndarray, np.ndarray]] = []  # built once, and only when a frame error comes close
 
     def symmetry(h: RigidCorrection) -> int:
+        if not pairs:
+            pairs.append(_look_alike_pairs(anchor_keys, groups))
+        aj, ak = pairs[0]
         return len(_inliers(h, anchor_pos[aj], anchor_pos[ak], aj, ak, noise[ak], cutoff)[0]) if len(aj) else 0
 
     best_idx, best_cost = id_idx, cost(id_idx, id_sse)
