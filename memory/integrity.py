@@ -276,12 +276,15 @@ def _look_alike_pairs(keys: Sequence[str], groups: dict[str, set[str]]) -> tuple
 def _anchor_sizes(observations: Sequence[Observation], oi: np.ndarray, ti: np.ndarray, n: int) -> list[float | None]:
     """Each anchor's horizontal size (the larger footprint side, as its compatible observations in this session
     measure it: median), or None where no observation has an extent."""
-    seen: list[list[float]] = [[] for _ in range(n)]
-    for o, t in zip(oi.tolist(), ti.tolist(), strict=True):
-        extent = observations[o].extent
-        if extent is not None:
-            seen[t].append(max(float(extent[0]), float(extent[1])))
-    return [float(np.median(v)) if v else None for v in seen]
+    size = np.array([np.nan if o.extent is None else max(o.extent[0], o.extent[1]) for o in observations])
+    s = size[oi]
+    keep = ~np.isnan(s)
+    s, t = s[keep], ti[keep]
+    order = np.argsort(t, kind="stable")
+    s, t = s[order], t[order]
+    starts = np.searchsorted(t, np.arange(n), side="left")
+    ends = np.searchsorted(t, np.arange(n), side="right")
+    return [float(np.median(s[a:b])) if b > a else None for a, b in zip(starts, ends, strict=True)]
 
 
 def check(
