@@ -798,8 +798,8 @@ class AskResult(BaseModel):
 
     @classmethod
     def of(cls, question: str, typed: QueryAnswer, calls: list[AskToolCall], tokens: AskTokens) -> AskResult:
-        data = typed.model_dump(mode="json", exclude_none=True)
-        return cls(question=question, **{"answer": None, **data}, tool_calls=calls, tokens=tokens)
+        fields: dict[str, Any] = {"answer": None, **typed.model_dump(mode="json", exclude_none=True)}
+        return cls(question=question, **fields, tool_calls=calls, tokens=tokens)
 
     @property
     def answered(self) -> bool:

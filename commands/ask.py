@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from typing import Any
 
 from ._common import add_environment, add_memory
 
@@ -42,7 +43,7 @@ def run(args: argparse.Namespace) -> int:
         except LtMemError as exc:
             if not args.json:
                 raise
-            doc = {
+            doc: dict[str, Any] = {
                 "question": args.question,
                 "type": None,
                 "answer": None,

@@ -239,7 +239,7 @@ def _object_panel(
                 groups.append((p, [k]))
             else:
                 near[1].append(k)
-        for p, ks in groups:
+        for at, ks in groups:
             names: list[str] = []
             run_start: int | None = None
             for i, k in enumerate(ks):
@@ -254,10 +254,10 @@ def _object_panel(
                 else:
                     names.append(f"S{run_start}-S{k}" if run_start is not None else f"S{k}")
                     run_start = None
-            right = p[0] > (min(xs) + max(xs)) / 2  # labels point inwards, away from the colour bar
+            right = at[0] > (min(xs) + max(xs)) / 2  # labels point inwards, away from the colour bar
             ax_xy.annotate(
                 ", ".join(names),
-                (p[0], p[1]),
+                (at[0], at[1]),
                 xytext=(-6 if right else 6, -11 if right else 5),
                 textcoords="offset points",
                 fontsize=7,
