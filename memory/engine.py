@@ -8,7 +8,7 @@ one transaction, so a session is in memory wholly or not at all.
 from __future__ import annotations
 
 from collections import Counter
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -27,6 +27,7 @@ from ..models import (
     Status,
 )
 from . import volatility as vol
+from .anchor_noise import footprint, own_noise, size_prior
 from .geometry import Box6, as_vec3, unit
 from .integrity import IntegrityCheck, RigidCorrection, check
 from .judge import DeterministicJudge, Judge
@@ -160,7 +161,8 @@ def process_session(
         return out
     new.calibration = samples
 
-    policy = Policy(config, session.environment, idx, environment_sigma_m=env_sigma)
+    by_size = _size_prior(state, assoc.assignments, config.alignment.noise_floor_m)
+    policy = Policy(config, session.environment, idx, environment_sigma_m=env_sigma, size_prior=by_size)
     seen: set[str] = set()
     held_tracks: set[str] = set()
     obs_records: list[ObservationRecord] = []
@@ -215,6 +217,21 @@ def process_session(
         changed_tracks=changed,
         label_pairs=dict(labels.added),
     )
+
+
+def _size_prior(
+    state: EnvironmentState, assignments: Sequence[Assignment], floor: float
+) -> Callable[[Observation], float | None]:
+    """The environment's noise of objects of an observation's size: the tracks with a history of unchanged sessions
+    against the size this session's observations of them measure."""
+    own, sizes = [], []
+    for a in assignments:
+        t = state.tracks.get(a.track_id) if a.decision == Decision.MATCH and a.track_id else None
+        if t is not None:
+            own.append(own_noise(t.residuals_m, floor))
+            sizes.append(footprint(a.observation.extent))
+    prior = size_prior(own, sizes)
+    return lambda obs: prior(footprint(obs.extent))
 
 
 def _held(

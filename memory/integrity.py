@@ -41,7 +41,7 @@ from scipy.stats import t as student_t
 
 from ..config import AlignmentConfig
 from ..models import IntegrityStatus, Observation, Status
-from .anchor_noise import anchor_noise
+from .anchor_noise import anchor_noise, footprint
 from .labels import LabelMatcher, label_key
 from .queries import CHI3_MEDIAN
 from .state import EnvironmentState
@@ -276,7 +276,7 @@ def _look_alike_pairs(keys: Sequence[str], groups: dict[str, set[str]]) -> tuple
 def _anchor_sizes(observations: Sequence[Observation], oi: np.ndarray, ti: np.ndarray, n: int) -> list[float | None]:
     """Each anchor's horizontal size (the larger footprint side, as its compatible observations in this session
     measure it: median), or None where no observation has an extent."""
-    size = np.array([np.nan if o.extent is None else max(o.extent[0], o.extent[1]) for o in observations])
+    size = np.array([np.nan if o.extent is None else footprint(o.extent) for o in observations])
     s = size[oi]
     keep = ~np.isnan(s)
     s, t = s[keep], ti[keep]

@@ -20,7 +20,7 @@ waiting sessions as NONE: the displaced sighting was noise.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -62,11 +62,27 @@ def motion_tolerance_m(
     return max(config.tolerance_floor_m, k * sigma)
 
 
+def plausible_residuals(
+    volatility: float, config: ChangeConfig, residuals_m: Sequence[float], prior_sigma_m: float
+) -> list[float]:
+    """The residuals that can be noise. One that both the environment's noise for objects of the track's size
+    (`prior_sigma_m`) and the rest of the track's history call a move was a move missed while the noise was unknown
+    (the paper's band decides a track's first sessions): kept, it would widen the track's band for good."""
+    band = motion_tolerance_m(volatility, config, (), prior_sigma_m)
+    out = []
+    for i, r in enumerate(residuals_m):
+        rest = () if r <= band else [*residuals_m[:i], *residuals_m[i + 1 :]]
+        if r <= band or r <= motion_tolerance_m(volatility, config, rest, prior_sigma_m):
+            out.append(r)
+    return out
+
+
 def tolerance_m(
     config: Config, volatility: float, residuals_m: Sequence[float], environment_sigma_m: float | None = None
 ) -> float:
     """The motion tolerance of a track: volatility-conditioned and learned from its noise, or the ablation's
-    fixed one. The write side decides with it and the read side (compare_sessions) answers with it."""
+    fixed one. The read side (compare_sessions) answers with it; the write side (`Policy.tolerance`) decides with
+    it, refined by the observation's size where the environment's noise by size is known."""
     if not config.use_volatility:
         return config.fixed_motion_threshold_m
     return motion_tolerance_m(volatility, config.change, residuals_m, environment_sigma_m)
@@ -82,11 +98,19 @@ class Policy:
     actions: dict[str, Action] = field(default_factory=dict)
     environment_sigma_m: float | None = None
     """The environment's typical position noise as of the session's start (the prior of tracks new to it)."""
+    size_prior: Callable[[Observation], float | None] | None = None
+    """The environment's position noise of objects of an observation's size (None where it cannot tell)."""
 
     # -- helpers -------------------------------------------------------------------------------
 
-    def tolerance(self, track: TrackState) -> float:
-        return tolerance_m(self.config, track.volatility, track.residuals_m, self.environment_sigma_m)
+    def tolerance(self, track: TrackState, obs: Observation | None = None) -> float:
+        """`tolerance_m`, with the prior of objects of `obs`'s size where the environment knows it; then a missed
+        move among the track's first displacements does not count as its noise."""
+        prior = self.size_prior(obs) if self.size_prior is not None and obs is not None else None
+        if prior is None or not self.config.use_volatility:
+            return tolerance_m(self.config, track.volatility, track.residuals_m, self.environment_sigma_m)
+        kept = plausible_residuals(track.volatility, self.config.change, track.residuals_m, prior)
+        return motion_tolerance_m(track.volatility, self.config.change, kept, prior)
 
     def _record(
         self,
@@ -139,7 +163,7 @@ class Policy:
         else:
             assert track.position is not None
             d = distance(here, track.position)
-            tol = self.tolerance(track)
+            tol = self.tolerance(track, obs)
             if d <= tol:
                 previous = track.position
                 track.residuals_m = [*track.residuals_m, round(d, 4)][-self.config.change.max_residuals :]
@@ -204,7 +228,7 @@ class Policy:
         c = self.config.change
         here = as_vec3(obs.centroid)
         hyps = track.hypotheses
-        tol = self.tolerance(track)
+        tol = self.tolerance(track, obs)
         dists = [distance(here, h.position) for h in hyps]
         j = min(range(len(hyps)), key=lambda k: dists[k])
         if dists[j] > tol and len(hyps) > 1:

@@ -241,6 +241,35 @@ def test_a_yaw_that_only_new_small_anchors_show_precisely_is_held_when_observati
     assert out.held and out.yaw_deg == pytest.approx(5.0, abs=1.5), out.details()
 
 
+def test_a_third_session_is_judged_by_what_the_second_showed_of_each_size() -> None:
+    # Two sessions in, every anchor has one displacement: not enough for its own noise, but the six large objects
+    # wander 0.25 m and the three small ones 2 cm. Against the 0.3 m prior the large ones explain nothing and no
+    # frame can be told; learned by size from those single displacements, a 0.6 m shift is held, an aligned
+    # session not.
+    state, places = room()
+    tracks = sorted(state.tracks.values(), key=lambda t: t.track_id)
+    big = {0, 1, 2, 3, 5, 6}
+    for k, t in enumerate(tracks):
+        t.residuals_m = [0.4 if k in big else 0.03]
+    rng = np.random.default_rng(4)
+    for shift, held in ((0.6, True), (0.0, False)):
+        pts = places + rng.normal(0, 1, places.shape) * np.array([[0.25 if k in big else 0.02] for k in range(9)])
+        pts = RigidCorrection(0.0, (shift, 0.0, 0.0)).apply(pts)
+        observations = [
+            Observation(
+                id=f"o{k}",
+                label=LABELS[k],
+                centroid=tuple(p),  # type: ignore[arg-type]
+                extent=(2.0, 0.9, 0.8) if k in big else (0.3, 0.2, 0.2),
+            )
+            for k, p in enumerate(pts)
+        ]
+        out = run_check(observations, state)
+        assert out.held is held, out.details()
+        if held:
+            assert out.shift_m == pytest.approx(shift, abs=0.15)
+
+
 BAYS = np.array([(2.6 * i, 5.0 * j, 0.7) for i in range(8) for j in range(4)])
 
 

@@ -1,10 +1,11 @@
 """Change detection, the update policy and the structural integrity check."""
 
+import numpy as np
 from support.scenes import look, obs, session
 
 from ltmem.config import ChangeConfig, Config
 from ltmem.memory.engine import process_session
-from ltmem.memory.policy import motion_tolerance_m
+from ltmem.memory.policy import motion_tolerance_m, plausible_residuals
 from ltmem.memory.queries import environment_sigma_m
 from ltmem.memory.state import EnvironmentState
 from ltmem.models import Action, EventType, Status
@@ -182,3 +183,53 @@ def test_a_track_new_to_an_environment_takes_its_prior_noise_from_the_environmen
     # its own history still outweighs the environment as it grows
     own = [0.3] * 12
     assert abs(motion_tolerance_m(0.5, change, own, precise) - motion_tolerance_m(0.5, change, own)) < 0.25
+
+
+def test_a_residual_that_the_environment_calls_a_move_does_not_widen_a_tracks_band() -> None:
+    change = ChangeConfig()
+    # one displacement of 0.6 m, judged no change in a track's first sessions under the paper's band: for an
+    # object whose size says 3 cm of noise, it was a move, and it is not taken as the track's noise
+    assert plausible_residuals(0.1, change, [0.6], 0.03) == []
+    # a sofa's 0.6 m is within what its size says, and a history that wanders as far explains it as well
+    assert plausible_residuals(0.1, change, [0.6], 0.2) == [0.6]
+    assert plausible_residuals(0.1, change, [0.6, 0.55, 0.5], 0.03) == [0.6, 0.55, 0.5]
+    # among small displacements, the lone large one goes
+    assert plausible_residuals(0.1, change, [0.04, 0.6, 0.05], 0.03) == [0.04, 0.05]
+
+
+def test_a_small_object_moved_again_after_a_move_missed_in_its_first_sessions_is_a_move() -> None:
+    # label, footprint (m), per-axis centroid noise (m), place: noise grows with size, as with partial views, and
+    # the room's typical object is large
+    room = [
+        ("mug", 0.1, 0.01, (1.0, 1.0, 0.8)),
+        ("phone", 0.15, 0.01, (2.0, 1.0, 0.8)),
+        ("stapler", 0.2, 0.015, (3.0, 1.0, 0.8)),
+        ("table", 1.5, 0.12, (1.0, 4.0, 0.4)),
+        ("desk", 1.6, 0.13, (3.0, 6.0, 0.4)),
+        ("cabinet", 1.8, 0.14, (6.0, 6.0, 0.9)),
+        ("shelf", 2.0, 0.15, (4.0, 4.0, 1.0)),
+        ("sofa", 2.2, 0.18, (7.0, 4.0, 0.4)),
+    ]
+
+    def seen(k: int, label: str, size: float, sigma: float, at: tuple[float, float, float]) -> dict:  # type: ignore[type-arg]
+        wobble = sigma * np.array([(-1) ** k, 0.5 * (-1) ** (k // 2), 0.0])  # about one sigma each way, in turn
+        o = obs(f"{label}{k}", label, tuple(float(v) for v in np.asarray(at) + wobble))  # type: ignore[arg-type]
+        o["extent"] = [size, size * 0.8, 0.3]
+        return o
+
+    head = {1: (6.0, 1.0, 0.8), 2: (6.6, 1.0, 0.8), 4: (6.5, 1.4, 0.8)}  # moves 0.6 m, then 0.4 m; unseen in session 3
+    sessions = []
+    for k in (1, 2, 3, 4):
+        rows = [seen(k, *r) for r in room]
+        if k in head:
+            rows.append(seen(k, "headphones", 0.2, 0.01, head[k]))
+        cover = ROOM if k != 3 else [[-10, -10, -10, 5.5, 10, 10], [6.5, -10, -10, 10, 10, 10]]
+        sessions.append(session(k, rows, coverage=cover))
+    state, outs = run(*sessions)
+    assert all(not o.integrity.held for o in outs)
+    t = only_track(state, "headphones")
+    # session 2's move fell inside the paper's band (no noise known yet); session 4's, with the environment's
+    # noise for objects of its size known, is a move however the track's own first displacement read
+    assert events_of(outs, t.track_id) == [(1, EventType.APPEAR), (2, EventType.NONE), (4, EventType.MOVE)]
+    for label in ("table", "desk", "cabinet", "shelf", "sofa"):
+        assert [e for s, e in events_of(outs, only_track(state, label).track_id) if s > 1] == [EventType.NONE] * 3
