@@ -140,6 +140,16 @@ FAMILIES: tuple[Family, ...] = (
         "every observation's position and appearance noise, halved or doubled",
         (Level("noise 0.5", {"noise": 0.5}), Level("noise 2", {"noise": 2.0}, True)),
     ),
+    Family(
+        "combined",
+        "several stresses in one run: each family alone is gentler than real data",
+        (
+            Level("occl 2 + yaw 3 deg", {"occlusion": 2.0, "misalign_yaw_deg": 3.0}, True),
+            Level("noise 2 + labels 20%", {"noise": 2.0, "label_variants": 0.2}),
+            Level("3 misaligned", {"misaligned": 3}),
+            Level("20 obj + clip + labels 10%", {"objects": 20, "embedder": "clip-like", "label_variants": 0.1}),
+        ),
+    ),
 )
 
 

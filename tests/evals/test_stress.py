@@ -156,14 +156,15 @@ def test_the_suite_covers_every_family_the_issue_names_with_valid_options() -> N
         "twins",
         "scale",
         "noise",
+        "combined",
     ]
     for family in stress.FAMILIES:
         assert 1 <= len(family.levels) <= 4
         assert sum(lv.quick for lv in family.levels) == 1, "--quick keeps one level per family"
         for level in family.levels:
-            simulate(1, sessions=6, **level.options)  # every level's options are accepted
-    options = {k: v for f in stress.FAMILIES for lv in f.levels for k, v in lv.options.items()}
-    assert options["misaligned"] == 2
+            sessions = 6 if level.options.get("misaligned", 1) <= 2 else 10  # room for three, never in a row
+            simulate(1, sessions=sessions, **level.options)  # every level's options are accepted
+    assert 2 in {lv.options.get("misaligned") for f in stress.FAMILIES for lv in f.levels}
     shifts = [lv.options["misalign_shift_m"] for lv in stress.FAMILIES[4].levels]
     yaws = [lv.options["misalign_yaw_deg"] for lv in stress.FAMILIES[5].levels]
     assert (min(shifts), max(shifts), min(yaws), max(yaws)) == (0.3, 3.0, 2.0, 15.0)
