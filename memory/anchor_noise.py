@@ -53,14 +53,12 @@ def size_prior(own: Sequence[float | None], sizes: Sequence[float | None]) -> Ca
     the size model within the range they measured (a model extrapolated to a 5 m shelf knows nothing); None without
     a model or a size."""
     model = size_model(own, sizes)
+    if model is None:
+        return lambda size: None
+    a, b = model
     known = [x for x in own if x is not None]
-
-    def prior(size: float | None) -> float | None:
-        if model is None or size is None:
-            return None
-        return float(np.clip(model[0] + model[1] * size, min(known), max(known)))
-
-    return prior
+    lo, hi = min(known), max(known)  # once: the policy asks for every observation of a session
+    return lambda size: None if size is None else min(max(a + b * size, lo), hi)
 
 
 def anchor_noise(

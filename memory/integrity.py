@@ -276,7 +276,7 @@ def _look_alike_pairs(keys: Sequence[str], groups: dict[str, set[str]]) -> tuple
 def _anchor_sizes(observations: Sequence[Observation], oi: np.ndarray, ti: np.ndarray, n: int) -> list[float | None]:
     """Each anchor's horizontal size (the larger footprint side, as its compatible observations in this session
     measure it: median), or None where no observation has an extent."""
-    size = np.array([np.nan if o.extent is None else footprint(o.extent) for o in observations])
+    size = np.array([footprint(o.extent) for o in observations], dtype=np.float64)  # None -> nan
     s = size[oi]
     keep = ~np.isnan(s)
     s, t = s[keep], ti[keep]

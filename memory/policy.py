@@ -71,9 +71,12 @@ def plausible_residuals(
     band = motion_tolerance_m(volatility, config, (), prior_sigma_m)
     out = []
     for i, r in enumerate(residuals_m):
-        rest = () if r <= band else [*residuals_m[:i], *residuals_m[i + 1 :]]
-        if r <= band or r <= motion_tolerance_m(volatility, config, rest, prior_sigma_m):
-            out.append(r)
+        # (the rest of the history is asked only about a displacement beyond the band: the policy's hot path)
+        if r > band and r > motion_tolerance_m(
+            volatility, config, [*residuals_m[:i], *residuals_m[i + 1 :]], prior_sigma_m
+        ):
+            continue
+        out.append(r)
     return out
 
 
