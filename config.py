@@ -124,6 +124,10 @@ class AlignmentConfig:
     min_inlier_share: float = 0.6
     """...and at least this share of the observations that have an anchor correspondence (so the check holds
     when up to a third of the anchors really moved, and is not fooled by a few objects moved alike)."""
+    min_inlier_share_distinct: float = 0.5
+    """...or, when at least `min_anchors` of its inliers are distinct objects (no other compatible partner on either
+    side), this share: a majority, the breakdown point of a robust fit (distinct objects do not coincide with a
+    frame error by chance, as a lattice of look-alikes does)."""
     model_margin: int = 2
     """A frame error must explain this many more correspondences than the identity to be preferred to it (and
     more again by as many remembered look-alikes as it maps onto each other)."""

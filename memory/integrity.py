@@ -354,10 +354,15 @@ def check(
 
     # A frame error replaces the identity only when it explains the correspondences better (lower cost), explains
     # `model_margin` more of them (a lattice of look-alikes fits a one-bay shift or a flip nearly as well), at least
-    # two beyond the sample it was made from, and `min_inlier_share` of the observations with a correspondence: a
-    # frame error moves everything, while a few objects that happened to move alike explain a minority.
+    # two beyond the sample it was made from, and most of the observations with a correspondence: a frame error moves
+    # everything, while a few objects that happened to move alike explain a minority. Look-alikes coincide with a
+    # shift by chance (cars in a lattice of bays), so a frame error they carry must explain `min_inlier_share`; one
+    # that `min_anchors` distinct objects agree on (label-unique correspondences) needs only a majority, the
+    # breakdown point of a robust fit: in a much-changed room its few unmoved objects may be barely half of it.
     def explains_most(idx: np.ndarray, sample: int) -> bool:
-        return len(idx) >= max(config.min_anchors, sample + 2, config.min_inlier_share * n_seen)
+        distinct = int(np.count_nonzero(unique[idx]))
+        share = config.min_inlier_share if distinct < config.min_anchors else config.min_inlier_share_distinct
+        return len(idx) >= max(config.min_anchors, sample + 2, share * n_seen)
 
     # The memory's own look-alike pairs: a frame error that maps many anchors onto other anchors (a shift by one
     # bay of a car park) explains that many unchanged objects of a healthy session by coincidence, so it must

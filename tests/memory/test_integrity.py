@@ -77,6 +77,18 @@ def test_a_third_of_the_anchors_really_moving_changes_nothing() -> None:
     assert out.status is IntegrityStatus.HELD and out.yaw_deg == pytest.approx(4.0, abs=1.0)
 
 
+def test_a_frame_error_is_held_when_nearly_half_the_anchors_really_moved() -> None:
+    # 4 of 9 anchors moved: the 5 that did not are a majority of what the session shows, and no other frame explains
+    # them. A frame error must explain most of the session (the 50% breakdown point of a robust fit), not 60% of it:
+    # in a much-changed room a misaligned session was unverifiable, was applied, and then held the healthy next one.
+    state, places = room()
+    moved = places.copy()
+    moved[[0, 2, 5, 8]] += np.array([[1.2, -0.8, 0], [-1.5, 0.3, 0], [0.4, 1.9, 0], [-0.9, -1.1, 0]])
+    assert run_check(observe(moved, None, 0.05, 8), state).status is IntegrityStatus.VERIFIED
+    out = run_check(observe(moved, RigidCorrection(0.0, (1.0, -0.4, 0.0)), 0.05, 9), state)
+    assert out.status is IntegrityStatus.HELD and out.shift_m == pytest.approx(1.08, abs=0.1), out.details()
+
+
 def test_too_few_anchors_is_unverifiable_and_passes() -> None:
     state, places = room(n=2)
     out = run_check(observe(places, RigidCorrection(0.0, (1.0, 0.0, 0.0)), 0.02, 5), state)
