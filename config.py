@@ -126,8 +126,9 @@ class AlignmentConfig:
     when up to a third of the anchors really moved, and is not fooled by a few objects moved alike)."""
     min_inlier_share_distinct: float = 0.5
     """...or, when at least `min_anchors` of its inliers are distinct objects (no other compatible partner on either
-    side), this share: a majority, the breakdown point of a robust fit (distinct objects do not coincide with a
-    frame error by chance, as a lattice of look-alikes does)."""
+    side), this share of the observations that it or the identity explains: a majority, the breakdown point of a
+    robust fit (distinct objects do not coincide with a frame error by chance, as a lattice of look-alikes does,
+    and objects neither frame explains moved under both readings)."""
     model_margin: int = 2
     """A frame error must explain this many more correspondences than the identity to be preferred to it (and
     more again by as many remembered look-alikes as it maps onto each other)."""

@@ -203,6 +203,8 @@ def process_session(
     for track in new.tracks.values():
         if track.track_id not in seen:
             policy.missing(track, boxes, track.track_id in held_tracks)
+    if integrity.status == IntegrityStatus.UNVERIFIABLE and state.last_applied_session:
+        new.unverified_sessions = new.unverified_sessions | {idx}
     new.last_applied_session = idx
     changed = {e.track_id for e in policy.events if e.track_id} | set(policy.actions)
     return SessionOutcome(

@@ -2,7 +2,8 @@
 
 Before any update, the session's frame error is estimated as a rigid transform (a yaw about the vertical axis
 plus a 3-D translation, observed = R p + t) by a robust fit over correspondences between the session's
-observations and stable tracks (volatility at most `anchor_max_volatility`, a committed place, not gone).
+observations and stable tracks (volatility at most `anchor_max_volatility`, a committed place, not gone, and not
+placed by one sighting in a session the check could not verify).
 Correspondences come from label compatibility and geometry only (every compatible pair, or those within
 `search_radius_m`), so the check needs no appearance threshold and works without embeddings.
 
@@ -242,6 +243,8 @@ def _cutoff(z: float) -> float:
 
 
 def _stable(state: EnvironmentState, config: AlignmentConfig) -> list[Any]:
+    # A place set by one sighting in a session whose frame nobody could verify is not an anchor until seen again: had
+    # that session been misaligned, its places would make the healthy session after it look misaligned instead.
     out = [
         t
         for t in state.tracks.values()
@@ -249,6 +252,7 @@ def _stable(state: EnvironmentState, config: AlignmentConfig) -> list[Any]:
         and t.position is not None
         and not t.multi_hypothesis
         and t.status != Status.ABSENT
+        and not (t.support == 1 and t.last_seen_session in state.unverified_sessions)
     ]
     out.sort(key=lambda t: t.track_id)
     if len(out) > config.max_anchors:
@@ -354,15 +358,21 @@ def check(
 
     # A frame error replaces the identity only when it explains the correspondences better (lower cost), explains
     # `model_margin` more of them (a lattice of look-alikes fits a one-bay shift or a flip nearly as well), at least
-    # two beyond the sample it was made from, and most of the observations with a correspondence: a frame error moves
-    # everything, while a few objects that happened to move alike explain a minority. Look-alikes coincide with a
-    # shift by chance (cars in a lattice of bays), so a frame error they carry must explain `min_inlier_share`; one
-    # that `min_anchors` distinct objects agree on (label-unique correspondences) needs only a majority, the
-    # breakdown point of a robust fit: in a much-changed room its few unmoved objects may be barely half of it.
+    # two beyond the sample it was made from, and most of the observations: a frame error moves everything, while a
+    # few objects that happened to move alike explain a minority. Look-alikes coincide with a shift by chance (cars
+    # in a lattice of bays), so a frame error they carry must explain `min_inlier_share` of the observations with a
+    # correspondence. Distinct objects (label-unique correspondences) do not: a frame error that `min_anchors` of
+    # them agree on needs a majority, the breakdown point of a robust fit, of the observations that either frame
+    # explains. Objects neither explains moved under both readings and say nothing between them; in a much-changed
+    # room they outnumbered the few unmoved ones, and a misaligned session was applied.
+    explained_by_identity = set(oi[id_idx].tolist())
+
     def explains_most(idx: np.ndarray, sample: int) -> bool:
-        distinct = int(np.count_nonzero(unique[idx]))
-        share = config.min_inlier_share if distinct < config.min_anchors else config.min_inlier_share_distinct
-        return len(idx) >= max(config.min_anchors, sample + 2, share * n_seen)
+        if int(np.count_nonzero(unique[idx])) < config.min_anchors:
+            need = config.min_inlier_share * n_seen
+        else:
+            need = config.min_inlier_share_distinct * len(explained_by_identity | set(oi[idx].tolist()))
+        return len(idx) >= max(config.min_anchors, sample + 2, need)
 
     # The memory's own look-alike pairs: a frame error that maps many anchors onto other anchors (a shift by one
     # bay of a car park) explains that many unchanged objects of a healthy session by coincidence, so it must

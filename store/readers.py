@@ -100,6 +100,7 @@ class Readers(Backend):
         state.next_track_number = row["next_track_number"]
         state.calibration = CalibrationSamples.from_json(self._calibration_samples(env))
         state.label_similarities = self.label_similarities()
+        state.unverified_sessions = self._unverified_sessions(env)
         for r in named(
             self.conn.execute(
                 f"SELECT {LIVE_COLUMNS}, appearance, support, pending_json"
@@ -118,6 +119,19 @@ class Readers(Backend):
                 ],
             )
         return state
+
+    def _unverified_sessions(self, env: str) -> frozenset[int]:
+        """Applied sessions after the first whose integrity check was `unverifiable` (EnvironmentState's field)."""
+        rows = named(
+            self.conn.execute(
+                "SELECT idx, integrity_json FROM sessions WHERE environment = ? AND held = 0 ORDER BY idx", (env,)
+            )
+        )
+        return frozenset(
+            int(r["idx"])
+            for k, r in enumerate(rows)
+            if k and r["integrity_json"] and json.loads(r["integrity_json"]).get("status") == "unverifiable"
+        )
 
     def config(self, env: str) -> Config | None:
         """The configuration the environment's last ingest ran with; None for a memory older than that record."""

@@ -89,6 +89,41 @@ def test_a_frame_error_is_held_when_nearly_half_the_anchors_really_moved() -> No
     assert out.status is IntegrityStatus.HELD and out.shift_m == pytest.approx(1.08, abs=0.1), out.details()
 
 
+def test_objects_that_moved_under_either_frame_do_not_outvote_a_frame_error() -> None:
+    # 5 of 9 anchors moved and the session is shifted: the identity explains none of it, the shift the 4 that stayed.
+    # Those 5 moved under either reading, so they say nothing between the two frames.
+    state, places = room()
+    moved = places.copy()
+    moved[[0, 2, 4, 5, 8]] += np.array([[1.2, -0.8, 0], [-1.5, 0.3, 0], [0.4, 1.9, 0], [-0.9, -1.1, 0], [1.6, 1.0, 0]])
+    shift = RigidCorrection(0.0, (0.8, 0.3, 0.0))
+    out = run_check(observe(moved, shift, 0.05, 10), state)
+    assert out.status is IntegrityStatus.HELD and out.anchors == 4, out.details()
+    # Four distinct objects moved alike (a table and what stood on it) while five stayed: a healthy session.
+    group = places.copy()
+    group[[0, 2, 4, 5]] += np.array([0.8, 0.3, 0.0])
+    assert run_check(observe(group, None, 0.05, 11), state).status is IntegrityStatus.VERIFIED
+
+
+def test_places_set_once_by_an_unverifiable_session_are_not_anchors() -> None:
+    # Session 3 could not be checked and was misaligned by 1 m: the six objects it saw moved on its word. Compared with
+    # those places, the healthy session 4 looks shifted by -1 m; compared with the three places it did not set, it is
+    # verified. Seen again, such a place is an anchor like any other.
+    state, places = room()
+    state.last_session = state.last_applied_session = 3
+    for k, t in enumerate(state.tracks.values()):
+        if k < 6:
+            t.position = tuple(places[k] + [1.0, 0.0, 0.0])  # type: ignore[assignment]
+            t.last_seen_session, t.support = 3, 1
+    healthy = observe(places, None, 0.05, 12)
+    assert run_check(healthy, state).held
+    state.unverified_sessions = frozenset({3})
+    out = run_check(healthy, state)
+    assert out.status is IntegrityStatus.VERIFIED and out.anchors == 3, out.details()
+    for t in list(state.tracks.values())[:6]:
+        t.support = 2
+    assert run_check(healthy, state).held
+
+
 def test_too_few_anchors_is_unverifiable_and_passes() -> None:
     state, places = room(n=2)
     out = run_check(observe(places, RigidCorrection(0.0, (1.0, 0.0, 0.0)), 0.02, 5), state)

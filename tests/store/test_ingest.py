@@ -49,6 +49,14 @@ def ingest(mem: Path, paths: list[Path], **kw) -> list:  # type: ignore[no-untyp
         return Ingestor(store, index=ChromaIndex(mem)).ingest(load_all(paths), **kw)
 
 
+def test_the_memory_remembers_which_sessions_no_integrity_check_could_verify(tmp_path: Path, backend: Backend) -> None:
+    # Sessions 2 and 3 have too few anchors to be checked; the first session defines the frame and is not counted.
+    summaries = backend.ingest(write(tmp_path / "in", scene()))
+    assert [s.integrity["status"] for s in summaries] == ["unverifiable"] * 3
+    with backend.open(read_only=True) as st:
+        assert st.load_state("room").unverified_sessions == {2, 3}
+
+
 def test_ingest_writes_tri_memory_and_the_vector_index(tmp_path: Path, backend: Backend) -> None:
     summaries = backend.ingest(write(tmp_path / "in", scene()))
     assert [s.status for s in summaries] == ["ingested"] * 3
