@@ -26,10 +26,11 @@ import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 from ..errors import InputError
 from . import scoring
+from .independent import generate
 from .scoring import MethodRun, Scenario
 from .simulate import simulate, write_simulation
 
@@ -44,9 +45,12 @@ DEFAULT_SEEDS = 5
 class Level:
     name: str
     options: dict[str, Any]
-    """Keyword arguments of `ltmem.evals.simulate.simulate`."""
+    """Keyword arguments of `ltmem.evals.simulate.simulate` (of `ltmem.evals.independent.generate` for the
+    independent generator)."""
     quick: bool = False
     """Part of `--quick`."""
+    generator: Literal["lab", "independent"] = "lab"
+    """The lab simulator, or the scene generator written apart from it."""
 
 
 @dataclass(frozen=True)
@@ -60,6 +64,11 @@ def _levels(key: str, values: Iterable[Any], names: Iterable[str], quick: Iterab
     """One level per value of one simulate option; those in `quick` are part of `--quick`."""
     keep = set(quick)
     return tuple(Level(n, {key: v}, v in keep) for v, n in zip(values, names, strict=True))
+
+
+def _independent(*levels: tuple[Any, ...]) -> tuple[Level, ...]:
+    """Levels of the independent generator: (name, options of `ltmem.evals.independent.generate`[, quick])."""
+    return tuple(Level(name, options, bool(rest and rest[0]), "independent") for name, options, *rest in levels)
 
 
 FAMILIES: tuple[Family, ...] = (
@@ -150,6 +159,27 @@ FAMILIES: tuple[Family, ...] = (
             Level("20 obj + clip + labels 10%", {"objects": 20, "embedder": "clip-like", "label_variants": 0.1}),
         ),
     ),
+    Family(
+        "independent",
+        "scenes from a generator written apart from the simulator: other catalog (six chairs, three mugs ...), "
+        "heavy-tailed noise, SLAM drift, session lighting",
+        _independent(
+            ("default", {}, True),
+            ("chairs on the move", {"objects": 24, "mobility": 1.5, "move_m": (0.3, 1.2)}),
+            ("heavy tails", {"tail_dof": 2.0, "noise_m": 0.08}),
+            ("labels 25%", {"label_variants": 0.25}),
+        ),
+    ),
+    Family(
+        "independent frames",
+        "the independent generator's misalignment about the map's corner, long runs, objects coming and going",
+        _independent(
+            ("yaw 3-5 deg x2", {"misaligned": 2, "shift_m": (0.0, 0.0), "yaw_deg": (3.0, 5.0)}, True),
+            ("shift 0.5-0.7 m x2", {"misaligned": 2, "shift_m": (0.5, 0.7)}),
+            ("20 sessions", {"sessions": 20, "objects": 15}),
+            ("churn", {"churn": 0.15, "sessions": 14}),
+        ),
+    ),
 )
 
 
@@ -159,6 +189,7 @@ class LevelResult:
     level: str
     options: dict[str, Any]
     seeds: list[int]
+    generator: str = "lab"
     runs: dict[str, list[MethodRun]] = field(default_factory=dict)
     """Per method: one run per seed."""
     integrity: dict[str, dict[str, int]] = field(default_factory=dict)
@@ -173,6 +204,7 @@ class LevelResult:
         return {
             "family": self.family,
             "level": self.level,
+            "generator": self.generator,
             "options": self.options,
             "seeds": self.seeds,
             "events": self.events,
@@ -268,7 +300,9 @@ def run_stress(
     started = time.perf_counter()
     seed_list = list(range(1, (1 if quick else seeds) + 1))
     levels = selected_levels(quick, families)
-    results = {(f.name, lv.name): LevelResult(f.name, lv.name, dict(lv.options), seed_list) for f, lv in levels}
+    results = {
+        (f.name, lv.name): LevelResult(f.name, lv.name, dict(lv.options), seed_list, lv.generator) for f, lv in levels
+    }
     jobs = [(f, lv, seed) for f, lv in levels for seed in seed_list]
     tmp = tempfile.mkdtemp(prefix="ltmem-stress-") if workdir is None else None
     root = Path(tmp) if tmp is not None else Path(str(workdir))
@@ -276,7 +310,10 @@ def run_stress(
         for family, level, seed in progress(jobs) if progress else jobs:
             result = results[(family.name, level.name)]
             folder = root / re.sub(r"[^a-z0-9.]+", "-", f"{family.name}-{level.name}-seed{seed}".lower())
-            write_simulation(simulate(seed, **level.options), folder)
+            scene = (
+                generate(seed, **level.options) if level.generator == "independent" else simulate(seed, **level.options)
+            )
+            write_simulation(scene, folder)
             _write_plain(folder, folder.with_name(folder.name + "-plain"))
             scenario = scoring.load_scenario(folder)
             plain = scoring.load_scenario(folder.with_name(folder.name + "-plain"))

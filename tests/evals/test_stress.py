@@ -12,6 +12,7 @@ from ltmem.cli import main
 from ltmem.errors import InputError
 from ltmem.evals import stress
 from ltmem.evals.baselines import naive_export
+from ltmem.evals.independent import generate
 from ltmem.evals.metrics import event_score
 from ltmem.evals.simulate import simulate, write_simulation
 
@@ -157,11 +158,16 @@ def test_the_suite_covers_every_family_the_issue_names_with_valid_options() -> N
         "scale",
         "noise",
         "combined",
+        "independent",
+        "independent frames",
     ]
     for family in stress.FAMILIES:
         assert 1 <= len(family.levels) <= 4
         assert sum(lv.quick for lv in family.levels) == 1, "--quick keeps one level per family"
         for level in family.levels:
+            if level.generator == "independent":
+                generate(1, **level.options)
+                continue
             sessions = 6 if level.options.get("misaligned", 1) <= 2 else 10  # room for three, never in a row
             simulate(1, sessions=sessions, **level.options)  # every level's options are accepted
     assert 2 in {lv.options.get("misaligned") for f in stress.FAMILIES for lv in f.levels}
