@@ -26,6 +26,7 @@ from ..config import Config
 from ..models import Decision, Observation
 from . import evidence as ev
 from .calibration import Calibration
+from .geometry import distance
 from .judge import CandidateEvidence, Judge, JudgeCase
 from .labels import LabelMatcher, label_key
 from .state import EnvironmentState, TrackState
@@ -316,7 +317,62 @@ def associate(
             result.assignments.append(
                 Assignment(obs, Decision.HOLD, None, s, rule, held_track_id=proposed, evidence=explain)
             )
+    _relabel(state, session_index, observations, embeddings, result, labels, calibrations, rc, fixed_v)
     return result
+
+
+def _relabel(
+    state: EnvironmentState,
+    session_index: int,
+    observations: Sequence[Observation],
+    embeddings: Sequence[np.ndarray | None],
+    result: AssociationResult,
+    labels: LabelMatcher,
+    calibrations: Sequence[Calibration],
+    rc: Any,
+    fixed_v: float | None,
+) -> None:
+    """Labels are evidence, not only a gate: an observation about to found a track, where a track of another label
+    that this session has not seen stands, is that track when everything but the label says so (a score that
+    matches outright, and informative calibrated appearance that finds the two more likely one object than two),
+    one to one. The text model misses synonyms a detector uses (rucksack / backpack at 0.36, shelves / bookcase at
+    0.60), and an object renamed in place would otherwise disappear while a twin appeared on its spot."""
+    taken = {a.track_id for a in result.assignments if a.track_id} | {
+        a.held_track_id for a in result.assignments if a.held_track_id
+    }
+    free = [t for t in state.tracks.values() if t.track_id not in taken and t.position is not None]
+    found: dict[tuple[int, str], ev.Evidence] = {}
+    for i, a in enumerate(result.assignments):
+        emb = embeddings[i]
+        if (
+            a.decision != Decision.NEW_TRACK
+            or emb is None
+            or calibrations[i].informativeness < rc.appearance_trusted_above
+        ):
+            continue
+        obs = observations[i]
+        for t in free:
+            refs = t.reference_positions()
+            if min(distance(obs.centroid, p) for p in refs) > rc.near_candidate_radius_m:
+                continue
+            if labels.compatible(obs.label, t.label):
+                continue  # a candidate already, and turned down
+            e = ev.compute(obs.centroid, emb, t, session_index, rc, calibrations[i], fixed_v)
+            if e.score(rc) >= rc.accept_score and e.e_feature is not None and e.e_feature >= 0.5:
+                found[(i, t.track_id)] = e
+    per_obs = Counter(i for i, _ in found)
+    per_track = Counter(tid for _, tid in found)
+    for (i, tid), e in found.items():
+        if per_obs[i] == 1 and per_track[tid] == 1:
+            before = result.assignments[i]
+            result.assignments[i] = Assignment(
+                before.observation,
+                Decision.MATCH,
+                tid,
+                e.score(rc),
+                "same place and look under another label",
+                evidence={**before.evidence, "relabelled": {"track_id": tid, **e.as_dict(rc)}},
+            )
 
 
 def _explain(i: int, tids: Sequence[str], pair: dict[tuple[int, str], ev.Evidence], rc: Any) -> dict[str, Any]:

@@ -81,7 +81,7 @@ def test_assignment_is_globally_consistent_not_first_come() -> None:
     assert track_of(o2, "x2") != track_of(o1, "A1")
 
 
-def test_a_different_label_is_never_matched() -> None:
+def test_a_different_label_is_not_matched_on_place_and_an_uncalibrated_look() -> None:
     v = look(8)
     _, (o1, o2) = run(session(1, [obs("a", "mug", (0, 0, 0), v)]), session(2, [obs("b", "cup holder", (0, 0, 0), v)]))
     assert track_of(o2, "b") != track_of(o1, "a")
@@ -94,6 +94,42 @@ def test_a_different_look_in_the_same_place_is_a_new_track_once_looks_are_calibr
     assert track_of(outs[3], "b") != track_of(outs[0], "a1")
     cal = outs[2].state.calibration.fit()  # what session 4 was scored with
     assert cal.informativeness > 0.5 and cal.posterior(0.97) > 0.9 > 0.1 > cal.posterior(0.1)
+
+
+def renamed(fourth: list[dict], suitcase: bool = False) -> tuple:  # type: ignore[type-arg]
+    """Three sessions of a backpack (with a suitcase of the same look beside it), and what calibrates appearance;
+    then a fourth session."""
+
+    def seen(k: int) -> list[dict]:  # type: ignore[type-arg]
+        twin = [obs(f"sc{k}", "suitcase", (1.4, 1, 0.2), look(23, like=look(20), cos=0.97))] if suitcase else []
+        return [obs(f"bp{k}", "backpack", (1, 1, 0.2), look(20)), *twin, *context(k)]
+
+    return run(*[session(k, seen(k)) for k in (1, 2, 3)], session(4, [*fourth, *context(4)]))
+
+
+def test_an_object_renamed_in_place_keeps_its_track_when_its_look_says_so() -> None:
+    # "rucksack" shares no key with "backpack" and, without a text model, is not compatible with it: the label alone
+    # would make a new track and the backpack disappear. Place and calibrated appearance say it is the backpack.
+    state, outs = renamed([obs("rs4", "rucksack", (1.05, 1, 0.2), look(21, like=look(20), cos=0.97))])
+    backpack = track_of(outs[0], "bp1")
+    assert track_of(outs[3], "rs4") == backpack
+    assert {e.type for e in outs[3].events if e.track_id == backpack} == {EventType.NONE}
+    assert state.tracks[backpack].label == "backpack"
+    record = next(o for o in outs[3].observations if o.observation_id == "rs4")
+    assert record.evidence["relabelled"]["track_id"] == backpack
+
+
+def test_another_label_in_place_with_another_look_is_another_object() -> None:
+    _, outs = renamed([obs("rs4", "rucksack", (1.05, 1, 0.2), look(22))])
+    backpack = track_of(outs[0], "bp1")
+    assert track_of(outs[3], "rs4") != backpack
+    assert {e.type for e in outs[3].events if e.track_id == backpack} == {EventType.DISAPPEAR}
+
+
+def test_a_renamed_object_that_could_be_either_of_two_unseen_tracks_is_neither() -> None:
+    # A suitcase of the same look stands beside the backpack, and neither is seen under its own label.
+    _, outs = renamed([obs("rs4", "rucksack", (1.2, 1, 0.2), look(21, like=look(20), cos=0.97))], suitcase=True)
+    assert track_of(outs[3], "rs4") not in {track_of(outs[0], "bp1"), track_of(outs[0], "sc1")}
 
 
 def test_without_embeddings_label_and_geometry_decide() -> None:
