@@ -161,7 +161,7 @@ def generate(
     looks = {o.id: np.asarray(o.appearance) for o in scene_objects}
     place = {o.id: anywhere(o.id) for o in scene_objects}
     present = {o.id: arrival[o.id] == 1 for o in scene_objects}
-    late = (
+    misaligned_at = (
         [int(s) for s in rng.choice(np.arange(3, sessions + 1), size=misaligned, replace=False)] if misaligned else []
     )
     lighting = [light * _unit(rng.normal(size=embedding_dim)) for _ in range(sessions)]
@@ -195,7 +195,7 @@ def generate(
                 if left
                 else (-1.0, -1.0, -1.0, width - cut, depth + 1, 4.0)
             ]
-        if t in late:
+        if t in misaligned_at:
             shift = float(rng.uniform(*shift_m)) if shift_m[1] > 0 else 0.0
             yaw = math.radians(float(rng.uniform(*yaw_deg)) * float(rng.choice([-1, 1]))) if yaw_deg[1] > 0 else 0.0
         elif t > 1:
@@ -212,7 +212,7 @@ def generate(
             f"2026-{1 + (t - 1) // 28:02d}-{1 + (t - 1) % 28:02d}T10:00:00Z",
             placements=placements,
             coverage=coverage,
-            misalignment=Misalignment(tuple(_rounded(offset, 4)), yaw) if t in late else None,  # type: ignore[arg-type]
+            misalignment=Misalignment(tuple(_rounded(offset, 4)), yaw) if t in misaligned_at else None,  # type: ignore[arg-type]
         )
         truths.append(truth)
         observations = []
