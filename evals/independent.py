@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from ..models import Vec3
+from .catalog import unit
 from .groundtruth import build_ground_truth, derive_events
 from .scene import Box6, Misalignment, Placement, Scene, SceneObject, SessionTruth, SimulationResult
 
@@ -78,10 +79,6 @@ ANISOTROPY = np.array([1.0, 0.6, 0.3])
 """Per-axis scale of the position noise (depth, width, height)."""
 
 
-def _unit(v: np.ndarray) -> np.ndarray:
-    return v / float(np.linalg.norm(v))
-
-
 def _rounded(values: np.ndarray, digits: int) -> list[float]:
     return [round(float(x), digits) for x in values]
 
@@ -120,8 +117,8 @@ def generate(
     pool = [k for k in CATALOG for _ in range(k.copies)]
     chosen = [pool[int(i)] for i in rng.permutation(len(pool))[: min(objects, len(pool))]]
     chosen += [pool[int(rng.integers(len(pool)))] for _ in range(objects - len(chosen))]
-    group_dir = {g: _unit(rng.normal(size=embedding_dim)) for g in sorted({k.group for k in CATALOG})}
-    label_dir = {k.label: _unit(rng.normal(size=embedding_dim)) for k in CATALOG}
+    group_dir = {g: unit(rng.normal(size=embedding_dim)) for g in sorted({k.group for k in CATALOG})}
+    label_dir = {k.label: unit(rng.normal(size=embedding_dim)) for k in CATALOG}
 
     scene_objects: list[SceneObject] = []
     kinds: dict[str, Kind] = {}
@@ -130,7 +127,7 @@ def generate(
     for n, kind in enumerate(chosen):
         oid = f"obj{n:02d}"
         own = 0.35 if kind.copies > 1 else 0.7  # copies are one model: they differ only a little
-        look = _unit(0.5 * group_dir[kind.group] + 0.6 * label_dir[kind.label] + own * rng.normal(size=embedding_dim))
+        look = unit(0.5 * group_dir[kind.group] + 0.6 * label_dir[kind.label] + own * rng.normal(size=embedding_dim))
         size[oid] = np.asarray(kind.size_m) * rng.uniform(0.85, 1.15, 3)
         kinds[oid] = kind
         arrival[oid] = 1 if rng.random() > 3 * churn else int(rng.integers(2, sessions + 1))
@@ -164,7 +161,7 @@ def generate(
     misaligned_at = (
         [int(s) for s in rng.choice(np.arange(3, sessions + 1), size=misaligned, replace=False)] if misaligned else []
     )
-    lighting = [light * _unit(rng.normal(size=embedding_dim)) for _ in range(sessions)]
+    lighting = [light * unit(rng.normal(size=embedding_dim)) for _ in range(sessions)]
     noise_scale = math.sqrt(max(1.0 / same_cos - 1.0, 0.0) / embedding_dim) if same_cos else 0.12
 
     truths: list[SessionTruth] = []
@@ -224,7 +221,7 @@ def generate(
             scale = noise_m * (1 + 0.6 * float(max(size[oid][:2])))
             centroid = rot @ where + offset + rng.standard_t(tail_dof, 3) * scale * ANISOTROPY
             label = str(rng.choice(kind.variants)) if rng.random() < label_variants else kind.label
-            embedding = _unit(looks[oid] + lighting[t - 1] + rng.normal(scale=noise_scale, size=embedding_dim))
+            embedding = unit(looks[oid] + lighting[t - 1] + rng.normal(scale=noise_scale, size=embedding_dim))
             extent = size[oid] * rng.uniform(0.8, 1.1, 3)
             obs_id = f"S{t}/{oid}-{int(rng.integers(10**6)):06d}"
             observation_of[obs_id] = oid

@@ -66,9 +66,9 @@ def _levels(key: str, values: Iterable[Any], names: Iterable[str], quick: Iterab
     return tuple(Level(n, {key: v}, v in keep) for v, n in zip(values, names, strict=True))
 
 
-def _independent(*levels: tuple[Any, ...]) -> tuple[Level, ...]:
-    """Levels of the independent generator: (name, options of `ltmem.evals.independent.generate`[, quick])."""
-    return tuple(Level(name, options, bool(rest and rest[0]), "independent") for name, options, *rest in levels)
+def _independent(*levels: tuple[str, dict[str, Any], bool]) -> tuple[Level, ...]:
+    """Levels of the independent generator: (name, options of `ltmem.evals.independent.generate`, quick)."""
+    return tuple(Level(name, options, quick, "independent") for name, options, quick in levels)
 
 
 FAMILIES: tuple[Family, ...] = (
@@ -165,9 +165,9 @@ FAMILIES: tuple[Family, ...] = (
         "heavy-tailed noise, SLAM drift, session lighting",
         _independent(
             ("default", {}, True),
-            ("chairs on the move", {"objects": 24, "mobility": 1.5, "move_m": (0.3, 1.2)}),
-            ("heavy tails", {"tail_dof": 2.0, "noise_m": 0.08}),
-            ("labels 25%", {"label_variants": 0.25}),
+            ("chairs on the move", {"objects": 24, "mobility": 1.5, "move_m": (0.3, 1.2)}, False),
+            ("heavy tails", {"tail_dof": 2.0, "noise_m": 0.08}, False),
+            ("labels 25%", {"label_variants": 0.25}, False),
         ),
     ),
     Family(
@@ -175,9 +175,9 @@ FAMILIES: tuple[Family, ...] = (
         "the independent generator's misalignment about the map's corner, long runs, objects coming and going",
         _independent(
             ("yaw 3-5 deg x2", {"misaligned": 2, "shift_m": (0.0, 0.0), "yaw_deg": (3.0, 5.0)}, True),
-            ("shift 0.5-0.7 m x2", {"misaligned": 2, "shift_m": (0.5, 0.7)}),
-            ("20 sessions", {"sessions": 20, "objects": 15}),
-            ("churn", {"churn": 0.15, "sessions": 14}),
+            ("shift 0.5-0.7 m x2", {"misaligned": 2, "shift_m": (0.5, 0.7)}, False),
+            ("20 sessions", {"sessions": 20, "objects": 15}, False),
+            ("churn", {"churn": 0.15, "sessions": 14}, False),
         ),
     ),
 )
