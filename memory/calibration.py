@@ -22,6 +22,15 @@ measures how informative appearance is here; its weight in the evidence combinat
 appearance's weight falls to zero by itself and re-identification rests on label and geometry alone; with one
 session only (no positives yet) it is zero.
 
+A track's running appearance blends its sightings, so it is less noisy the more often the track was seen: the
+same object's next sighting sits at a higher cosine to a track seen ten times than to one seen once, and so does a
+look-alike's. Each sample therefore records how many independent sightings its track's appearance amounts to
+(`effective_looks`), and the fit first estimates, from the positives, the cosine between two single sightings of one
+object (`single_look_cos`, rho). Under independent sighting noise a cosine against a blend of n sightings is the
+single-sighting one times sqrt(n / (1 + (n - 1) rho)) (the blend's noise shrinks with n); every cosine, sampled or
+scored, is brought back to one sighting before the posterior is read, so a track seen once is judged by what a
+sighting of it can look like.
+
 Samples are bounded (the most recent are kept), so the calibration follows an embedder or a light that drifts
 over months; the store persists them with the memory. The two samples are chosen from each session by
 `ltmem.memory.samples`.
@@ -40,6 +49,8 @@ MAX_NEGATIVES = 4000
 POSITIVE_PRIOR = 10.0
 """Pseudo-count of positives: informativeness is shrunk by n / (n + POSITIVE_PRIOR)."""
 COMPATIBLE_PRIOR = 2.0
+GAIN_MIN_AUC = 0.005
+"""A correction for blended track appearances is adopted only when it raises the samples' AUC by this much."""
 """Label-compatible negatives weigh alpha = m / (m + COMPATIBLE_PRIOR) of the negative distribution: they are
 the confusions that matter (every candidate has a compatible label), and few of them soon outweigh the rest."""
 
@@ -51,32 +62,92 @@ class CalibrationSamples:
     positives: list[float] = field(default_factory=list)
     negatives: list[float] = field(default_factory=list)
     compatible_negatives: list[float] = field(default_factory=list)
+    looks: dict[str, list[float]] = field(default_factory=dict)
+    """Per kind ("positives", ...): the effective sightings of each sample's track appearance, aligned with the
+    cosines; a kind without a list (memories from before it was recorded) counts one sighting per sample."""
 
-    def extended(self, positives: list[float], negatives: list[float], compatible: list[float]) -> CalibrationSamples:
-        return CalibrationSamples(
-            (self.positives + positives)[-MAX_POSITIVES:],
-            (self.negatives + negatives)[-MAX_NEGATIVES:],
-            (self.compatible_negatives + compatible)[-MAX_NEGATIVES:],
-        )
+    def looks_of(self, kind: str) -> list[float]:
+        values: list[float] = getattr(self, kind)
+        return self.looks.get(kind) or [1.0] * len(values)
+
+    def extended(
+        self,
+        positives: list[Sample],
+        negatives: list[Sample],
+        compatible: list[Sample],
+    ) -> CalibrationSamples:
+        """These samples with new (cosine, effective looks) pairs appended, the oldest beyond the bounds dropped."""
+        out = CalibrationSamples()
+        for kind, new, bound in (
+            ("positives", positives, MAX_POSITIVES),
+            ("negatives", negatives, MAX_NEGATIVES),
+            ("compatible_negatives", compatible, MAX_NEGATIVES),
+        ):
+            setattr(out, kind, (getattr(self, kind) + [c for c, _ in new])[-bound:])
+            out.looks[kind] = (self.looks_of(kind) + [n for _, n in new])[-bound:]
+        return out
 
     def to_json(self) -> dict[str, Any]:
-        return {
-            "positives": [round(x, 4) for x in self.positives],
-            "negatives": [round(x, 4) for x in self.negatives],
-            "compatible_negatives": [round(x, 4) for x in self.compatible_negatives],
-        }
+        out: dict[str, Any] = {kind: [round(x, 4) for x in getattr(self, kind)] for kind in KINDS}
+        out["looks"] = {kind: [round(x, 3) for x in self.looks[kind]] for kind in KINDS if kind in self.looks}
+        return out
 
     @classmethod
     def from_json(cls, data: dict[str, Any] | None) -> CalibrationSamples:
         data = data or {}
-        return cls(
-            [float(x) for x in data.get("positives", [])],
-            [float(x) for x in data.get("negatives", [])],
-            [float(x) for x in data.get("compatible_negatives", [])],
-        )
+        pos, neg, comp = ([float(x) for x in data.get(kind, [])] for kind in KINDS)
+        out = cls(pos, neg, comp)
+        for kind, values in (data.get("looks") or {}).items():
+            if kind in KINDS and len(values) == len(getattr(out, kind)):
+                out.looks[kind] = [float(x) for x in values]
+        return out
 
     def fit(self) -> Calibration:
         return Calibration.fit(self)
+
+
+Sample = tuple[float, float]
+"""(cosine, effective looks of the track's appearance)."""
+KINDS = ("positives", "negatives", "compatible_negatives")
+
+
+def effective_looks(looks: int, rate: float) -> float:
+    """How many independent sightings a running appearance that blended `looks` embeddings, each moving it
+    `rate` of the way, amounts to: 1 / (sum of squared weights). Bounded by (2 - rate) / rate."""
+    if looks <= 1 or rate >= 1.0:
+        return 1.0
+    keep = (1.0 - rate) ** (looks - 1)  # the first sighting's weight; the k-th later one weighs rate (1-rate)^(looks-k)
+    squares = keep**2 + rate**2 * (1.0 - keep**2) / (1.0 - (1.0 - rate) ** 2)
+    return 1.0 / squares
+
+
+def _to_one_look(cosines: np.ndarray, looks: np.ndarray, rho: float) -> np.ndarray:
+    """Cosines against blends of `looks` sightings, as they would be against one sighting (rho: the cosine
+    between two single sightings of one object)."""
+    return np.asarray(cosines * np.sqrt((1.0 + (looks - 1.0) * rho) / looks))
+
+
+def _blending_gain(samples: CalibrationSamples, neg_w: np.ndarray) -> float:
+    """rho: the single-sighting cosine under which the samples, brought back to one sighting, separate positives
+    from negatives best (ROC AUC over a grid of rho). 1 (no correction) unless a correction separates them
+    better by `GAIN_MIN_AUC`: an embedder whose sighting noise does not average out gains nothing from blending,
+    and the correction must not invent a gain."""
+    looks = [np.asarray(samples.looks_of(kind), dtype=np.float64) for kind in KINDS]
+    raw = [np.asarray(getattr(samples, kind), dtype=np.float64) for kind in KINDS]
+    if all(np.all(n <= 1.0) for n in looks):
+        return 1.0
+
+    def auc(rho: float) -> float:
+        pos, neg, comp = (_to_one_look(c, n, rho) for c, n in zip(raw, looks, strict=True))
+        return _auc(pos, np.concatenate([neg, comp]), neg_w)
+
+    plain = auc(1.0)
+    best, best_auc = 1.0, plain + GAIN_MIN_AUC
+    for rho in np.linspace(0.95, 0.05, 19):
+        a = auc(float(rho))
+        if a > best_auc:
+            best, best_auc = float(rho), a
+    return best
 
 
 GRID = np.linspace(-1.0, 1.0, 201)
@@ -131,18 +202,25 @@ class Calibration:
     compatible_negatives: int = 0
     floor: float = 0.0
     """Posteriors are kept in [floor, 1 - floor]: a finite sample never makes one cosine certain."""
+    single_look_cos: float = 1.0
+    """rho: the cosine between two single sightings of one object, as the positives say (1: no correction)."""
 
     @classmethod
     def fit(cls, samples: CalibrationSamples) -> Calibration:
-        pos = np.asarray(samples.positives, dtype=np.float64)
-        neg_all = np.asarray(samples.negatives, dtype=np.float64)
-        comp = np.asarray(samples.compatible_negatives, dtype=np.float64)
-        n_pos, n_neg, n_comp = len(pos), len(neg_all), len(comp)
+        def arr(values: list[float]) -> np.ndarray:
+            return np.asarray(values, dtype=np.float64)
+
+        n_pos, n_neg, n_comp = len(samples.positives), len(samples.negatives), len(samples.compatible_negatives)
         if n_pos == 0 or n_neg + n_comp == 0:
             return cls(positives=n_pos, negatives=n_neg, compatible_negatives=n_comp)
         alpha = n_comp / (n_comp + COMPATIBLE_PRIOR) if n_neg else 1.0
-        neg = np.concatenate([neg_all, comp])
         neg_w = np.concatenate([np.full(n_neg, (1.0 - alpha) / max(n_neg, 1)), np.full(n_comp, alpha / max(n_comp, 1))])
+        # Every cosine as against a single sighting, so that tracks seen once and tracks seen often share a scale.
+        rho = _blending_gain(samples, neg_w)
+        pos, neg_all, comp = (
+            _to_one_look(arr(getattr(samples, kind)), arr(samples.looks_of(kind)), rho) for kind in KINDS
+        )
+        neg = np.concatenate([neg_all, comp])
         auc = _auc(pos, neg, neg_w)
         informativeness = max(0.0, 2.0 * auc - 1.0) * n_pos / (n_pos + POSITIVE_PRIOR)
         # Class-balanced density ratio on Fisher's z = atanh(cos), smoothed by kernels (so that a cosine just
@@ -166,14 +244,22 @@ class Calibration:
             negatives=n_neg,
             compatible_negatives=n_comp,
             floor=floor,
+            single_look_cos=round(rho, 6),
         )
 
-    def posterior(self, cosine: float) -> float:
-        """P(same object | cosine) at even prior odds; 0.5 (no information) before any calibration."""
+    def one_look(self, cosine: float, looks: float = 1.0) -> float:
+        """A cosine against a track appearance of `looks` effective sightings, as against a single sighting."""
+        if looks <= 1.0:
+            return cosine
+        return cosine * math.sqrt((1.0 + (looks - 1.0) * self.single_look_cos) / looks)
+
+    def posterior(self, cosine: float, looks: float = 1.0) -> float:
+        """P(same object | cosine) at even prior odds, for a track appearance of `looks` effective sightings;
+        0.5 (no information) before any calibration."""
         if not self.knots_cos:
             return 0.5
         # The knots are GRID's evenly spaced cosines: interpolate by index, no search.
-        x = (min(1.0, max(-1.0, cosine)) + 1.0) * (len(GRID) - 1) / 2.0
+        x = (min(1.0, max(-1.0, self.one_look(cosine, looks))) + 1.0) * (len(GRID) - 1) / 2.0
         k = min(int(x), len(GRID) - 2)
         a, b = self.knots_posterior[k], self.knots_posterior[k + 1]
         return float(a + (b - a) * (x - k))
@@ -184,7 +270,8 @@ class Calibration:
         return np.interp(cosines, self.knots_cos, self.knots_posterior)
 
     def cosine_at(self, posterior: float) -> float | None:
-        """The smallest cosine whose posterior reaches `posterior` (None when none does)."""
+        """The smallest cosine (against a track seen once) whose posterior reaches `posterior` (None when none
+        does)."""
         for c, p in zip(self.knots_cos, self.knots_posterior, strict=True):
             if p >= posterior:
                 return c
@@ -200,6 +287,7 @@ class Calibration:
             "auc": self.auc,
             "informativeness": self.informativeness,
             "cosine_at_even_odds": None if even is None else round(even, 4),
+            "single_look_cos": round(self.single_look_cos, 4),
             "curve": [
                 [round(c, 3), round(self.posterior(c), 3)] for c in (-0.5, 0.0, 0.3, 0.5, 0.6, 0.7, 0.8, 0.9, 0.95, 1.0)
             ]

@@ -131,7 +131,13 @@ def process_session(
     env_sigma = environment_sigma_m(t.residuals_m for t in state.tracks.values())
     if config.use_reid and any(e is not None for e in embs):
         pos, neg, comp = collect_samples(
-            new, observations, embs, labels, lambda t: tolerance_m(config, t.volatility, t.residuals_m, env_sigma), idx
+            new,
+            observations,
+            embs,
+            labels,
+            lambda t: tolerance_m(config, t.volatility, t.residuals_m, env_sigma),
+            idx,
+            config.reid.appearance_rate,
         )
         samples = samples.extended([pos[i] for i in sorted(pos)], neg, comp)
         learned = samples.fit()
@@ -189,6 +195,7 @@ def process_session(
                 position=as_vec3(obs.centroid),
                 last_seen_session=idx,
                 appearance=emb,
+                looks=0 if emb is None else 1,
             )
             new.tracks[track.track_id] = track
             policy.appear(track, obs)
@@ -284,6 +291,7 @@ def _blend_appearance(track: TrackState, emb: np.ndarray | None, rate: float) ->
     if emb is None:
         return
     if track.appearance is None:
-        track.appearance = emb
+        track.appearance, track.looks = emb, 1
     else:
         track.appearance = unit((1.0 - rate) * track.appearance + rate * emb).astype(np.float32)
+        track.looks += 1

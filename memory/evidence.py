@@ -19,7 +19,7 @@ import numpy as np
 
 from ..config import ReidConfig
 from ..models import Status
-from .calibration import Calibration
+from .calibration import Calibration, effective_looks
 from .geometry import distance
 from .state import TrackState
 
@@ -104,7 +104,7 @@ def compute(
     e3: float | None = None
     if embedding is not None and track.appearance is not None:
         cos = float(np.dot(embedding, track.appearance))
-        e3 = calibration.posterior(cos)
+        e3 = calibration.posterior(cos, effective_looks(track.looks, config.appearance_rate))
     v = track.volatility if volatility is None else volatility
     sigma = motion_sigma(v, config)
     e4 = math.exp(-(d * d) / (2.0 * sigma * sigma))

@@ -25,7 +25,7 @@ from scipy.optimize import linear_sum_assignment
 from ..config import Config
 from ..models import Decision, Observation
 from . import evidence as ev
-from .calibration import Calibration
+from .calibration import Calibration, effective_looks
 from .geometry import distance
 from .judge import CandidateEvidence, Judge, JudgeCase
 from .labels import LabelMatcher, label_key
@@ -135,7 +135,10 @@ def _candidates(
             out.append([])
             continue
         hits = [(tid, s) for tid, s in retrieved.get(i, []) if track_key.get(tid) in keys]
-        confident = trusted and bool(hits) and calibration.posterior(max(s for _, s in hits)) >= 0.5
+        confident = trusted and any(
+            calibration.posterior(s, effective_looks(state.tracks[tid].looks, config.reid.appearance_rate)) >= 0.5
+            for tid, s in hits
+        )
         # Every compatible track is a candidate unless appearance is trusted here, or the pool is too large for
         # that (then the top k by appearance and the tracks nearby still are).
         if confident or (len(group.tracks) > config.reid.exhaustive_up_to and i in retrieved):

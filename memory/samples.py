@@ -9,6 +9,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from ..models import Observation, Status
+from .calibration import Sample, effective_looks
 from .labels import LabelMatcher, label_key
 from .state import EnvironmentState, TrackState
 
@@ -24,9 +25,11 @@ def collect_samples(
     labels: LabelMatcher,
     tolerance: Callable[[TrackState], float],
     seed: int,
-) -> tuple[dict[int, float], list[float], list[float]]:
+    rate: float,
+) -> tuple[dict[int, Sample], list[Sample], list[Sample]]:
     """This session's positives (by observation index), negatives and label-compatible negatives, chosen
-    without looking at appearance."""
+    without looking at appearance: each a cosine with the effective looks of its track's appearance (`rate`: how
+    far a sighting moves it)."""
     keys = {i: label_key(o.label) for i, o in enumerate(observations) if embeddings[i] is not None}
     if not keys:
         return {}, [], []
@@ -41,7 +44,11 @@ def collect_samples(
     obs_groups: dict[str, list[int]] = {}
     for i, k in keys.items():
         obs_groups.setdefault(k, []).append(i)
-    positives: dict[int, float] = {}
+    positives: dict[int, Sample] = {}
+
+    def sample(i: int, t: TrackState) -> Sample:
+        return float(emb[i] @ t.appearance), effective_looks(t.looks, rate)  # type: ignore[operator]
+
     partner: dict[int, TrackState] = {}
     for key, members in sorted(obs_groups.items()):
         compatible_keys = sorted(compat.get(key, {key}))
@@ -55,7 +62,7 @@ def collect_samples(
             t = pool[0]
             recent = t.last_seen_session == state.last_applied_session
             if t.appearance is not None and t.status != Status.ABSENT and recent:
-                positives[rivals[0]] = float(emb[rivals[0]] @ t.appearance)
+                positives[rivals[0]] = sample(rivals[0], t)
                 partner[rivals[0]] = t
             continue
         here = np.array([observations[i].centroid for i in members], dtype=np.float64)
@@ -75,9 +82,9 @@ def collect_samples(
                 or int(np.sum(np.linalg.norm(rival_places - places[best], axis=1) <= 3 * tol)) > 1
             ):
                 continue
-            positives[i] = float(emb[i] @ t.appearance)
+            positives[i] = sample(i, t)
             partner[i] = t
-    negatives, compatible_neg = _negatives(keys, emb, partner, compat, np.random.default_rng(seed))
+    negatives, compatible_neg = _negatives(keys, emb, partner, compat, np.random.default_rng(seed), rate)
     return positives, negatives, compatible_neg
 
 
@@ -87,7 +94,8 @@ def _negatives(
     partner: dict[int, TrackState],
     compat: dict[str, set[str]],
     rng: np.random.Generator,
-) -> tuple[list[float], list[float]]:
+    rate: float,
+) -> tuple[list[Sample], list[Sample]]:
     """Observation against the appearance of a track that is certainly another object: the unambiguous partner
     of another observation of the same session (the same kind of cosine that scoring compares). Label-compatible
     pairs are listed apart; each kind is sampled down to half of NEGATIVE_PAIRS_PER_SESSION."""
@@ -119,5 +127,8 @@ def _negatives(
             other.append((i, j))
             if len(other) >= half:
                 break
-    out = [[float(emb[i] @ partner[j].appearance) for i, j in chosen] for chosen in (other, comp)]  # type: ignore[operator]
+    out = [
+        [(float(emb[i] @ partner[j].appearance), effective_looks(partner[j].looks, rate)) for i, j in chosen]  # type: ignore[operator]
+        for chosen in (other, comp)
+    ]
     return out[0], out[1]

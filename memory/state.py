@@ -41,6 +41,8 @@ class TrackState:
     last_seen_session: int | None
     appearance: np.ndarray | None = None
     """Unit-norm running appearance; None when observations carry no embedding."""
+    looks: int = 0
+    """Embeddings blended into `appearance` (calibration.effective_looks turns them into independent sightings)."""
     support: int = 1
     """Observations averaged into `position` since the last committed change."""
     move_count: int = 0

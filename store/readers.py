@@ -103,7 +103,7 @@ class Readers(Backend):
         state.unverified_sessions = self._unverified_sessions(env)
         for r in named(
             self.conn.execute(
-                f"SELECT {LIVE_COLUMNS}, appearance, support, pending_json"
+                f"SELECT {LIVE_COLUMNS}, appearance, looks, support, pending_json"
                 " FROM tracks WHERE environment = ? ORDER BY track_id",
                 (env,),
             )
@@ -112,6 +112,7 @@ class Readers(Backend):
             state.tracks[live["track_id"]] = TrackState(
                 **live,
                 appearance=unblob(r["appearance"]),
+                looks=r["looks"],
                 support=r["support"],
                 pending=[
                     PendingSession(p["session"], p["observation_id"], tuple(p["position"]), p["supported"])  # type: ignore[arg-type]

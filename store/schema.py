@@ -163,6 +163,20 @@ MIGRATIONS: list[tuple[str, str]] = [
         ALTER TABLE environments ADD COLUMN config_json TEXT;
         """,
     ),
+    (
+        "appearance-looks",
+        """
+        -- How many embeddings each track's running appearance blends (the calibration compares cosines against
+        -- blends of many sightings and of one on one scale). Earlier memories count the observations that
+        -- matched or founded a track with an appearance (embeddings from files are not kept per observation).
+        ALTER TABLE tracks ADD COLUMN looks INTEGER NOT NULL DEFAULT 0;
+        UPDATE tracks SET looks = (
+            SELECT COUNT(*) FROM observations o
+            WHERE o.environment = tracks.environment AND o.track_id = tracks.track_id
+                AND o.decision IN ('MATCH', 'NEW_TRACK')
+        ) WHERE appearance IS NOT NULL;
+        """,
+    ),
 ]
 
 SCHEMA_VERSION = len(MIGRATIONS)

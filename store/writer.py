@@ -33,6 +33,7 @@ _TRACK_COLUMNS = (
     "hypotheses_json",
     "pending_json",
     "residuals_json",
+    "looks",
 )
 UPSERT_TRACK = upsert("tracks", _TRACK_COLUMNS, ("environment", "track_id"))
 UPSERT_VOLATILITY = upsert(
@@ -180,6 +181,7 @@ class Writer(Backend):
                         ]
                     ),
                     to_json([round(x, 4) for x in t.residuals_m]),
+                    t.looks,
                 )
                 for t in changed
             ],

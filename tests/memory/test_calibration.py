@@ -1,9 +1,10 @@
 """Appearance calibration: cosines mean what this environment's own data says they mean."""
 
 import numpy as np
+import pytest
 from support.scenes import look, obs, session
 
-from ltmem.memory.calibration import MAX_POSITIVES, CalibrationSamples
+from ltmem.memory.calibration import MAX_POSITIVES, CalibrationSamples, effective_looks
 from ltmem.memory.engine import process_session
 from ltmem.memory.state import EnvironmentState
 
@@ -64,8 +65,9 @@ def test_negatives_are_other_objects_tracks_seen_from_this_sessions_observations
 
 
 def test_the_sample_is_bounded_and_keeps_the_most_recent() -> None:
-    s = CalibrationSamples([0.0] * MAX_POSITIVES, [], []).extended([1.0] * 10, [0.5], [])
+    s = CalibrationSamples([0.0] * MAX_POSITIVES, [], []).extended([(1.0, 2.5)] * 10, [(0.5, 1.0)], [])
     assert len(s.positives) == MAX_POSITIVES and s.positives[-10:] == [1.0] * 10
+    assert s.looks_of("positives")[-11:] == [1.0] + [2.5] * 10  # samples of older memories count one sighting
     assert CalibrationSamples.from_json(s.to_json()) == s
 
 
@@ -77,3 +79,67 @@ def test_positives_are_chosen_by_label_and_place_not_by_look() -> None:
     out = process_session(state, s2)
     pos = sorted(round(x, 3) for x in out.state.calibration.positives)
     assert pos == sorted([round(float(np.dot(look(1), look(3))), 3), 1.0])
+
+
+def _sightings(rng: np.random.Generator, truth: np.ndarray, n: int, rho: float) -> np.ndarray:
+    # Unit vectors whose cosine with one another is rho on average: the truth plus independent noise.
+    noise = rng.normal(size=(n, truth.size))
+    noise -= np.outer(noise @ truth, truth)
+    noise /= np.linalg.norm(noise, axis=1, keepdims=True)
+    return np.sqrt(rho) * truth + np.sqrt(1 - rho) * noise
+
+
+def test_a_track_seen_once_is_judged_by_what_one_sighting_of_it_looks_like() -> None:
+    # Running appearances of tracks seen once and seen ten times: the same object's next sighting sits at a
+    # higher cosine to the second. Read on one scale, a true match of a once-seen track at a cosine typical for
+    # it is not taken for another object because much-seen tracks' matches sit higher.
+    rng = np.random.default_rng(3)
+    dim, rho, rate = 64, 0.6, 0.3
+    objects = rng.normal(size=(400, dim))
+    objects /= np.linalg.norm(objects, axis=1, keepdims=True)
+    objects = 0.9 * objects[0] + 0.45 * objects  # one class: different objects share a direction
+    objects /= np.linalg.norm(objects, axis=1, keepdims=True)
+    pos: list[tuple[float, float]] = []
+    neg: list[tuple[float, float]] = []
+    once: list[float] = []
+    for k in range(200):
+        blends = 1 if k % 2 else 10
+        a, b = objects[2 * k], objects[2 * k + 1]
+        seen = _sightings(rng, a, blends + 1, rho)
+        appearance = seen[0]
+        for x in seen[1:blends]:
+            appearance = (1 - rate) * appearance + rate * x
+        appearance /= np.linalg.norm(appearance)
+        n = effective_looks(blends, rate)
+        pos.append((float(seen[blends] @ appearance), n))
+        neg.append((float(_sightings(rng, b, 1, rho)[0] @ appearance), n))
+        if blends == 1:
+            once.append(float(seen[blends] @ appearance))
+    fitted = CalibrationSamples().extended(pos, [], neg).fit()
+    assert abs(fitted.single_look_cos - rho) < 0.05
+    typical = float(np.median(once))
+    assert fitted.posterior(typical, looks=1.0) > 0.5
+    assert fitted.posterior(typical, looks=effective_looks(10, rate)) < fitted.posterior(typical, looks=1.0)
+    # Without the sightings on record (every sample counted as one), the same cosine reads as less likely the same.
+    flat = CalibrationSamples([c for c, _ in pos], [], [c for c, _ in neg]).fit()
+    assert flat.single_look_cos == 1.0  # no correction
+    assert flat.posterior(typical) < fitted.posterior(typical, looks=1.0)
+
+
+def test_no_gain_from_blending_is_invented_where_the_positives_show_none() -> None:
+    # An embedder whose sighting noise does not average out: much-seen tracks match no better than once-seen ones.
+    rng = np.random.default_rng(4)
+    looks = np.where(np.arange(300) % 2 == 0, 1.0, effective_looks(10, 0.3))
+    pos = [(float(c), float(n)) for c, n in zip(rng.normal(0.8, 0.04, 300), looks, strict=True)]
+    neg = [(float(c), float(n)) for c, n in zip(rng.normal(0.7, 0.04, 300), looks, strict=True)]
+    fitted = CalibrationSamples().extended(pos, neg, []).fit()
+    assert fitted.single_look_cos > 0.9
+    assert abs(fitted.posterior(0.78, looks=5.0) - fitted.posterior(0.78, looks=1.0)) < 0.1
+
+
+def test_effective_looks_of_a_running_appearance() -> None:
+    assert effective_looks(0, 0.3) == 1.0 and effective_looks(1, 0.3) == 1.0
+    assert effective_looks(2, 0.3) == pytest.approx(1 / (0.7**2 + 0.3**2))
+    assert effective_looks(3, 0.3) == pytest.approx(1 / (0.49**2 + 0.21**2 + 0.3**2))
+    assert effective_looks(200, 0.3) == pytest.approx((2 - 0.3) / 0.3)
+    assert effective_looks(5, 1.0) == 1.0  # the appearance is the last sighting

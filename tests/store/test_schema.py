@@ -54,7 +54,7 @@ def test_a_reader_names_an_older_memory_and_the_command_that_upgrades_it(
     mem = tmp_path / "mem"
     assert main(["ingest", "--memory", str(mem), str(tmp_path / "s1.json")]) == 0
     conn = sqlite3.connect(mem / DB_NAME)  # as the ltmem before the last migration left it
-    conn.execute("ALTER TABLE environments DROP COLUMN config_json")
+    conn.execute("ALTER TABLE tracks DROP COLUMN looks")
     conn.execute("DELETE FROM schema_migrations WHERE version = ?", (schema.SCHEMA_VERSION,))
     conn.commit()
     conn.close()
@@ -67,3 +67,35 @@ def test_a_reader_names_an_older_memory_and_the_command_that_upgrades_it(
     capsys.readouterr()
     assert main(["ask", "--memory", str(mem), "--json", "Where is the mug?"]) == 0
     assert json.loads(capsys.readouterr().out)["answer"]["position"] == [1.0, 2.0, 0.5]
+
+
+def test_an_older_memory_counts_each_tracks_looks_from_its_observations(tmp_path: Path) -> None:
+    # The looks of a track's running appearance (what the calibration's scale needs) were not stored before
+    # migration 6: the upgrade counts the observations that matched or founded a track with an appearance.
+    import json
+
+    from ltmem.cli import main
+
+    def session(k: int, observations: list[dict[str, object]]) -> Path:
+        doc = {"schema": "ltmem.session/v1", "environment": "room", "session": {"index": k}}
+        path = tmp_path / f"s{k}.json"
+        path.write_text(json.dumps({**doc, "observations": observations}))
+        return path
+
+    mug = {"label": "mug", "centroid": [1, 2, 0.5], "embedding": [1.0, 0.0, 0.0]}
+    lamp = {"label": "lamp", "centroid": [4, 0, 1.0]}  # no embedding: no appearance, no looks
+    paths = [session(k, [{**mug, "id": f"m{k}"}, {**lamp, "id": f"l{k}"}]) for k in (1, 2, 3)]
+    mem = tmp_path / "mem"
+    assert main(["ingest", "--memory", str(mem), *map(str, paths)]) == 0
+    conn = sqlite3.connect(mem / DB_NAME)
+    written = dict(conn.execute("SELECT label, looks FROM tracks").fetchall())
+    assert written == {"mug": 3, "lamp": 0}
+    conn.execute("ALTER TABLE tracks DROP COLUMN looks")  # as the ltmem before migration 6 left it
+    conn.execute("DELETE FROM schema_migrations WHERE version = 6")
+    conn.commit()
+    conn.close()
+    assert schema.MIGRATIONS[5][0] == "appearance-looks"
+    assert main(["reindex", "--memory", str(mem)]) == 0
+    conn = sqlite3.connect(mem / DB_NAME)
+    assert dict(conn.execute("SELECT label, looks FROM tracks").fetchall()) == written
+    conn.close()
