@@ -21,7 +21,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from ..errors import InputError
     from ..ingestion.session_files import parse_json_strict
-    from ..store.sqlite import SqliteStore
+    from ..store.opening import open_store
     from ..tools.calls import call_direct
     from ..tools.memory import Memory
     from ..tools.registry import get
@@ -34,7 +34,7 @@ def run(args: argparse.Namespace) -> int:
     spec.validate(arguments)  # one line naming the field, where the SDK's message spans several
     check_memory_opens(args.memory)
     # The same call, result and error text as over MCP (ltmem.tools.calls), without starting an MCP server.
-    with SqliteStore(args.memory, read_only=True) as store:
+    with open_store(args.memory, read_only=True) as store:  # a folder or a PostgreSQL URL
         result = call_direct(spec, Memory(store), arguments)
     if result.is_error:
         print(result.message, file=sys.stderr)

@@ -31,7 +31,7 @@ from .anchor_noise import footprint, own_noise, size_prior
 from .geometry import Box6, as_vec3, unit
 from .integrity import IntegrityCheck, RigidCorrection, check
 from .judge import DeterministicJudge, Judge
-from .labels import LabelMatcher, LabelSimilarity
+from .labels import LabelMatcher, LabelSimilarity, label_key
 from .policy import Policy, tolerance_m
 from .queries import environment_sigma_m
 from .reid import Assignment, AssociationResult, Retriever, associate
@@ -179,6 +179,8 @@ def process_session(
             track = new.tracks[a.track_id]
             policy.observed(track, obs)
             _blend_appearance(track, emb, config.reid.appearance_rate)
+            if "relabelled" in a.evidence and label_key(obs.label) not in {label_key(n) for n in track.names()}:
+                track.aliases = (*track.aliases, obs.label)  # its other name from now on
             seen.add(track.track_id)
             track_id = track.track_id
             record.matches += 1

@@ -305,17 +305,18 @@ def check(
         return IntegrityCheck(IntegrityStatus.UNVERIFIABLE, 0, reason=why)
     anchor_pos = np.array([t.position for t in anchors], dtype=np.float64)
     obs_pos = np.array([o.centroid for o in observations], dtype=np.float64).reshape(-1, 3)
-    groups = labels.groups([t.label for t in anchors] + [o.label for o in observations])
+    groups = labels.groups([n for t in anchors for n in t.names()] + [o.label for o in observations])
     anchor_keys = [label_key(t.label) for t in anchors]
     by_key: dict[str, list[int]] = {}
-    for j, k in enumerate(anchor_keys):
-        by_key.setdefault(k, []).append(j)
+    for j, t in enumerate(anchors):
+        for k in sorted({label_key(n) for n in t.names()}):  # an anchor answers to its aliases too
+            by_key.setdefault(k, []).append(j)
     obs_by_key: dict[str, list[int]] = {}
     for i, o in enumerate(observations):
         obs_by_key.setdefault(label_key(o.label), []).append(i)
     oi_parts, ti_parts = [], []
     for key, members in sorted(obs_by_key.items()):
-        partners = [j for k in sorted(groups.get(key, {key})) for j in by_key.get(k, [])]
+        partners = sorted({j for k in groups.get(key, {key}) for j in by_key.get(k, [])})
         if not partners:
             continue
         rows, cols = np.asarray(members), np.asarray(partners)

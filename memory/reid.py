@@ -110,11 +110,13 @@ def _candidates(
     calibration: Calibration,
 ) -> list[list[str]]:
     members: dict[str, list[TrackState]] = defaultdict(list)
+    track_keys: dict[str, set[str]] = {}
     for track in state.tracks.values():
-        members[label_key(track.label)].append(track)
-    compat = labels.groups([t.label for t in state.tracks.values()] + [o.label for o in observations])
+        track_keys[track.track_id] = {label_key(n) for n in track.names()}
+        for key in sorted(track_keys[track.track_id]):
+            members[key].append(track)
+    compat = labels.groups([n for t in state.tracks.values() for n in t.names()] + [o.label for o in observations])
     pools: dict[str, _LabelGroup] = {}
-    track_key = {tid: label_key(t.label) for tid, t in state.tracks.items()}
 
     trusted = calibration.informativeness >= config.reid.appearance_trusted_above
     with_emb = [i for i, e in enumerate(embeddings) if e is not None]
@@ -129,12 +131,12 @@ def _candidates(
         key = label_key(obs.label)
         keys = compat.get(key, {key})
         if key not in pools:
-            pools[key] = _LabelGroup([t for k in sorted(keys) for t in members.get(k, [])])
+            pools[key] = _LabelGroup(list({t.track_id: t for k in sorted(keys) for t in members.get(k, [])}.values()))
         group = pools[key]
         if not group.tracks:
             out.append([])
             continue
-        hits = [(tid, s) for tid, s in retrieved.get(i, []) if track_key.get(tid) in keys]
+        hits = [(tid, s) for tid, s in retrieved.get(i, []) if track_keys.get(tid, set()) & keys]
         confident = trusted and any(
             calibration.posterior(s, effective_looks(state.tracks[tid].looks, config.reid.appearance_rate)) >= 0.5
             for tid, s in hits
@@ -152,18 +154,20 @@ def _candidates(
 
 def _lone_pairs(state: EnvironmentState, observations: Sequence[Observation], labels: LabelMatcher) -> dict[int, str]:
     """Observations that are the only one of their compatible labels, facing the only such track."""
-    compat = labels.groups([t.label for t in state.tracks.values()] + [o.label for o in observations])
-    tracks: dict[str, list[str]] = defaultdict(list)
+    compat = labels.groups([n for t in state.tracks.values() for n in t.names()] + [o.label for o in observations])
+    tracks: dict[str, set[str]] = defaultdict(set)
     for t in state.tracks.values():
-        tracks[label_key(t.label)].append(t.track_id)
+        for n in t.names():
+            tracks[label_key(n)].add(t.track_id)
     obs_keys = [label_key(o.label) for o in observations]
     per_key = Counter(obs_keys)
     out: dict[int, str] = {}
     for i, key in enumerate(obs_keys):
         keys = compat.get(key, {key})
-        if sum(per_key[k] for k in keys) != 1 or sum(len(tracks.get(k, ())) for k in keys) != 1:
+        partners = {tid for k in keys for tid in tracks.get(k, ())}
+        if sum(per_key[k] for k in keys) != 1 or len(partners) != 1:
             continue
-        out[i] = next(tid for k in keys for tid in tracks.get(k, []))
+        out[i] = next(iter(partners))
     return out
 
 
@@ -358,7 +362,7 @@ def _relabel(
             refs = t.reference_positions()
             if min(distance(obs.centroid, p) for p in refs) > rc.near_candidate_radius_m:
                 continue
-            if labels.compatible(obs.label, t.label):
+            if any(labels.compatible(obs.label, n) for n in t.names()):
                 continue  # a candidate already, and turned down
             e = ev.compute(obs.centroid, emb, t, session_index, rc, calibrations[i], fixed_v)
             if e.score(rc) >= rc.accept_score and e.e_feature is not None and e.e_feature >= 0.5:

@@ -35,12 +35,13 @@ def collect_samples(
         return {}, [], []
     emb = {i: np.asarray(embeddings[i], dtype=np.float64) for i in keys}
     tracks = [t for t in state.tracks.values() if t.position is not None]
-    compat = labels.groups([observations[i].label for i in keys] + [t.label for t in tracks])
+    compat = labels.groups([observations[i].label for i in keys] + [n for t in tracks for n in t.names()])
 
     # Positives: geometrically unambiguous matches with the previous session's tracks.
     track_groups: dict[str, list[TrackState]] = {}
     for t in tracks:
-        track_groups.setdefault(label_key(t.label), []).append(t)
+        for k in sorted({label_key(n) for n in t.names()}):
+            track_groups.setdefault(k, []).append(t)
     obs_groups: dict[str, list[int]] = {}
     for i, k in keys.items():
         obs_groups.setdefault(k, []).append(i)
@@ -52,7 +53,7 @@ def collect_samples(
     partner: dict[int, TrackState] = {}
     for key, members in sorted(obs_groups.items()):
         compatible_keys = sorted(compat.get(key, {key}))
-        pool = [t for k in compatible_keys for t in track_groups.get(k, [])]
+        pool = list({t.track_id: t for k in compatible_keys for t in track_groups.get(k, [])}.values())
         if not pool:
             continue
         rivals = [j for k in compatible_keys for j in obs_groups.get(k, [])]
@@ -106,10 +107,11 @@ def _negatives(
     partners = sorted(partner)
     if len(partners) > half:  # a sample of partners keeps this linear in the session's size
         partners = [partners[int(k)] for k in sorted(rng.choice(len(partners), size=half, replace=False))]
+    names = {j: {label_key(n) for n in partner[j].names()} for j in partners}
     comp = [
         (i, j)
         for j in partners
-        for k in sorted(compat.get(label_key(partner[j].label), set()))
+        for k in sorted(set().union(*(compat.get(key, {key}) for key in names[j])))
         for i in groups.get(k, [])
         if i != j
     ]
@@ -121,7 +123,7 @@ def _negatives(
         seen: set[tuple[int, int]] = set()
         for a, b in zip(rng.integers(0, len(ids), 4 * half), rng.integers(0, len(partners), 4 * half), strict=True):
             i, j = ids[int(a)], partners[int(b)]
-            if i == j or (i, j) in seen or label_key(partner[j].label) in compat.get(keys[i], {keys[i]}):
+            if i == j or (i, j) in seen or names[j] & compat.get(keys[i], {keys[i]}):
                 continue
             seen.add((i, j))
             other.append((i, j))

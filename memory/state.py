@@ -43,6 +43,9 @@ class TrackState:
     """Unit-norm running appearance; None when observations carry no embedding."""
     looks: int = 0
     """Embeddings blended into `appearance` (calibration.effective_looks turns them into independent sightings)."""
+    aliases: tuple[str, ...] = ()
+    """Labels the track was re-identified under that label compatibility does not relate to its own (an object
+    renamed in place, a detector's synonym the text model misses): its other names wherever labels are compared."""
     support: int = 1
     """Observations averaged into `position` since the last committed change."""
     move_count: int = 0
@@ -71,6 +74,10 @@ class TrackState:
             pending=[replace(p) for p in self.pending],
             residuals_m=list(self.residuals_m),
         )
+
+    def names(self) -> tuple[str, ...]:
+        """Its label, then its aliases."""
+        return (self.label, *self.aliases)
 
     def reference_positions(self) -> list[Vec3]:
         if self.hypotheses:

@@ -36,11 +36,13 @@ class StoredTrack(BaseModel):
     change_count: int
     hypotheses: list[Hypothesis]
     residuals_m: list[float] = []
+    aliases: tuple[str, ...] = ()
+    """Other labels it answers to (ltmem.memory.state.TrackState.aliases)."""
 
 
 LIVE_COLUMNS = (
     "track_id, label, created_session, v0, volatility, status, position_json, last_seen_session,"
-    " move_count, change_count, hypotheses_json, residuals_json"
+    " move_count, change_count, hypotheses_json, residuals_json, aliases_json"
 )
 """The track columns that both the engine's state and the query side's records read."""
 
@@ -60,6 +62,7 @@ def live_fields(r: Mapping[str, Any]) -> dict[str, Any]:
         "change_count": r["change_count"],
         "hypotheses": [Hypothesis.model_validate(h) for h in json.loads(r["hypotheses_json"])],
         "residuals_m": [float(x) for x in json.loads(r["residuals_json"])],
+        "aliases": tuple(str(x) for x in json.loads(r["aliases_json"])),
     }
 
 

@@ -177,6 +177,14 @@ MIGRATIONS: list[tuple[str, str]] = [
         ) WHERE appearance IS NOT NULL;
         """,
     ),
+    (
+        "track-aliases",
+        """
+        -- Labels a track was re-identified under that label compatibility does not relate to its own (a detector's
+        -- synonym the text model misses): the track answers to them in later sessions.
+        ALTER TABLE tracks ADD COLUMN aliases_json TEXT NOT NULL DEFAULT '[]';
+        """,
+    ),
 ]
 
 SCHEMA_VERSION = len(MIGRATIONS)

@@ -34,6 +34,7 @@ _TRACK_COLUMNS = (
     "pending_json",
     "residuals_json",
     "looks",
+    "aliases_json",
 )
 UPSERT_TRACK = upsert("tracks", _TRACK_COLUMNS, ("environment", "track_id"))
 UPSERT_VOLATILITY = upsert(
@@ -182,6 +183,7 @@ class Writer(Backend):
                     ),
                     to_json([round(x, 4) for x in t.residuals_m]),
                     t.looks,
+                    to_json(list(t.aliases)),
                 )
                 for t in changed
             ],

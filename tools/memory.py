@@ -144,8 +144,11 @@ class Memory:
         by_key: dict[str, list[Any]] = {}
         labels: dict[str, None] = {}
         for t in tracks:
-            by_key.setdefault(q.label_key(t.label), []).append(t)
-            labels.setdefault(t.label, None)
+            names = (t.label, *t.aliases)  # a track answers to the other names it was re-identified under
+            for key in dict.fromkeys(q.label_key(n) for n in names):
+                by_key.setdefault(key, []).append(t)
+            for name in names:
+                labels.setdefault(name, None)
         snap = Snapshot(env, signature, sessions, tracks, {t.track_id: t for t in tracks}, by_key, list(labels), config)
         snap._counts, snap._event_counts = counts, event_counts
         with self._lock:

@@ -119,6 +119,18 @@ def test_an_object_renamed_in_place_keeps_its_track_when_its_look_says_so() -> N
     assert record.evidence["relabelled"]["track_id"] == backpack
 
 
+def test_a_renamed_track_answers_to_its_other_name_in_later_sessions() -> None:
+    # Once re-identified as "rucksack", the backpack is a candidate for rucksacks anywhere: carried 2.5 m off (far
+    # beyond where a label that compatibility does not relate is considered), it is a move, not a new object.
+    state, outs = renamed([obs("rs4", "rucksack", (1.05, 1, 0.2), look(21, like=look(20), cos=0.97))])
+    backpack = track_of(outs[0], "bp1")
+    assert state.tracks[backpack].aliases == ("rucksack",) and state.tracks[backpack].label == "backpack"
+    out = process_session(state, session(5, [obs("rs5", "rucksack", (3.5, 1, 0.2), look(20)), *context(5)]))
+    assert track_of(out, "rs5") == backpack
+    assert {e.type for e in out.events if e.track_id == backpack} == {EventType.MOVE}
+    assert out.state.tracks[backpack].aliases == ("rucksack",)
+
+
 def test_another_label_in_place_with_another_look_is_another_object() -> None:
     _, outs = renamed([obs("rs4", "rucksack", (1.05, 1, 0.2), look(22))])
     backpack = track_of(outs[0], "bp1")

@@ -203,3 +203,34 @@ def test_the_vector_index_is_rebuilt_when_it_lags_behind_sqlite(tmp_path: Path) 
     ingest(fresh, write(tmp_path / "all", scene()))
     assert export(mem) == export(fresh)
     assert ChromaIndex(mem).count("room") == 3
+
+
+def test_a_renamed_track_keeps_its_other_name_across_ingests(
+    tmp_path: Path, backend: Backend, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # A backpack seen as "rucksack" in place (the shipped text model calls the two unrelated) is re-identified by
+    # place and calibrated look; the memory keeps the name, so a later ingest matches a rucksack carried off to it.
+    def context(k: int) -> list[dict]:  # type: ignore[type-arg]
+        return [
+            obs(f"{k}/c{j}", "crate", (4.0 + 2 * j, 3.0, 0.5), look(100 + 17 * k + j, like=look(50 + j), cos=0.97))
+            for j in range(5)
+        ]
+
+    docs = [session_doc(k, [obs(f"{k}/bp", "backpack", (1, 1, 0.2), look(20)), *context(k)]) for k in (1, 2, 3)]
+    renamed = obs("4/rs", "rucksack", (1.05, 1, 0.2), look(21, like=look(20), cos=0.97))
+    docs.append(session_doc(4, [renamed, *context(4)]))
+    backend.ingest(write(tmp_path / "in", docs))
+    with backend.open(read_only=True) as st:
+        backpack = next(t for t in st.load_state("room").tracks.values() if t.label == "backpack")
+        assert backpack.aliases == ("rucksack",)
+    later = session_doc(5, [obs("5/rs", "rucksack", (3.5, 1, 0.2), look(20)), *context(5)])
+    backend.ingest(write(tmp_path / "in", [later], name="t"))
+    with backend.open(read_only=True) as st:
+        ex = st.export()
+        track = next(t for t in ex.tracks if t.track_id == backpack.track_id)
+        assert track.observation_ids[-2:] == ["4/rs", "5/rs"] and "rucksack" in track.label_variants
+        assert [e.type.value for e in ex.events if e.track_id == backpack.track_id and e.session == 5] == ["MOVE"]
+    capsys.readouterr()
+    args = json.dumps({"environment": "room", "object": "rucksack"})  # the query side knows the name too
+    assert main(["tool", "get_live", "--memory", backend.arg, "--args", args]) == 0
+    assert [o["track_id"] for o in json.loads(capsys.readouterr().out)["objects"]] == [backpack.track_id]

@@ -54,7 +54,7 @@ def test_a_reader_names_an_older_memory_and_the_command_that_upgrades_it(
     mem = tmp_path / "mem"
     assert main(["ingest", "--memory", str(mem), str(tmp_path / "s1.json")]) == 0
     conn = sqlite3.connect(mem / DB_NAME)  # as the ltmem before the last migration left it
-    conn.execute("ALTER TABLE tracks DROP COLUMN looks")
+    conn.execute("ALTER TABLE tracks DROP COLUMN aliases_json")
     conn.execute("DELETE FROM schema_migrations WHERE version = ?", (schema.SCHEMA_VERSION,))
     conn.commit()
     conn.close()
@@ -91,7 +91,8 @@ def test_an_older_memory_counts_each_tracks_looks_from_its_observations(tmp_path
     written = dict(conn.execute("SELECT label, looks FROM tracks").fetchall())
     assert written == {"mug": 3, "lamp": 0}
     conn.execute("ALTER TABLE tracks DROP COLUMN looks")  # as the ltmem before migration 6 left it
-    conn.execute("DELETE FROM schema_migrations WHERE version = 6")
+    conn.execute("ALTER TABLE tracks DROP COLUMN aliases_json")
+    conn.execute("DELETE FROM schema_migrations WHERE version >= 6")
     conn.commit()
     conn.close()
     assert schema.MIGRATIONS[5][0] == "appearance-looks"
