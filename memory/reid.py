@@ -164,10 +164,11 @@ def _lone_pairs(state: EnvironmentState, observations: Sequence[Observation], la
     out: dict[int, str] = {}
     for i, key in enumerate(obs_keys):
         keys = compat.get(key, {key})
+        if sum(per_key[k] for k in keys) != 1:
+            continue  # (an observation's key group is asked for its tracks only when it is alone in the session)
         partners = {tid for k in keys for tid in tracks.get(k, ())}
-        if sum(per_key[k] for k in keys) != 1 or len(partners) != 1:
-            continue
-        out[i] = next(iter(partners))
+        if len(partners) == 1:
+            out[i] = next(iter(partners))
     return out
 
 
