@@ -25,11 +25,12 @@ session only (no positives yet) it is zero.
 A track's running appearance blends its sightings, so it is less noisy the more often the track was seen: the
 same object's next sighting sits at a higher cosine to a track seen ten times than to one seen once, and so does a
 look-alike's. Each sample therefore records how many independent sightings its track's appearance amounts to
-(`effective_looks`), and the fit first estimates, from the positives, the cosine between two single sightings of one
-object (`single_look_cos`, rho). Under independent sighting noise a cosine against a blend of n sightings is the
-single-sighting one times sqrt(n / (1 + (n - 1) rho)) (the blend's noise shrinks with n); every cosine, sampled or
-scored, is brought back to one sighting before the posterior is read, so a track seen once is judged by what a
-sighting of it can look like.
+(`effective_looks`). Under independent sighting noise a cosine against a blend of n sightings is the
+single-sighting one times sqrt(n / (1 + (n - 1) rho)), rho being the cosine between two single sightings of one
+object (`single_look_cos`; the blend's noise shrinks with n). Every cosine, sampled or scored, is brought back to
+one sighting before the posterior is read, so a track seen once is judged by what a sighting of it can look like.
+rho is learnt: the value that separates the samples best (AUC), and 1 (no correction) unless it separates them
+clearly better, since an embedder whose sighting noise does not average out gains nothing from blending.
 
 Samples are bounded (the most recent are kept), so the calibration follows an embedder or a light that drifts
 over months; the store persists them with the memory. The two samples are chosen from each session by
@@ -49,10 +50,14 @@ MAX_NEGATIVES = 4000
 POSITIVE_PRIOR = 10.0
 """Pseudo-count of positives: informativeness is shrunk by n / (n + POSITIVE_PRIOR)."""
 COMPATIBLE_PRIOR = 2.0
-GAIN_MIN_AUC = 0.005
-"""A correction for blended track appearances is adopted only when it raises the samples' AUC by this much."""
 """Label-compatible negatives weigh alpha = m / (m + COMPATIBLE_PRIOR) of the negative distribution: they are
 the confusions that matter (every candidate has a compatible label), and few of them soon outweigh the rest."""
+GAIN_MIN_AUC = 0.005
+"""A correction for blended track appearances is adopted only when it raises the samples' AUC by this much."""
+
+Sample = tuple[float, float]
+"""(cosine, effective looks of the track's appearance)."""
+KINDS = ("positives", "negatives", "compatible_negatives")
 
 
 @dataclass
@@ -104,11 +109,6 @@ class CalibrationSamples:
 
     def fit(self) -> Calibration:
         return Calibration.fit(self)
-
-
-Sample = tuple[float, float]
-"""(cosine, effective looks of the track's appearance)."""
-KINDS = ("positives", "negatives", "compatible_negatives")
 
 
 def effective_looks(looks: int, rate: float) -> float:
@@ -203,7 +203,8 @@ class Calibration:
     floor: float = 0.0
     """Posteriors are kept in [floor, 1 - floor]: a finite sample never makes one cosine certain."""
     single_look_cos: float = 1.0
-    """rho: the cosine between two single sightings of one object, as the positives say (1: no correction)."""
+    """rho: the cosine between two single sightings of one object, as the samples' separation chooses it (1: no
+    correction)."""
 
     @classmethod
     def fit(cls, samples: CalibrationSamples) -> Calibration:
