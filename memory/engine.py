@@ -179,7 +179,7 @@ def process_session(
             track = new.tracks[a.track_id]
             policy.observed(track, obs)
             _blend_appearance(track, emb, config.reid.appearance_rate)
-            if "relabelled" in a.evidence and label_key(obs.label) not in {label_key(n) for n in track.names()}:
+            if "relabelled" in a.evidence and label_key(obs.label) not in track.name_keys():
                 track.aliases = (*track.aliases, obs.label)  # its other name from now on
             seen.add(track.track_id)
             track_id = track.track_id

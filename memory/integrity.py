@@ -309,7 +309,7 @@ def check(
     anchor_keys = [label_key(t.label) for t in anchors]
     by_key: dict[str, list[int]] = {}
     for j, t in enumerate(anchors):
-        for k in sorted({label_key(n) for n in t.names()}):  # an anchor answers to its aliases too
+        for k in t.name_keys():  # an anchor answers to its aliases too
             by_key.setdefault(k, []).append(j)
     obs_by_key: dict[str, list[int]] = {}
     for i, o in enumerate(observations):

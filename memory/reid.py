@@ -112,8 +112,8 @@ def _candidates(
     members: dict[str, list[TrackState]] = defaultdict(list)
     track_keys: dict[str, set[str]] = {}
     for track in state.tracks.values():
-        track_keys[track.track_id] = {label_key(n) for n in track.names()}
-        for key in sorted(track_keys[track.track_id]):
+        track_keys[track.track_id] = set(track.name_keys())
+        for key in track.name_keys():
             members[key].append(track)
     compat = labels.groups([n for t in state.tracks.values() for n in t.names()] + [o.label for o in observations])
     pools: dict[str, _LabelGroup] = {}

@@ -40,7 +40,7 @@ def collect_samples(
     # Positives: geometrically unambiguous matches with the previous session's tracks.
     track_groups: dict[str, list[TrackState]] = {}
     for t in tracks:
-        for k in sorted({label_key(n) for n in t.names()}):
+        for k in t.name_keys():
             track_groups.setdefault(k, []).append(t)
     obs_groups: dict[str, list[int]] = {}
     for i, k in keys.items():
@@ -107,7 +107,7 @@ def _negatives(
     partners = sorted(partner)
     if len(partners) > half:  # a sample of partners keeps this linear in the session's size
         partners = [partners[int(k)] for k in sorted(rng.choice(len(partners), size=half, replace=False))]
-    names = {j: {label_key(n) for n in partner[j].names()} for j in partners}
+    names = {j: set(partner[j].name_keys()) for j in partners}
     comp = [
         (i, j)
         for j in partners

@@ -11,6 +11,7 @@ import numpy as np
 
 from ..models import Hypothesis, Status, Vec3
 from .calibration import CalibrationSamples
+from .labels import label_key
 
 
 @dataclass
@@ -78,6 +79,10 @@ class TrackState:
     def names(self) -> tuple[str, ...]:
         """Its label, then its aliases."""
         return (self.label, *self.aliases)
+
+    def name_keys(self) -> list[str]:
+        """The label keys of its names, sorted (what every label comparison indexes it by)."""
+        return sorted({label_key(n) for n in self.names()})
 
     def reference_positions(self) -> list[Vec3]:
         if self.hypotheses:
