@@ -43,9 +43,10 @@ def own_noise(residuals_m: Sequence[float], floor: float) -> float | None:
     return max(float(np.median(residuals_m)) / CHI3_MEDIAN, floor) if len(residuals_m) >= MIN_RESIDUALS else None
 
 
-def footprint(extent: Sequence[float] | None) -> float | None:
-    """The larger horizontal side of an observation's extent: the size that position noise grows with."""
-    return None if extent is None else max(extent[0], extent[1])
+def footprint(extent: Sequence[float] | None, up: int = 2) -> float | None:
+    """The larger horizontal side of an observation's extent (`up`: the frame's vertical axis, ltmem.memory.frame):
+    the size that position noise grows with."""
+    return None if extent is None else max(v for k, v in enumerate(extent[:3]) if k != up)
 
 
 def size_prior(own: Sequence[float | None], sizes: Sequence[float | None]) -> Callable[[float | None], float | None]:

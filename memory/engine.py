@@ -28,6 +28,7 @@ from ..models import (
 )
 from . import volatility as vol
 from .anchor_noise import footprint, own_noise, size_prior
+from .frame import vertical_axis
 from .geometry import Box6, as_vec3, unit
 from .integrity import IntegrityCheck, RigidCorrection, check
 from .judge import DeterministicJudge, Judge
@@ -235,14 +236,15 @@ def _size_prior(
 ) -> Callable[[Observation], float | None]:
     """The environment's noise of objects of an observation's size: the tracks with a history of unchanged sessions
     against the size this session's observations of them measure."""
+    up = vertical_axis(np.array([t.position for t in state.tracks.values() if t.position is not None]))
     own, sizes = [], []
     for a in assignments:
         t = state.tracks.get(a.track_id) if a.decision == Decision.MATCH and a.track_id else None
         if t is not None:
             own.append(own_noise(t.residuals_m, floor))
-            sizes.append(footprint(a.observation.extent))
+            sizes.append(footprint(a.observation.extent, up))
     prior = size_prior(own, sizes)
-    return lambda obs: prior(footprint(obs.extent))
+    return lambda obs: prior(footprint(obs.extent, up))
 
 
 def _held(

@@ -1,9 +1,9 @@
 """Structural integrity check: is this session's frame the memory's frame?
 
-Before any update, the session's frame error is estimated as a rigid transform (a yaw about the vertical axis
-plus a 3-D translation, observed = R p + t) by a robust fit over correspondences between the session's
-observations and stable tracks (volatility at most `anchor_max_volatility`, a committed place, not gone, and not
-placed by one sighting in a session the check could not verify).
+Before any update, the session's frame error is estimated as a rigid transform (a yaw about the vertical axis, which
+the anchors' places show (`frame`), plus a 3-D translation, observed = R p + t) by a robust fit over correspondences
+between the session's observations and stable tracks (volatility at most `anchor_max_volatility`, a committed place,
+not gone, and not placed by one sighting in a session the check could not verify).
 Correspondences come from label compatibility and geometry only (every compatible pair, or those within
 `search_radius_m`), so the check needs no appearance threshold and works without embeddings.
 
@@ -43,6 +43,7 @@ from scipy.stats import t as student_t
 from ..config import AlignmentConfig
 from ..models import IntegrityStatus, Observation, Status
 from .anchor_noise import anchor_noise, footprint
+from .frame import Z_UP, horizontal, vertical_axis
 from .labels import LabelMatcher, label_key
 from .queries import CHI3_MEDIAN
 from .state import EnvironmentState
@@ -50,20 +51,25 @@ from .state import EnvironmentState
 
 @dataclass(frozen=True)
 class RigidCorrection:
-    """observed = R(yaw) p + t: the session's frame error (apply `undo` to bring observations back)."""
+    """observed = R(yaw) p + t: the session's frame error (apply `undo` to bring observations back). The yaw turns
+    about the frame's vertical axis `up_axis` (0 x, 1 y, 2 z), right-handed."""
 
     yaw_rad: float
     translation_m: tuple[float, float, float]
+    up_axis: int = Z_UP
+
+    def rotation(self) -> np.ndarray:
+        a, b, up = horizontal(self.up_axis)
+        c, s = math.cos(self.yaw_rad), math.sin(self.yaw_rad)
+        rot = np.zeros((3, 3))
+        rot[a, a], rot[a, b], rot[b, a], rot[b, b], rot[up, up] = c, -s, s, c, 1.0
+        return rot
 
     def apply(self, points: np.ndarray) -> np.ndarray:
-        c, s = math.cos(self.yaw_rad), math.sin(self.yaw_rad)
-        rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-        return np.asarray(points, dtype=np.float64) @ rot.T + np.asarray(self.translation_m)
+        return np.asarray(points, dtype=np.float64) @ self.rotation().T + np.asarray(self.translation_m)
 
     def undo(self, points: np.ndarray) -> np.ndarray:
-        c, s = math.cos(self.yaw_rad), math.sin(self.yaw_rad)
-        rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-        return (np.asarray(points, dtype=np.float64) - np.asarray(self.translation_m)) @ rot
+        return (np.asarray(points, dtype=np.float64) - np.asarray(self.translation_m)) @ self.rotation()
 
 
 @dataclass(frozen=True)
@@ -107,6 +113,8 @@ class IntegrityCheck:
                 out["detectable_yaw_deg"] = round(self.detectable_yaw_deg, 2)
         if self.correction is not None and self.status != IntegrityStatus.VERIFIED:
             out["translation_m"] = [round(v, 4) for v in self.correction.translation_m]
+        if self.correction is not None and self.correction.up_axis != Z_UP:
+            out["up_axis"] = "xyz"[self.correction.up_axis]
         if self.reason:
             out["reason"] = self.reason
         return out
@@ -277,10 +285,12 @@ def _look_alike_pairs(keys: Sequence[str], groups: dict[str, set[str]]) -> tuple
     return np.asarray(a, dtype=np.int64), np.asarray(b, dtype=np.int64)
 
 
-def _anchor_sizes(observations: Sequence[Observation], oi: np.ndarray, ti: np.ndarray, n: int) -> list[float | None]:
+def _anchor_sizes(
+    observations: Sequence[Observation], oi: np.ndarray, ti: np.ndarray, n: int, up: int
+) -> list[float | None]:
     """Each anchor's horizontal size (the larger footprint side, as its compatible observations in this session
     measure it: median), or None where no observation has an extent."""
-    size = np.array([footprint(o.extent) for o in observations], dtype=np.float64)  # None -> nan
+    size = np.array([footprint(o.extent, up) for o in observations], dtype=np.float64)  # None -> nan
     s = size[oi]
     keep = ~np.isnan(s)
     s, t = s[keep], ti[keep]
@@ -303,8 +313,13 @@ def check(
     if not anchors:
         why = "first session of the environment" if not state.tracks else "no stable track to compare with"
         return IntegrityCheck(IntegrityStatus.UNVERIFIABLE, 0, reason=why)
+    # Internally the vertical axis is the last one (the frame's own order, cyclically permuted), so every fit below
+    # turns about it; the correction is handed back in the frame's own axes.
     anchor_pos = np.array([t.position for t in anchors], dtype=np.float64)
-    obs_pos = np.array([o.centroid for o in observations], dtype=np.float64).reshape(-1, 3)
+    up = vertical_axis(anchor_pos)
+    order = list(horizontal(up))
+    anchor_pos = anchor_pos[:, order]
+    obs_pos = np.array([o.centroid for o in observations], dtype=np.float64).reshape(-1, 3)[:, order]
     groups = labels.groups([n for t in anchors for n in t.names()] + [o.label for o in observations])
     anchor_keys = [label_key(t.label) for t in anchors]
     by_key: dict[str, list[int]] = {}
@@ -346,7 +361,7 @@ def check(
     # sessions measured it (a sofa's centroid wanders more than a mug's); anchors without history take what the
     # others say about objects of their size, and with no history anywhere the prior `inlier_radius_m` is the cut-off.
     cutoff = _cutoff(config.z_inlier)
-    sizes = _anchor_sizes(observations, oi, ti, len(anchors))
+    sizes = _anchor_sizes(observations, oi, ti, len(anchors), up)
     noise, samples = anchor_noise(anchors, sizes, config.inlier_radius_m / cutoff, config.noise_floor_m)
     sigma = noise[ti]
     n_seen = len(set(oi.tolist()))
@@ -429,7 +444,11 @@ def check(
         again = _test(p[idx][rest], q[idx][rest], w[rest], samples, config)
         shifted, rotated = shifted and again.shifted, rotated and again.rotated
         min_shift, min_yaw = max(min_shift, again.detectable_shift_m), max(min_yaw, again.detectable_yaw_rad)
-    n, corr, rms, shift, yaw = len(idx), test.correction, test.rms_m, test.shift_m, test.yaw_rad
+    n, rms, shift, yaw = len(idx), test.rms_m, test.shift_m, test.yaw_rad
+    t_frame = [0.0, 0.0, 0.0]
+    for k, axis in enumerate(order):
+        t_frame[axis] = test.correction.translation_m[k]
+    corr = RigidCorrection(yaw, (t_frame[0], t_frame[1], t_frame[2]), up)
     ids = tuple(sorted(anchors[int(ti[k])].track_id for k in idx))
     status = IntegrityStatus.HELD if (shifted or rotated) else IntegrityStatus.VERIFIED
     reason = ""

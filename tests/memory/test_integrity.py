@@ -9,6 +9,7 @@ from support.scenes import obs, session
 from ltmem.config import AlignmentConfig, Config
 from ltmem.memory.anchor_noise import anchor_noise
 from ltmem.memory.engine import process_session
+from ltmem.memory.frame import horizontal
 from ltmem.memory.integrity import RigidCorrection, check
 from ltmem.memory.labels import LabelMatcher
 from ltmem.memory.state import EnvironmentState, TrackState
@@ -57,6 +58,47 @@ def test_a_yaw_error_without_shift_is_held_with_its_estimated_rotation(yaw_deg: 
     out = run_check(observe(places, RigidCorrection(math.radians(yaw_deg), (0.0, 0.0, 0.0)), 0.05, 2), state)
     assert out.status is IntegrityStatus.HELD
     assert out.yaw_deg == pytest.approx(yaw_deg, abs=0.8)
+
+
+def framed(points: np.ndarray, up: int) -> np.ndarray:
+    """z-up points in a frame whose vertical axis is `up` (cyclically permuted: still right-handed)."""
+    out = np.empty_like(points)
+    out[:, list(horizontal(up))] = points
+    return out
+
+
+@pytest.mark.parametrize("up", [0, 1])
+def test_a_yaw_about_the_frames_own_vertical_is_held_whichever_axis_is_up(up: int) -> None:
+    # The authors' labs are y up: a yaw error there turns the floor plan (x, z) about y. Fitted about z, a 15 degree
+    # error in them was held in 3 of 16 sessions; about the vertical their places show, in all 16.
+    state, places = room()
+    for t, p in zip(state.tracks.values(), framed(places, up), strict=True):
+        t.position = tuple(p)  # type: ignore[assignment]
+
+    def session_in_frame(corr: RigidCorrection | None, seed: int) -> list[Observation]:
+        seen = observe(places, corr, 0.05, seed)
+        pts = framed(np.array([o.centroid for o in seen]), up)
+        return [o.model_copy(update={"centroid": tuple(p)}) for o, p in zip(seen, pts, strict=True)]
+
+    bad = session_in_frame(RigidCorrection(math.radians(6.0), (0.0, 0.0, 0.0)), 2)
+    out = run_check(bad, state)
+    assert out.status is IntegrityStatus.HELD and out.yaw_deg == pytest.approx(6.0, abs=0.8), out.details()
+    assert out.details()["up_axis"] == "xyz"[up]
+    assert out.correction is not None and out.correction.up_axis == up
+    # The correction is in the frame's own axes: undone, the session lands on the memory's places.
+    back = out.correction.undo(np.array([o.centroid for o in bad]))
+    assert np.median(np.linalg.norm(back - framed(places, up), axis=1)) < 0.15
+    for seed in range(5):
+        healthy = run_check(session_in_frame(None, 300 + seed), state)
+        assert healthy.status is IntegrityStatus.VERIFIED, healthy.details()
+
+
+def test_a_correction_turns_about_its_own_vertical_axis() -> None:
+    corr = RigidCorrection(math.radians(90.0), (0.0, 0.0, 0.0), up_axis=1)
+    p = np.array([[1.0, 2.0, 0.0]])
+    # About +y, right-handed: z goes to x, x goes to -z; y stays.
+    assert np.allclose(corr.apply(p), [[0.0, 2.0, -1.0]], atol=1e-12)
+    assert np.allclose(corr.undo(corr.apply(p)), p, atol=1e-12)
 
 
 def test_healthy_sessions_are_verified_with_their_residual() -> None:
