@@ -51,7 +51,8 @@ def _unit_interval(text: str) -> float:
 
 
 EMBEDDERS = ("default", "clip-like")
-"""ltmem.evals.variations.EMBEDDERS, spelled out here so that `ltmem --help` need not import numpy."""
+UP_AXES = ("x", "y", "z")
+"""ltmem.evals.variations.EMBEDDERS and UP_AXES, spelled out here so that `ltmem --help` need not import numpy."""
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -165,6 +166,13 @@ def configure(parser: argparse.ArgumentParser) -> None:
         help="move one object inside each misaligned session, dated to the next regular session (default on)",
     )
     stress.add_argument("--twins-mixed", action="store_true", help="one twin of each pair static, the other volatile")
+    stress.add_argument(
+        "--up-axis",
+        choices=UP_AXES,
+        default="z",
+        help="the vertical axis of the written frame (default z; y writes the same scene y-up, as vision tools and "
+        "the authors' Lab-S / Lab-L do)",
+    )
     parser.add_argument(
         "--render",
         action="store_true",
@@ -206,6 +214,7 @@ def run(args: argparse.Namespace) -> int:
         unobserved_changes=args.unobserved_changes,
         change_in_misaligned=args.change_in_misaligned,
         twins_mixed=args.twins_mixed,
+        up_axis=args.up_axis,
     )
     out: Path = args.out
     claim_folder(out, command="simulate", option="--out", force=args.force)

@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import InputError
+from ..memory.frame import horizontal
 from ..models import SESSION_SCHEMA, Vec3
 from . import catalog, lab
 from .groundtruth import build_ground_truth, derive_events, observed
@@ -194,6 +195,7 @@ def simulate(
     unobserved_changes: bool = True,
     change_in_misaligned: bool = True,
     twins_mixed: bool = False,
+    up_axis: str = "z",
 ) -> SimulationResult:
     """Simulate `sessions` visits to an environment; reproducible from `seed`.
 
@@ -213,6 +215,7 @@ def simulate(
         unobserved_changes=unobserved_changes,
         change_in_misaligned=change_in_misaligned,
         twins_mixed=twins_mixed,
+        up_axis=up_axis,
     )
     variations.validate()
     if scene not in SCENES:
@@ -254,4 +257,41 @@ def simulate(
         events = derive_events(built)
         qa = lab_questions(rng, built, events, noise=noise)
     truth = build_ground_truth(built, obs_truth, events, qa)
+    if variations.up_axis != "z":
+        up = "xyz".index(variations.up_axis)
+        docs, truth = reframe(docs, up), reframe(truth, up)
     return SimulationResult(scene=built, sessions=docs, ground_truth=truth, seed=seed)
+
+
+_POINTS = {"centroid", "extent", "position", "previous_position", "from", "to", "room_size_m"}
+"""Keys of session documents and ground truth whose value is one [x, y, z] (a size permutes like a place)."""
+
+
+def reframe(value: Any, up: int) -> Any:
+    """Documents written in a frame whose vertical axis is `up` (a cyclic permutation of z-up: the frame stays
+    right-handed, and the scene is the same scene): every place, size and coverage box is permuted."""
+    order = list(horizontal(up))
+
+    def point(p: Any) -> Any:
+        if not (isinstance(p, list) and len(p) == 3):
+            return reframe(p, up)
+        out = [0.0, 0.0, 0.0]
+        for k, axis in enumerate(order):
+            out[axis] = p[k]
+        return out
+
+    if isinstance(value, list):
+        return [reframe(v, up) for v in value]
+    if not isinstance(value, dict):
+        return value
+    out: dict[str, Any] = {}
+    for key, v in value.items():
+        if key in _POINTS:
+            out[key] = point(v)
+        elif key == "positions" and isinstance(v, list):
+            out[key] = [point(p) for p in v]
+        elif key == "boxes" and isinstance(v, list):
+            out[key] = [[*point(b[:3]), *point(b[3:])] for b in v]
+        else:
+            out[key] = reframe(v, up)
+    return out

@@ -107,6 +107,14 @@ FAMILIES: tuple[Family, ...] = (
         _levels("misalign_yaw_deg", (90.0, 180.0), ("90 deg", "180 deg"), (180.0,)),
     ),
     Family(
+        "y up",
+        "the same scenes written in a y-up frame (vision tools, the authors' labs): a yaw error turns about y",
+        (
+            Level("yaw 3 deg", {"up_axis": "y", "misalign_yaw_deg": 3.0}),
+            Level("yaw 6 deg", {"up_axis": "y", "misalign_yaw_deg": 6.0}, True),
+        ),
+    ),
+    Family(
         "two misaligned",
         "two misaligned sessions in one run",
         (

@@ -32,6 +32,10 @@ def default_embed(noise: float) -> Embed:
     return lambda rng, truth: catalog.perturb(rng, truth, obs_cos)
 
 
+UP_AXES = ("x", "y", "z")
+"""Axes a simulated frame can have as its vertical."""
+
+
 @dataclass(frozen=True)
 class Variations:
     """Stress options of the lab scene; the defaults are the simulator's own behaviour."""
@@ -55,6 +59,9 @@ class Variations:
     """Script one real move inside each misaligned session (expected in the next verified session)."""
     twins_mixed: bool = False
     """One twin of each pair static, the other volatile."""
+    up_axis: str = "z"
+    """The written frame's vertical axis: `y` writes every coordinate in a y-up frame (as vision and graphics tools,
+    and the authors' Lab-S / Lab-L, do), a cyclic permutation of the simulator's z-up one."""
 
     @property
     def misalign_set(self) -> bool:
@@ -73,6 +80,8 @@ class Variations:
             value = getattr(self, name)
             if value is not None and (value < 0 or not math.isfinite(value)):
                 raise InputError(f"{name} must be a finite number >= 0", field=name)
+        if self.up_axis not in UP_AXES:
+            raise InputError(f"unknown up axis {self.up_axis!r}; choose one of {', '.join(UP_AXES)}", field="up_axis")
         if self.move_range_m is not None:
             lo, hi = self.move_range_m
             if not (0.0 < lo <= hi and math.isfinite(hi)):

@@ -758,13 +758,34 @@ def test_every_stress_option_of_simulate_is_documented_in_the_readme() -> None:
     simulate_parser = sub.choices["simulate"]  # type: ignore[index]
     group = next(g for g in simulate_parser._action_groups if g.title and g.title.startswith("stress options"))
     flags = [a.option_strings[0] for a in group._group_actions]
-    assert len(flags) == 9
+    assert len(flags) == 10
     for flag in flags:
         assert f"`{flag}" in readme, flag
 
 
-def test_the_cli_offers_exactly_the_simulators_embedders() -> None:
+def test_the_cli_offers_exactly_the_simulators_embedders_and_axes() -> None:
     from ltmem.commands.simulate import EMBEDDERS as CLI_EMBEDDERS
-    from ltmem.evals.variations import EMBEDDERS
+    from ltmem.commands.simulate import UP_AXES as CLI_UP_AXES
+    from ltmem.evals.variations import EMBEDDERS, UP_AXES
 
     assert CLI_EMBEDDERS == EMBEDDERS
+    assert CLI_UP_AXES == UP_AXES
+
+
+def test_a_y_up_scene_is_the_same_scene_in_permuted_axes() -> None:
+    z_up, y_up = simulate(4, misalign_yaw_deg=6.0), simulate(4, misalign_yaw_deg=6.0, up_axis="y")
+    assert y_up.ground_truth["events"] == [
+        {**e, **{k: None if e[k] is None else [e[k][1], e[k][2], e[k][0]] for k in ("position", "previous_position")}}
+        for e in z_up.ground_truth["events"]
+    ]
+    for a, b in zip(z_up.sessions, y_up.sessions, strict=True):
+        for oa, ob in zip(a["observations"], b["observations"], strict=True):
+            # x, y, z -> (y, z, x): the height is now the second coordinate.
+            assert ob["centroid"] == [oa["centroid"][1], oa["centroid"][2], oa["centroid"][0]]
+            assert ob["extent"] == [oa["extent"][1], oa["extent"][2], oa["extent"][0]]
+            assert ob["embedding"] == oa["embedding"] and ob["label"] == oa["label"]
+        for ba, bb in zip(a["coverage"]["boxes"], b["coverage"]["boxes"], strict=True):
+            assert bb == [ba[1], ba[2], ba[0], ba[4], ba[5], ba[3]]
+    validate_document(y_up.sessions[0], "y-up session")
+    with pytest.raises(InputError, match="up axis"):
+        simulate(1, up_axis="w")

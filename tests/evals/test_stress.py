@@ -151,6 +151,7 @@ def test_the_suite_covers_every_family_the_issue_names_with_valid_options() -> N
         "shift",
         "yaw",
         "gross",
+        "y up",
         "two misaligned",
         "moves",
         "unobserved",
