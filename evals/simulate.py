@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import InputError
-from ..memory.frame import horizontal
+from ..memory.frame import in_frame
 from ..models import SESSION_SCHEMA, Vec3
 from . import catalog, lab
 from .groundtruth import build_ground_truth, derive_events, observed
@@ -270,15 +270,9 @@ _POINTS = {"centroid", "extent", "position", "previous_position", "from", "to", 
 def reframe(value: Any, up: int) -> Any:
     """Documents written in a frame whose vertical axis is `up` (a cyclic permutation of z-up: the frame stays
     right-handed, and the scene is the same scene): every place, size and coverage box is permuted."""
-    order = list(horizontal(up))
 
     def point(p: Any) -> Any:
-        if not (isinstance(p, list) and len(p) == 3):
-            return reframe(p, up)
-        out = [0.0, 0.0, 0.0]
-        for k, axis in enumerate(order):
-            out[axis] = p[k]
-        return out
+        return in_frame(np.asarray(p), up).tolist() if isinstance(p, list) and len(p) == 3 else reframe(p, up)
 
     if isinstance(value, list):
         return [reframe(v, up) for v in value]

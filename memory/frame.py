@@ -34,6 +34,15 @@ def vertical_axis(places: np.ndarray) -> int:
     return Z_UP
 
 
+def in_frame(points: np.ndarray, up: int) -> np.ndarray:
+    """Coordinates ordered (horizontal, horizontal, vertical), as `horizontal(up)` orders them, back in the frame's
+    own axes (the inverse of `points[..., list(horizontal(up))]`)."""
+    pts = np.asarray(points, dtype=np.float64)
+    out = np.empty_like(pts)
+    out[..., list(horizontal(up))] = pts
+    return out
+
+
 def horizontal(up: int) -> tuple[int, int, int]:
     """The axes in the order (first horizontal, second horizontal, vertical), a cyclic permutation of (x, y, z), so
     that a right-handed frame stays right-handed and a yaw stays a turn about the vertical."""

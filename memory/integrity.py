@@ -43,7 +43,7 @@ from scipy.stats import t as student_t
 from ..config import AlignmentConfig
 from ..models import IntegrityStatus, Observation, Status
 from .anchor_noise import anchor_noise, footprint
-from .frame import Z_UP, horizontal, vertical_axis
+from .frame import Z_UP, horizontal, in_frame, vertical_axis
 from .labels import LabelMatcher, label_key
 from .queries import CHI3_MEDIAN
 from .state import EnvironmentState
@@ -445,10 +445,8 @@ def check(
         shifted, rotated = shifted and again.shifted, rotated and again.rotated
         min_shift, min_yaw = max(min_shift, again.detectable_shift_m), max(min_yaw, again.detectable_yaw_rad)
     n, rms, shift, yaw = len(idx), test.rms_m, test.shift_m, test.yaw_rad
-    t_frame = [0.0, 0.0, 0.0]
-    for k, axis in enumerate(order):
-        t_frame[axis] = test.correction.translation_m[k]
-    corr = RigidCorrection(yaw, (t_frame[0], t_frame[1], t_frame[2]), up)
+    tx, ty, tz = in_frame(np.asarray(test.correction.translation_m), up).tolist()
+    corr = RigidCorrection(yaw, (tx, ty, tz), up)
     ids = tuple(sorted(anchors[int(ti[k])].track_id for k in idx))
     status = IntegrityStatus.HELD if (shifted or rotated) else IntegrityStatus.VERIFIED
     reason = ""

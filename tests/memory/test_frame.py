@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from ltmem.memory.frame import horizontal, vertical_axis
+from ltmem.memory.frame import in_frame, vertical_axis
 
 
 def room(n: int = 12, seed: int = 0) -> np.ndarray:
@@ -16,9 +16,7 @@ def room(n: int = 12, seed: int = 0) -> np.ndarray:
 def test_the_axis_the_places_spread_least_along_is_vertical(up: int) -> None:
     places = room()
     # The same room in a frame whose vertical is `up` (a cyclic permutation keeps it right-handed).
-    framed = np.empty_like(places)
-    framed[:, list(horizontal(up))] = places
-    assert vertical_axis(framed) == up
+    assert vertical_axis(in_frame(places, up)) == up
 
 
 def test_the_authors_y_up_labs_read_as_y_up() -> None:

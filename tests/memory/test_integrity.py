@@ -9,7 +9,7 @@ from support.scenes import obs, session
 from ltmem.config import AlignmentConfig, Config
 from ltmem.memory.anchor_noise import anchor_noise
 from ltmem.memory.engine import process_session
-from ltmem.memory.frame import horizontal
+from ltmem.memory.frame import in_frame
 from ltmem.memory.integrity import RigidCorrection, check
 from ltmem.memory.labels import LabelMatcher
 from ltmem.memory.state import EnvironmentState, TrackState
@@ -60,24 +60,17 @@ def test_a_yaw_error_without_shift_is_held_with_its_estimated_rotation(yaw_deg: 
     assert out.yaw_deg == pytest.approx(yaw_deg, abs=0.8)
 
 
-def framed(points: np.ndarray, up: int) -> np.ndarray:
-    """z-up points in a frame whose vertical axis is `up` (cyclically permuted: still right-handed)."""
-    out = np.empty_like(points)
-    out[:, list(horizontal(up))] = points
-    return out
-
-
 @pytest.mark.parametrize("up", [0, 1])
 def test_a_yaw_about_the_frames_own_vertical_is_held_whichever_axis_is_up(up: int) -> None:
     # The authors' labs are y up: a yaw error there turns the floor plan (x, z) about y. Fitted about z, a 15 degree
     # error in them was held in 3 of 16 sessions; about the vertical their places show, in all 16.
     state, places = room()
-    for t, p in zip(state.tracks.values(), framed(places, up), strict=True):
+    for t, p in zip(state.tracks.values(), in_frame(places, up), strict=True):
         t.position = tuple(p)  # type: ignore[assignment]
 
     def session_in_frame(corr: RigidCorrection | None, seed: int) -> list[Observation]:
         seen = observe(places, corr, 0.05, seed)
-        pts = framed(np.array([o.centroid for o in seen]), up)
+        pts = in_frame(np.array([o.centroid for o in seen]), up)
         return [o.model_copy(update={"centroid": tuple(p)}) for o, p in zip(seen, pts, strict=True)]
 
     bad = session_in_frame(RigidCorrection(math.radians(6.0), (0.0, 0.0, 0.0)), 2)
@@ -87,7 +80,7 @@ def test_a_yaw_about_the_frames_own_vertical_is_held_whichever_axis_is_up(up: in
     assert out.correction is not None and out.correction.up_axis == up
     # The correction is in the frame's own axes: undone, the session lands on the memory's places.
     back = out.correction.undo(np.array([o.centroid for o in bad]))
-    assert np.median(np.linalg.norm(back - framed(places, up), axis=1)) < 0.15
+    assert np.median(np.linalg.norm(back - in_frame(places, up), axis=1)) < 0.15
     for seed in range(5):
         healthy = run_check(session_in_frame(None, 300 + seed), state)
         assert healthy.status is IntegrityStatus.VERIFIED, healthy.details()
