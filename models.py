@@ -533,6 +533,8 @@ AskType = Literal[
     "disappearance",
     "stable_set",
     "present_during",
+    "last_seen",
+    "missing_set",
 ]
 """The types `ltmem ask` and `answer_query` answer: the paper's taxonomy plus the questions people also ask."""
 ASK_TYPES: tuple[str, ...] = get_args(AskType)
@@ -651,6 +653,20 @@ class StableSetValue(_Body):
     """Every object with that many moves (all tied)."""
 
 
+class MissingItem(_Body):
+    object: str
+    """The label."""
+    track_id: str | None
+    session: int
+    """The session it went missing in (its latest DISAPPEAR)."""
+
+
+class MissingSetValue(_Body):
+    objects: list[MissingItem]
+    """Every object seen gone and not seen back (empty: nothing is missing). Objects outside the latest sessions'
+    coverage are not among them: nobody saw them gone."""
+
+
 class PresenceValue(_Body):
     session_from: int
     session_to: int
@@ -722,6 +738,8 @@ ANSWER_BODIES: dict[str, type[_Body]] = {
     "disappearance": DisappearanceValue,
     "stable_set": StableSetValue,
     "present_during": PresenceValue,
+    "last_seen": SessionValue,
+    "missing_set": MissingSetValue,
     "unsupported": UnsupportedValue,
 }
 """The answer body of every type (`unsupported`: what the memory cannot answer, and why)."""
@@ -734,6 +752,7 @@ PER_OBJECT_TYPES = frozenset(ASK_TYPES) - {
     "session_diff",
     "inventory",
     "stable_set",
+    "missing_set",
 }
 """Types about one object: a description that fits several tracks is answered per candidate."""
 

@@ -13,7 +13,7 @@ from collections import Counter, defaultdict
 from dataclasses import dataclass
 from typing import Any
 
-from ..models import STATE_CHANGES
+from ..models import ASK_TYPES, QUERY_TYPES, STATE_CHANGES
 
 SCORED: tuple[str, ...] = tuple(t.value for t in STATE_CHANGES)
 
@@ -99,7 +99,7 @@ QA_LIVE_TYPES = ("current_location", "landmark")
 """Current-state questions (Live memory), reported as QA-Live."""
 QA_STATS_TYPES = ("busiest_session", "quietest_session")
 """Spatial-statistics questions (per-session counts), reported as QA-Stats."""
-QA_MORE_TYPES = ("session_diff", "inventory", "disappearance", "stable_set", "present_during")
+QA_MORE_TYPES = tuple(t for t in ASK_TYPES if t not in QUERY_TYPES)
 """Questions beyond the paper's taxonomy that people also ask, reported as QA-More (not compared with the paper)."""
 QA_CATEGORIES: dict[str, tuple[str, ...]] = {
     "qa_event": QA_EVENT_TYPES,

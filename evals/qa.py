@@ -1,7 +1,7 @@
 """Question-answer pairs with exact structured answers, generated from a simulated scene's truth.
 
 Answer schemas by `type` (the same shapes `ltmem ask --json` returns):
-- `first_appearance`, `last_move`, `busiest_session`, `quietest_session`: {"session": int | null}
+- `first_appearance`, `last_move`, `last_seen`, `busiest_session`, `quietest_session`: {"session": int | null}
 - `event_at`: {"session": int, "event": "APPEAR|DISAPPEAR|MOVE|NONE|REAPPEAR", "from": [x,y,z] | null,
   "to": [x,y,z] | null}; `from` is the previous position (MOVE, REAPPEAR, DISAPPEAR), `to` the new one (APPEAR,
   MOVE, REAPPEAR); for NONE both are the current position, or null when absent.
@@ -129,6 +129,16 @@ TEMPLATES: dict[str, tuple[str, ...]] = {
         "From S{a} through S{b}, could the {obj} be seen at every visit?",
         "Did the {obj} stay in the room without a break between Session {a} and Session {b}?",
     ),
+    "last_seen": (
+        "At which session did the robot observe the {obj} for the final time?",
+        "Which visit was the final one on which the {obj} was spotted?",
+        "When did the {obj} come into view for the final time?",
+    ),
+    "missing_set": (
+        "What has left the room for good?",
+        "What does the room lack today that it once had?",
+        "Which objects were taken out of the room for good?",
+    ),
     "busiest_session": (
         "When was the car park at its busiest?",
         "Which session was the busiest one for the car park?",
@@ -167,6 +177,8 @@ QUOTAS: dict[str, int] = {
     "disappearance": 3,
     "stable_set": 1,
     "present_during": 3,
+    "last_seen": 3,
+    "missing_set": 1,
 }
 SINCE_WORDING = "Since Session {a}, what has been added, removed or shifted?"
 """A session diff up to the last session ("since")."""
@@ -499,6 +511,20 @@ def _more_questions(rng: np.random.Generator, f: _Facts, ask: Callable[..., None
             ask("current_location", {"candidates": rows}, obj=ids[0])
         else:
             ask("move_count", {"candidates": [{"count": len(f.moves(o))} for o in ids]}, obj=ids[0])
+
+    # last seen: the last session that observed the object (its last sighting is all a robot can know)
+    sighted = [o for o in U if any(f.seen[o].values())]
+    for o in _pick(rng, sighted, QUOTAS["last_seen"]):
+        ask("last_seen", {"session": max(t for t, seen in f.seen[o].items() if seen)}, obj=o)
+
+    # missing set: every object whose latest presence event is a DISAPPEAR, with its session (empty: none)
+    missing = []
+    for o in f.scene.objects:
+        presence = [e for e in f.by_object[o.id] if e["type"] in ("APPEAR", "DISAPPEAR", "REAPPEAR")]
+        if presence and presence[-1]["type"] == "DISAPPEAR":
+            missing.append({"object": o.label, "track_id": None, "session": presence[-1]["session"]})
+    for _ in range(QUOTAS["missing_set"]):
+        ask("missing_set", {"objects": missing})
 
 
 def _last_known(f: _Facts, oid: str, t: int) -> tuple[bool, Vec3 | None]:

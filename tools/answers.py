@@ -36,6 +36,8 @@ from ..models import (
     InventoryValue,
     LeaderValue,
     LocationValue,
+    MissingItem,
+    MissingSetValue,
     ObjectRefView,
     PositionRow,
     PresenceValue,
@@ -355,6 +357,39 @@ class Composer:
         else:
             text = f"Not throughout: {name} was there in {_sessions(present)}, not in {_sessions(absent)}."
         return PresenceValue(session_from=a, session_to=b, value=every, present=present, absent=absent), text
+
+    def _last_seen(self, t: Any, s: list[int]) -> tuple[_Body, str]:
+        live = self._live(t)
+        k = live.last_seen_session if live is not None else None
+        name = _cap(_name(t.label))
+        if k is None:
+            return SessionValue(session=None), f"{name} was never seen."
+        where = f", at {_fmt(live.position)}" if live.position is not None else ""
+        state = "; it is still there" if live.status is Status.PRESENT else f"; status now: {live.status}"
+        return SessionValue(session=k), f"{name} was last seen in Session {k}{where}{state}."
+
+    def _missing_set(self, t: Any, s: list[int]) -> tuple[_Body, str]:
+        # gone: seen gone and not seen back (an object outside the latest coverage is unobserved, not gone)
+        res = self.call(tq.get_live, limit=500)
+        gone = [o for o in res.objects if o.status is Status.ABSENT]
+        since: dict[str, int] = {}
+        if gone:
+            ev = self.call(tq.list_events, types=[EventType.DISAPPEAR], order="newest", limit=500)
+            for e in ev.events:
+                if e.track_id is not None:
+                    since.setdefault(e.track_id, e.session)
+        items = []
+        for o in gone:
+            if o.track_id not in since:  # beyond the page read: its own events say when
+                own = self.call(tq.list_events, object=o.track_id, types=[EventType.DISAPPEAR], order="newest", limit=1)
+                since[o.track_id] = own.events[0].session if own.events else (o.last_seen_session or 0) + 1
+            items.append(MissingItem(object=o.label, track_id=o.track_id, session=since[o.track_id]))
+        items.sort(key=lambda i: (i.session, i.track_id or ""))
+        if not items:
+            return MissingSetValue(objects=[]), "Nothing is missing: no object was seen gone without coming back."
+        names = [f"the {i.object} ({i.track_id}, gone since Session {i.session})" for i in items]
+        verb = "is" if len(items) == 1 else "are"
+        return MissingSetValue(objects=items), f"{_plural(len(items), 'object')} {verb} missing: {_joined(names)}."
 
     # -- Meta / Live ------------------------------------------------------------------------------
 

@@ -54,6 +54,15 @@ _SESSION_LIST = re.compile(
 _S_SHORT = re.compile(r"\bS\s?" + _NUM + r"\b")
 _ORDINAL_SESSION = re.compile(r"\b(" + "|".join(ORDINALS) + r"|last|latest|final|previous)\s+(?:session|visit)\b", re.I)
 _ASKS_WHICH = re.compile(r"\s+(?:that|which|in which|where|when|on which|at which|with)\b", re.I)
+_ASKS_FOR = re.compile(r"\b(?:what|which)(?:'s|\s+is|\s+was)\s+the\s+$", re.I)
+
+
+def _asks_for_session(text: str, m: re.Match[str]) -> bool:
+    """ "the first session that included it", "what's the last session the X was seen in": the question asks for a
+    session rather than naming one."""
+    return bool(_ASKS_WHICH.match(text, m.end()) or _ASKS_FOR.search(text[: m.start()]))
+
+
 _TRACK_ID = re.compile(r"\b(T\d{3,})\b")
 _SINCE = re.compile(r"\bsince\b", re.I)
 _OTHER = re.compile(r"\bthe other\b", re.I)
@@ -82,7 +91,7 @@ def unsupported(question: str, *, language: bool = True) -> UnsupportedValue | N
     router reads English only; an LLM agent reads others), or an attribute the memory does not hold."""
     letters = _LETTER.findall(question)
     latin = sum(1 for c in letters if c.isascii())
-    words = set(re.findall(r"[a-z']+", question.lower()))
+    words = set(re.findall(r"[a-z]+", question.lower()))  # "what's" is "what" and "s"
     if language and letters and (latin < len(letters) / 2 or not words & ENGLISH):
         return UnsupportedValue(kind="language", detail="the router understands English questions only")
     for pattern, what in ATTRIBUTES:
@@ -126,8 +135,8 @@ def session_refs(question: str, last_session: int | None) -> list[int]:
     for m in _S_SHORT.finditer(question):
         found.append((m.start(), int(m.group(1))))
     for m in _ORDINAL_SESSION.finditer(question):
-        if _ASKS_WHICH.match(question, m.end()):
-            continue  # "the first session that included it" asks for a session rather than naming one
+        if _asks_for_session(question, m):
+            continue
         word = m.group(1).lower()
         if word in ORDINALS:
             found.append((m.start(), ORDINALS[word]))
@@ -143,7 +152,7 @@ def session_refs(question: str, last_session: int | None) -> list[int]:
 def mask_sessions(question: str) -> str:
     text = _SESSION_LIST.sub(lambda m: "session N" + (" and session M" if m.group(2) else ""), question)
     text = _S_SHORT.sub("session N", text)
-    return _ORDINAL_SESSION.sub(lambda m: m.group(0) if _ASKS_WHICH.match(m.string, m.end()) else "session N", text)
+    return _ORDINAL_SESSION.sub(lambda m: m.group(0) if _asks_for_session(m.string, m) else "session N", text)
 
 
 def _phrases(words: list[str], max_len: int = 4) -> list[tuple[int, int]]:
@@ -285,7 +294,8 @@ def route(
             target = masked_words[span[0] : span[1]]
             plain = re.findall(r"[a-z0-9]+", question.lower().replace("'s ", " "))
             span = next(((i, i + len(target)) for i in range(len(plain)) if plain[i : i + len(target)] == target), None)
-    has_object = None if obj is not None and obj in (shared_labels or set()) else obj is not None
+    # a track id names one object, known or not ("When did T0099 disappear?" is not about what is missing)
+    has_object = None if obj is not None and obj in (shared_labels or set()) else obj is not None or bool(ids)
     qtype, score, own = classify(question, has_object, len(sessions), embedder, span)
     unknown = ids[0] if ids and obj is None else None  # a track id the memory does not hold
     if obj is None and unknown is None and qtype not in NEEDS_OBJECT:

@@ -63,6 +63,8 @@ PROTOTYPES: dict[str, tuple[str, ...]] = {
         "Is the object stable enough to navigate by?",
         "Could the object serve as a fixed reference for localization?",
         "Is the object a dependable anchor for the robot's map?",
+        "How volatile is the object?",
+        "How stable is the object?",
     ),
     "move_count": (
         "How many times did the object move?",
@@ -157,8 +159,43 @@ PROTOTYPES: dict[str, tuple[str, ...]] = {
         "Was the object in the room throughout session N and session M?",
         "Was the object there the whole time between session N and session M?",
     ),
+    "last_seen": (
+        "When was the object last seen?",
+        "When did we last see the object?",
+        "When was the object seen for the last time?",
+        "What is the last session in which the object was observed?",
+        "When was the object spotted most recently?",
+    ),
+    "missing_set": (
+        "Which objects are missing?",
+        "What is gone from the room?",
+        "Which objects disappeared and have not come back?",
+        "List everything that is missing now.",
+        "Which things have vanished?",
+        "What can no longer be found?",
+        "What has been taken away and not brought back?",
+        "What is no longer in the room?",
+        "Which objects have left the room?",
+    ),
 }
 
+
+GONE_CUES: tuple[tuple[str, float], ...] = (
+    ("absent", 4),
+    ("not there", 3),
+    ("not be seen", 3),
+    ("not seen", 3),
+    ("stop being", 3),
+    ("no longer", 3),
+    ("missing", 4),
+    ("disappear", 4),
+    ("vanish", 4),
+    ("go away", 3),
+    ("went away", 3),
+    ("lost", 3),
+    ("gone", 3),
+)
+"""Cue phrases of going missing (`disappearance` of one object, `missing_set` of all)."""
 
 CUES: dict[str, tuple[tuple[str, float], ...]] = {
     "first_appearance": (
@@ -370,21 +407,8 @@ CUES: dict[str, tuple[tuple[str, float], ...]] = {
         ("what's in the", 2),
         ("what was in the", 2),
     ),
-    "disappearance": (
-        ("absent", 4),
-        ("not there", 3),
-        ("not be seen", 3),
-        ("not seen", 3),
-        ("stop being", 3),
-        ("no longer", 3),
-        ("missing", 4),
-        ("disappear", 4),
-        ("vanish", 4),
-        ("go away", 3),
-        ("went away", 3),
-        ("lost", 3),
-        ("gone", 3),
-    ),
+    "disappearance": GONE_CUES,
+    "missing_set": GONE_CUES,  # the same words mark going missing; naming an object or not tells the two apart
     "stable_set": (
         ("never moved", 4),
         ("never been moved", 4),
@@ -634,6 +658,10 @@ CALIBRATION_IN_SCOPE: tuple[tuple[str, str], ...] = (
     ("Did the robot dog have the same place at S4 as at S8?", "same_location"),
     ("Has anything changed since S6?", "session_diff"),
     ("Count the objects in the room.", "inventory"),
+    ("When did the robot most recently spot the printer?", "last_seen"),
+    ("Up to which visit was the blue tote bag still being observed?", "last_seen"),
+    ("Which things are gone now?", "missing_set"),
+    ("Tell me what has disappeared from the room.", "missing_set"),
 )
 CALIBRATION_OUT_OF_SCOPE: tuple[str, ...] = (
     "What is the weather like today?",

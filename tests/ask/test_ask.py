@@ -24,7 +24,7 @@ from ltmem.store.sqlite import SqliteStore
 from ltmem.tools import registry
 from ltmem.tools.ask import ask
 from ltmem.tools.memory import Memory
-from ltmem.tools.router import session_refs
+from ltmem.tools.router import session_refs, unsupported
 from ltmem.tools.tokens import count_tokens
 
 TRAJECTORY = [
@@ -165,6 +165,62 @@ PARAPHRASES_3: list[tuple[str, str, str]] = [
 ]
 
 
+# A fourth batch, written when last_seen and missing_set were added (after their prototypes, before it was first
+# run), every type: 45 of 48 on its first run. Two of the misses were router faults it showed and are fixed ("What's
+# missing?" was taken for another language; "what's the last session the robot dog was seen in" named session 10);
+# the third was a wording equal to a prototype, replaced. 48 of 48 since, so it is no longer unseen.
+PARAPHRASES_4: list[tuple[str, str, str]] = [
+    ("When did the white board show up?", "lab", "first_appearance"),
+    ("Since when has the printer been around?", "lab", "first_appearance"),
+    ("What happened with the scissors in session 4?", "lab", "event_at"),
+    ("What did the brown basket do at S6?", "lab", "event_at"),
+    ("Did the blue tote bag get moved in session 3?", "lab", "moved_at"),
+    ("Was the green chair moved during the fifth session?", "lab", "moved_at"),
+    ("Was the fridge in the room in session 2?", "lab", "present_at"),
+    ("Could the robot see the white board at S7?", "lab", "present_at"),
+    ("Did the scissors return in session 8?", "lab", "reappeared_at"),
+    ("Was the robot dog back at S5?", "lab", "reappeared_at"),
+    ("Did the white board stay where it was in session 6?", "lab", "stayed_at"),
+    ("Did the fridge remain in place at S4?", "lab", "stayed_at"),
+    ("Was the printer at the same spot in S2 and S8?", "lab", "same_location"),
+    ("Compare the location of the brown basket in session 1 and session 5.", "lab", "same_location"),
+    ("Is the fridge a good landmark?", "lab", "landmark"),
+    ("Can the robot navigate using the white board?", "lab", "landmark"),
+    ("How often has the blue tote bag been moved?", "lab", "move_count"),
+    ("How many moves did the scissors make?", "lab", "move_count"),
+    ("Which object was moved the most?", "lab", "most_moved"),
+    ("What's the most frequently moved item?", "lab", "most_moved"),
+    ("Which object never changes?", "lab", "most_stable"),
+    ("What is the least moved object?", "lab", "most_stable"),
+    ("When did the brown basket last move?", "lab", "last_move"),
+    ("When was the scissors moved most recently?", "lab", "last_move"),
+    ("Where's the printer?", "lab", "current_location"),
+    ("Where can I find the fridge right now?", "lab", "current_location"),
+    ("Where was the white board in session 3?", "lab", "current_location"),
+    ("Show me where the blue tote bag has been over time.", "lab", "trajectory"),
+    ("Give me the history of the robot dog's positions.", "lab", "trajectory"),
+    ("Which session had the most objects?", "parking", "busiest_session"),
+    ("Which session had the fewest objects?", "parking", "quietest_session"),
+    ("What changed since session 5?", "lab", "session_diff"),
+    ("What's different between S2 and S7?", "lab", "session_diff"),
+    ("What objects are in the room?", "lab", "inventory"),
+    ("How many things are in the room right now?", "lab", "inventory"),
+    ("When did the scissors go missing?", "lab", "disappearance"),
+    ("Has the fridge ever disappeared?", "lab", "disappearance"),
+    ("Which objects have never moved?", "lab", "stable_set"),
+    ("What stayed in the same place the whole time?", "lab", "stable_set"),
+    ("Was the white board there the whole time from session 2 to session 6?", "lab", "present_during"),
+    ("Was the printer present throughout sessions 3 to 7?", "lab", "present_during"),
+    ("When was the fridge last observed?", "lab", "last_seen"),
+    ("When did the robot last see the white board?", "lab", "last_seen"),
+    ("What's the last session the robot dog was seen in?", "lab", "last_seen"),
+    ("What's missing?", "lab", "missing_set"),
+    ("Which objects have disappeared?", "lab", "missing_set"),
+    ("What is gone now?", "lab", "missing_set"),
+    ("Which objects are no longer here?", "lab", "missing_set"),
+]
+
+
 @pytest.fixture(scope="module")
 def store() -> Iterator[SqliteStore]:
     with SqliteStore(shared_scripted_memory(with_parking=True), read_only=True) as s:
@@ -214,6 +270,12 @@ def test_a_second_batch_of_reworded_questions(memory: Memory, record_property: C
     assert len(wrong) <= 2, wrong  # at least 14 of 16
 
 
+def test_a_fourth_batch_of_reworded_questions(memory: Memory, record_property: Callable[[str, object], None]) -> None:
+    wrong = _routed_wrong(memory, PARAPHRASES_4)
+    record_property("paraphrase_4_accuracy", f"{len(PARAPHRASES_4) - len(wrong)}/{len(PARAPHRASES_4)}")
+    assert len(wrong) <= 4, wrong  # at least 44 of 48
+
+
 def test_a_third_batch_of_reworded_questions(memory: Memory, record_property: Callable[[str, object], None]) -> None:
     wrong = _routed_wrong(memory, PARAPHRASES_3)
     record_property("paraphrase_3_accuracy", f"{len(PARAPHRASES_3) - len(wrong)}/{len(PARAPHRASES_3)}")
@@ -229,7 +291,15 @@ def test_session_references_in_their_usual_forms() -> None:
     # "the first session that ..." asks which session; it names none
     assert session_refs("What was the first session that included the printer?", 10) == []
     assert session_refs("the last session in which the sofa moved", 10) == []
+    assert session_refs("What's the last session the sofa was seen in?", 10) == []
+    assert session_refs("Which was the first session the sofa was in?", 10) == []
+    assert session_refs("Was the sofa there in the last session?", 10) == [10]
     assert session_refs("across all sessions", 10) == []
+
+
+def test_contractions_are_english() -> None:
+    assert unsupported("What's missing?") is None and unsupported("Where's the sofa?") is None
+    assert unsupported("Wo ist der Stuhl?") is not None and unsupported("Où est la chaise ?") is not None
 
 
 def test_the_environment_is_inferred_from_the_object_or_required(memory: Memory) -> None:
@@ -297,7 +367,8 @@ def test_ground_truth_questions_on_simulated_memories(
     assert total >= 40
     # 52 of 59 on the router-independent wordings when they were introduced (lab seed 7 and parking seed 3); the
     # questions about new types, shared labels, ties and held sessions came later (60 of 74 then; 70 since "the first
-    # session that included it" no longer names session 1 and prototypes were added for the types missed most)
+    # session that included it" no longer names session 1 and prototypes were added for the types missed most; 73 of
+    # 78 with last_seen and missing_set, of whose four questions one is missed)
     assert right / total >= 0.8, misses
 
 

@@ -1,7 +1,8 @@
 """The questions beyond the paper's taxonomy (session diff, inventory, disappearance, stable set, presence over a
-range), the questions the memory cannot answer, and labels shared by several objects: each through the three
-ways in, `ltmem ask --json`, the MCP server (in-memory client: `answer_query` and `ask`) and `ltmem tool`, on
-real memories of scripted scenes (`support.scripted`: the lab, and an office with two backpacks and two stools).
+range, last seen, what is missing), the questions the memory cannot answer, and labels shared by several objects:
+each through the three ways in, `ltmem ask --json`, the MCP server (in-memory client: `answer_query` and `ask`)
+and `ltmem tool`, on real memories of scripted scenes (`support.scripted`: the lab, and an office with two
+backpacks and two stools).
 """
 
 from __future__ import annotations
@@ -101,6 +102,16 @@ CASES: list[tuple[str, dict[str, Any], Any]] = [
         "Was the green chair here during S3–S6?",
         {"type": "present_during", "object": "green chair", "sessions": [3, 6]},
         lambda ids: {"session_from": 3, "session_to": 6, "value": False, "present": [3, 4], "absent": [5, 6]},
+    ),
+    (
+        "Which objects are missing now?",
+        {"type": "missing_set"},
+        lambda ids: {"objects": [{"object": "vacuum cleaner", "track_id": ids["vacuum cleaner"], "session": 8}]},
+    ),
+    (
+        "When was {vacuum} last seen?",
+        {"type": "last_seen", "object": "{vacuum}"},
+        lambda ids: {"session": 7},
     ),
     (
         "Was the fridge present from session 2 to session 8?",

@@ -276,7 +276,7 @@ def _check_answer_shape(qtype: str, answer: dict[str, Any], sessions: int) -> No
     def vec(v: Any) -> bool:
         return isinstance(v, list) and len(v) == 3 and all(isinstance(x, float | int) for x in v)
 
-    if qtype in ("first_appearance", "last_move", "busiest_session", "quietest_session"):
+    if qtype in ("first_appearance", "last_move", "last_seen", "busiest_session", "quietest_session"):
         assert set(answer) == {"session"} and (answer["session"] is None or 1 <= answer["session"] <= sessions)
     elif qtype == "event_at":
         assert set(answer) == {"session", "event", "from", "to"}
@@ -317,6 +317,10 @@ def _check_answer_shape(qtype: str, answer: dict[str, Any], sessions: int) -> No
     elif qtype == "present_during":
         assert set(answer) == {"session_from", "session_to", "value"}
         assert answer["session_from"] < answer["session_to"] and isinstance(answer["value"], bool)
+    elif qtype == "missing_set":
+        assert set(answer) == {"objects"}
+        rows = answer["objects"]
+        assert all(set(o) == {"object", "track_id", "session"} and 1 < o["session"] <= sessions for o in rows)
     else:
         raise AssertionError(qtype)
 
@@ -335,7 +339,7 @@ def test_qa_answers_agree_with_the_ground_truth(labs: list[SimulationResult]) ->
                 shared = [label for label in set(label_of.values()) - unique if f"the {label}" in q["question"]]
                 assert shared and len(q["answer"]["candidates"]) == Counter(label_of.values())[max(shared, key=len)]
                 continue
-            if q["type"] not in ("most_moved", "most_stable", "session_diff", "inventory", "stable_set"):
+            if q["type"] not in ("most_moved", "most_stable", "session_diff", "inventory", "stable_set", "missing_set"):
                 assert named, f"asks about an object with a unique label: {q['question']}"
             held = set(_sessions_in(q["question"])) & set(gt["misaligned_sessions"])
             if held:  # a held session: nothing is dated to it, but presence is known
@@ -347,6 +351,18 @@ def test_qa_answers_agree_with_the_ground_truth(labs: list[SimulationResult]) ->
                 assert q["answer"]["value"] == (events.get((label, t)) == "MOVE")
             if q["type"] == "move_count":
                 assert q["answer"]["count"] == moves[max(named, key=len)]
+            if q["type"] == "missing_set":  # gone: the latest presence event is a DISAPPEAR
+                latest: dict[str, dict[str, Any]] = {}
+                for e in gt["events"]:
+                    if e["type"] in ("APPEAR", "DISAPPEAR", "REAPPEAR"):
+                        latest[e["object"]] = e
+                gone = sorted((label_of[o], e["session"]) for o, e in latest.items() if e["type"] == "DISAPPEAR")
+                assert sorted((o["object"], o["session"]) for o in q["answer"]["objects"]) == gone
+            if q["type"] == "last_seen":
+                label = max(named, key=len)
+                oid = next(o for o, lab in label_of.items() if lab == label)
+                seen = [t for t, p in enumerate(_positions(gt, oid), start=1) if p is not None]
+                assert q["answer"]["session"] is not None and q["answer"]["session"] <= max(seen)
             if q["type"] == "most_moved":
                 top = object_moves.most_common(1)[0][1]
                 leaders = {label_of[o] for o, n in object_moves.items() if n == top}
@@ -369,6 +385,10 @@ def test_answers_with_positions_concern_only_objects_located_within_the_toleranc
                 assert position_sigma_m(obj.size_m) <= 0.1, q["question"]
                 asked += 1
         assert asked >= 8
+
+
+def _positions(gt: dict[str, Any], oid: str) -> list[Any]:
+    return next(o["positions"] for o in gt["objects"] if o["id"] == oid)
 
 
 def _sessions_in(question: str) -> list[int]:
