@@ -633,10 +633,12 @@ class InventoryItem(_Body):
 class InventoryValue(_Body):
     as_of_session: int | None
     count: int
-    """Objects present at that session."""
+    """Objects present at that session (of `label`, when one is counted)."""
     objects: list[InventoryItem]
     omitted: int = 0
     """Present objects left out of `objects` (the list is capped; `count` counts them all)."""
+    label: str | None = None
+    """The label counted ("How many cars ...?"); null: every object."""
 
 
 class DisappearanceValue(_Body):

@@ -68,6 +68,8 @@ SESSIONS_NEEDED = {
 MAX_SESSIONS = {**SESSIONS_NEEDED, "current_location": 1, "inventory": 1, "session_diff": 2}
 """How many session numbers a type takes at most (the others take none)."""
 NEEDS_OBJECT = PER_OBJECT_TYPES
+COUNTS_A_LABEL = frozenset({"inventory"})
+"""Aggregate types that take an object as a filter: the label counted."""
 INVENTORY_LISTED = 50
 """An inventory lists this many objects at most (its `count` counts all)."""
 RANKED = 3
@@ -143,7 +145,8 @@ class Composer:
             self.memory.check_session(snap, k)
         handler: Handler = getattr(type(self), f"_{qtype}")
         if qtype not in NEEDS_OBJECT:
-            body, text = handler(self, None, list(sessions))
+            # an inventory may count one label ("How many cars ...?"); the other aggregate types take no object
+            body, text = handler(self, obj if qtype in COUNTS_A_LABEL else None, list(sessions))
             return model(type=qtype, answer=body, text=text)
         assert obj is not None
         return self._per_object(model, handler, snap, obj, list(sessions), parse_narrowing(narrow))
@@ -477,17 +480,23 @@ class Composer:
             text = f"Every object moved; the fewest moves ({fewest}): {_joined(names)}."
         return StableSetValue(moves=fewest, objects=objects), text
 
-    def _inventory(self, t: Any, s: list[int]) -> tuple[_Body, str]:
+    def _inventory(self, label: str | None, s: list[int]) -> tuple[_Body, str]:
         k = s[0] if s else None
         res = self.call(tq.get_live, as_of_session=k, limit=500)
         here = [o for o in res.objects if o.status is Status.PRESENT]
+        if label is not None:  # the tracks the label names (its synonyms too), as an object reference resolves it
+            fits = {t.track_id for t in self.memory.candidates(self.memory.snapshot(self.environment), label)}
+            here = [o for o in here if o.track_id in fits]
         items = [InventoryItem(track_id=o.track_id, label=o.label, position=o.position) for o in here]
         listed = items[:INVENTORY_LISTED]
         more = len(items) - len(listed)
         when = f"at Session {res.as_of_session}" if k is not None else f"now (Session {res.as_of_session})"
         names = _joined([f"{i.label} ({i.track_id})" for i in listed]) if listed else "nothing"
-        text = f"{_plural(len(items), 'object')} {when}: {names}" + (f" and {more} more." if more else ".")
-        return InventoryValue(as_of_session=res.as_of_session, count=len(items), objects=listed, omitted=more), text
+        key = q.label_key(label) if label is not None else None
+        text = f"{_plural(len(items), key or 'object')} {when}: {names}" + (f" and {more} more." if more else ".")
+        return InventoryValue(
+            as_of_session=res.as_of_session, count=len(items), objects=listed, omitted=more, label=key
+        ), text
 
     def _session_diff(self, t: Any, s: list[int]) -> tuple[_Body, str]:
         # two sessions: what changed after the first, up to the second; one: what changed in it
@@ -584,5 +593,6 @@ def answer_query(
     """The exact typed answer to one query type, computed from memory; `sessions`: one for the *_at types and
     session_diff (what changed in it), two for same_location, present_during (a range) and session_diff (after
     the first, up to the second), none or one for current_location and inventory. An object that several
-    tracks fit is answered per candidate (`candidates`), or for those `narrow` picks."""
+    tracks fit is answered per candidate (`candidates`), or for those `narrow` picks; for inventory, `object` is
+    the label counted (every object when omitted)."""
     return Composer(memory, environment).answer(type, object, sessions or [], narrow)

@@ -115,6 +115,8 @@ def _ask_router(memory: Memory, question: str, env: str) -> AskResult:
         why = _not_understood(memory, question, env)
         assert why is not None
         return cannot_answer(question, why)
+    if routed.type == "inventory" and routed.unknown_object is not None:  # "how many pianos": none known
+        raise memory.unknown(memory.snapshot(env), routed.unknown_object)
     if routed.type in NEEDS_OBJECT and routed.object is None:
         snap = memory.snapshot(env)
         if routed.unknown_object is not None:

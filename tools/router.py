@@ -2,19 +2,21 @@
 answer from memory".
 
 Session references come from patterns ("Session 6", "S6", "sessions 1 and 10", "S3-S6", "the first/last
-session"; not "the first session that ...", which asks for a session rather than naming one). The object is the
-known label the question names (exactly, or by sentence-embedding similarity of a phrase); a phrase that picks
-one of several such objects ("the other", "near the sofa", "the one that moved") is taken out first and passed
-on as the narrowing. The type is the nearest prototype question by sentence
-embedding, after masking the object and the sessions, nudged by cue words for the pairs that embeddings confuse
-(busiest / quietest, most moved / most stable), and restricted to the types that fit the number of sessions and
-whether an object is named. A question in another language, about an attribute the memory does not hold, or
-scoring below the calibrated confidence (`CONFIDENCE_MIN`, see `tools.calibration`) is unsupported.
-The tables are in `tools.router_data`.
+session"; not "the first session that ..." or "what's the last session the X ...", which ask for a session
+rather than naming one). The object is the known label the question names (exactly, or by sentence-embedding
+similarity of a phrase); a phrase that picks one of several such objects ("the other", "near the sofa", "the one
+that moved") is taken out first and passed on as the narrowing. The type is the nearest prototype question by
+sentence embedding, after masking the object and the sessions, nudged by cue words for the pairs that embeddings
+confuse (busiest / quietest, most moved / most stable), and restricted to the types that fit the number of
+sessions and whether an object is named; "how many X" counts a label (an inventory of X), unless X is objects in
+general or a count of events ("how many times", "how many cars moved"). A question in another language, about an
+attribute the memory does not hold, or scoring below the calibrated confidence (`CONFIDENCE_MIN`, see
+`tools.calibration`) is unsupported. The tables are in `tools.router_data`.
 """
 
 from __future__ import annotations
 
+import itertools
 import re
 from dataclasses import dataclass
 from functools import cache
@@ -26,7 +28,7 @@ from ..models import ASK_TYPES, UnsupportedValue
 from .answers import MAX_SESSIONS, NEEDS_OBJECT, SESSIONS_NEEDED
 from .embedding import TextEmbedder
 from .memory import SEMANTIC_MARGIN
-from .router_data import ATTRIBUTES, CUES, ENGLISH, ORDINALS, PROTOTYPES, STOP
+from .router_data import ATTRIBUTES, CUES, ENGLISH, NOT_COUNTED, ORDINALS, PROTOTYPES, STOP
 
 CUE_BONUS = 0.05
 """Score added per unit of cue weight (capped at MAX_CUE_BONUS)."""
@@ -64,6 +66,9 @@ def _asks_for_session(text: str, m: re.Match[str]) -> bool:
 
 
 _TRACK_ID = re.compile(r"\b(T\d{3,})\b")
+_CHANGED = re.compile(
+    r"\b(?:moved|move|moves|disappeared|appeared|reappeared|vanished|left|arrived|changed|went|came)\b"
+)  # "how many cars moved" counts changes, not cars
 _SINCE = re.compile(r"\bsince\b", re.I)
 _OTHER = re.compile(r"\bthe other\b", re.I)
 _MOVED_ONE = re.compile(r"\b(?:the one\s+)?(?:that|which)\s+(?:has\s+|was\s+|got\s+)?moved\b", re.I)
@@ -297,13 +302,40 @@ def route(
     # a track id names one object, known or not ("When did T0099 disappear?" is not about what is missing)
     has_object = None if obj is not None and obj in (shared_labels or set()) else obj is not None or bool(ids)
     qtype, score, own = classify(question, has_object, len(sessions), embedder, span)
+    counted = obj is not None and _counts(question, span)
+    if counted and len(sessions) <= 1:
+        qtype = "inventory"  # "How many cars were parked in S3?" counts a label; "how many times ..." does not
+    elif obj is None and not ids and len(sessions) <= 1 and (what := _counted_phrase(question)):
+        return Routed("inventory", None, tuple(sessions), score, None, what)  # counts what the memory never saw
     unknown = ids[0] if ids and obj is None else None  # a track id the memory does not hold
     if obj is None and unknown is None and qtype not in NEEDS_OBJECT:
         unknown, qtype = _unknown_object(question, len(sessions), embedder, qtype, own)
     if qtype == "session_diff" and len(sessions) == 1 and _SINCE.search(question) and last_session is not None:
         sessions = [sessions[0], last_session]  # "since S3": what changed after S3, up to now
     per_object = qtype in NEEDS_OBJECT
-    return Routed(qtype, obj if per_object else None, tuple(sessions), score, narrow if per_object else None, unknown)
+    named = obj if per_object or (counted and qtype == "inventory") else None
+    return Routed(qtype, named, tuple(sessions), score, narrow if per_object else None, unknown)
+
+
+def _counted_phrase(question: str) -> str | None:
+    """The thing a "how many X" question counts, unless X is objects in general or a count of events."""
+    plain = re.findall(r"[a-z0-9]+", question.lower().replace("'s ", " "))
+    for i in range(len(plain) - 2):
+        if plain[i : i + 2] == ["how", "many"]:
+            words = list(itertools.takewhile(lambda w: w not in STOP, plain[i + 2 : i + 5]))
+            if not words or words[0] in NOT_COUNTED or _CHANGED.search(" ".join(plain[i + 2 :])):
+                return None
+            return " ".join(words)
+    return None
+
+
+def _counts(question: str, span: tuple[int, int] | None) -> bool:
+    """Whether the question counts the objects its label names: "how many" right before the label (not "how many
+    cars moved", which counts changes)."""
+    plain = re.findall(r"[a-z0-9]+", question.lower().replace("'s ", " "))
+    if span is None or span[0] < 2 or plain[span[0] - 2 : span[0]] != ["how", "many"]:
+        return False
+    return not _CHANGED.search(" ".join(plain[span[1] :]))
 
 
 def _unknown_object(

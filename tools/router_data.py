@@ -553,6 +553,13 @@ STOP = {
 }
 
 
+NOT_COUNTED = frozenset(
+    "objects things items stuff pieces kinds types different distinct unique moves changes events sessions visits"
+    " days mornings evenings relocations appearances disappearances state".split()
+)
+"""Words after "how many" that count no label: objects in general, or events and sessions (a question counting an
+unknown label, "how many pianos", is about that label)."""
+
 # What the memory does not hold: a question about one of these is "cannot answer from memory", never routed.
 
 ATTRIBUTES: tuple[tuple[str, str], ...] = (

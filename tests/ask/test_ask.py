@@ -297,6 +297,14 @@ def test_session_references_in_their_usual_forms() -> None:
     assert session_refs("across all sessions", 10) == []
 
 
+def test_how_many_counts_a_label_unless_it_counts_events(memory: Memory) -> None:
+    chairs = ask(memory, "How many chairs are in the lab now?", environment="lab")
+    assert chairs.type == "inventory" and chairs.answer["label"] == "chair" and chairs.answer["count"] == 2
+    assert ask(memory, "How many objects are in the lab now?", environment="lab").answer["label"] is None
+    assert ask(memory, "How many times did the robot dog move?", environment="lab").type == "move_count"
+    assert ask(memory, "How many chairs moved in session 5?", environment="lab").type != "inventory"
+
+
 def test_contractions_are_english() -> None:
     assert unsupported("What's missing?") is None and unsupported("Where's the sofa?") is None
     assert unsupported("Wo ist der Stuhl?") is not None and unsupported("Où est la chaise ?") is not None

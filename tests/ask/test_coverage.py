@@ -104,6 +104,16 @@ CASES: list[tuple[str, dict[str, Any], Any]] = [
         lambda ids: {"session_from": 3, "session_to": 6, "value": False, "present": [3, 4], "absent": [5, 6]},
     ),
     (
+        "How many chairs were in the room at S5?",  # the green chair went missing in S5
+        {"type": "inventory", "object": "chair", "sessions": [5]},
+        lambda ids: {"as_of_session": 5, "count": 1, "label": "chair"},
+    ),
+    (
+        "How many chairs are there now?",
+        {"type": "inventory", "object": "chair"},
+        lambda ids: {"as_of_session": 10, "count": 2, "label": "chair"},
+    ),
+    (
         "Which objects are missing now?",
         {"type": "missing_set"},
         lambda ids: {"objects": [{"object": "vacuum cleaner", "track_id": ids["vacuum cleaner"], "session": 8}]},
@@ -355,7 +365,12 @@ def test_a_tie_for_the_busiest_session_is_stated_and_perception_metadata_stays_o
 
 
 @pytest.mark.parametrize(
-    ("question", "named"), [("Where is the backpack?", "backpack"), ("When did T0099 disappear?", "T0099")]
+    ("question", "named"),
+    [
+        ("Where is the backpack?", "backpack"),
+        ("When did T0099 disappear?", "T0099"),
+        ("How many pianos are there?", "pianos"),
+    ],
 )
 def test_a_question_about_an_unknown_object_is_not_turned_into_another_question(
     capsys: pytest.CaptureFixture[str], question: str, named: str
