@@ -168,7 +168,7 @@ PROTOTYPES: dict[str, tuple[str, ...]] = {
     ),
     "missing_set": (
         "Which objects are missing?",
-        "What is gone from the room?",
+        "What is gone?",
         "Which objects disappeared and have not come back?",
         "List everything that is missing now.",
         "Which things have vanished?",
