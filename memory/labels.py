@@ -9,7 +9,8 @@ integrity check's anchors, calibration, queries) goes through this module:
 - `LabelMatcher.compatible` is compatibility: the same key; or one label's head phrase (before a relational word:
   "white chair near trashbin" names a chair) a more specific form of the other's ("chair" / "office chair",
   "bin" / "trash bin") unless their colour words disagree ("green chair" / "red chair"); or a
-  sentence-embedding cosine of at least `threshold` between the two labels (synonyms).
+  sentence-embedding cosine of at least `threshold` between the two labels (synonyms), without the colour
+  words when both name the same colour (a shared "white" lifts "white chair" / "white desk" to 0.70).
 
 The text model is injected (`LabelSimilarity`), so the core stays free of models; without one only keys and
 the specific-form rule decide. Similarities already computed are kept (`known`) so that the store can persist
@@ -115,6 +116,29 @@ def _structural(a: str, b: str) -> bool | None:
     return None
 
 
+def related_by_words(a: str, b: str) -> bool:
+    """Whether the words alone make two labels compatible: equal keys, or one's head phrase a more specific form of
+    the other's ("white chair" / "white chair near trashbin", "plant" / "plant with white pot")."""
+    pa, pb = label_words(a), label_words(b)
+    return pa.replace(" ", "") == pb.replace(" ", "") or _structural(pa, pb) is True
+
+
+def colourless(a: str, b: str) -> tuple[str, str]:
+    """Two label phrases of the same colour without it: their agreement on colour is known, and a shared colour
+    word lifts the text cosine of different things ("white chair" / "white desk" 0.70, "chair" / "desk" 0.60)."""
+    ca, cb = _colours(a.split()), _colours(b.split())
+    if not ca or ca != cb:
+        return a, b
+    wa, wb = [w for w in a.split() if w not in ca], [w for w in b.split() if w not in cb]
+    return (" ".join(wa), " ".join(wb)) if wa and wb else (a, b)
+
+
+def colours_conflict(a: str, b: str) -> bool:
+    """Whether two labels name different colours ("white chair" / "green chair")."""
+    ca, cb = _colours(head_words(label_words(a))), _colours(head_words(label_words(b)))
+    return bool(ca and cb and ca != cb)
+
+
 class LabelMatcher:
     """Label compatibility with a cache of the text model's similarities (keyed by ordered phrase pairs)."""
 
@@ -182,7 +206,7 @@ class LabelMatcher:
         hit = self._decided.get(pair)
         if hit is None:
             rule = _structural(*pair)
-            hit = rule if rule is not None else self.score(a, b) >= self.threshold
+            hit = rule if rule is not None else self.score(*colourless(*pair)) >= self.threshold
             self._decided[pair] = hit
         return hit
 

@@ -22,7 +22,7 @@ import numpy as np
 from ..config import DEFAULT_CONFIG, Config
 from ..errors import AmbiguousError, InputError, NotFoundError
 from ..memory import queries as q
-from ..memory.labels import LabelMatcher
+from ..memory.labels import LabelMatcher, related_by_words
 from ..models import EventType, SessionRecord
 from .embedding import TextEmbedder, get_embedder
 
@@ -256,7 +256,11 @@ class Memory:
             return list(exact)
         # The labels re-identification would take for this one (ltmem.memory.labels: "couch" for a sofa).
         matcher = self.labels()
-        compatible = [t for lab in snap.labels if matcher.compatible(ref, lab) for t in snap.by_key[q.label_key(lab)]]
+        fits = [lab for lab in snap.labels if matcher.compatible(ref, lab)]
+        # labels the words alone relate to it come first: "white chair" names "white chair near trashbin", not the
+        # "white desk" whose text cosine, lifted by the shared colour word, passes the synonym threshold
+        fits = [lab for lab in fits if related_by_words(ref, lab)] or fits
+        compatible = [t for lab in fits for t in snap.by_key[q.label_key(lab)]]
         if compatible:
             return sorted(compatible, key=lambda t: t.track_id)
         hits = self._semantic_labels(snap, ref)

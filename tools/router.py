@@ -24,6 +24,7 @@ from functools import cache
 import numpy as np
 
 from ..memory import queries as q
+from ..memory.labels import COLOUR_WORDS, colourless, colours_conflict, related_by_words
 from ..models import ASK_TYPES, UnsupportedValue
 from .answers import MAX_SESSIONS, NEEDS_OBJECT, SESSIONS_NEEDED
 from .embedding import TextEmbedder
@@ -187,10 +188,24 @@ def find_object(
         hit = keys.get(q.label_key(" ".join(words[i:j])))
         if hit is not None:
             return hit, (i, j), 1.0
+    # "chair" of "white chair", or "white" alone, is not a phrase that names an object: the one with its colour is
+    spans = [(i, j) for i, j in spans if not (i and words[i - 1] in COLOUR_WORDS) and set(words[i:j]) - COLOUR_WORDS]
+    for i, j in spans:  # the words alone relate it to labels: "plant" / "plant with white pot", "chair" / "white chair"
+        phrase = " ".join(words[i:j])
+        named = sorted({lab for lab in labels if related_by_words(phrase, lab)})
+        if named:  # one label: it; several: the phrase, which object resolution lists them for
+            return (named[0] if len(named) == 1 else phrase), (i, j), 1.0
     texts = [" ".join(words[i:j]) for i, j in spans]
     if not texts:
         return None, None, 0.0
-    sims = embedder.encode(texts) @ embedder.encode([q.normalise(lab) or lab for lab in labels]).T
+    names = [q.normalise(lab) or lab for lab in labels]
+    sims = embedder.encode(texts) @ embedder.encode(names).T
+    for r, text in enumerate(texts):
+        for c, name in enumerate(names):
+            if colours_conflict(text, name):  # a "white chair" is not the green one, however close the phrases
+                sims[r, c] = -1.0
+            elif (bare := colourless(text, name)) != (text, name):  # nor a "white desk" the white board
+                sims[r, c] = float(embedder.one(bare[0]) @ embedder.one(bare[1]))
     k = int(np.argmax(sims))
     row, col = divmod(k, sims.shape[1])
     best = float(sims[row, col])

@@ -305,6 +305,27 @@ def test_how_many_counts_a_label_unless_it_counts_events(memory: Memory) -> None
     assert ask(memory, "How many chairs moved in session 5?", environment="lab").type != "inventory"
 
 
+LAB_L = ["brown basket", "green chair", "plant with white pot", "printer", "robot dog", "scissor", "silver headphone"]
+"""Labels of the authors' Lab-L (its sofa, vacuum and white board left out)."""
+
+
+@pytest.mark.parametrize(
+    ("question", "named"),
+    [
+        ("Where is the plant?", "plant with white pot"),  # the head phrase before "with"
+        ("Where is the dog?", "robot dog"),  # a more specific form
+        ("Where is the basket now?", "brown basket"),
+        ("Where is the white chair now?", None),  # the green chair is not white
+        ("Where is the red basket?", None),
+    ],
+)
+def test_a_phrase_names_a_label_by_its_words_and_never_across_a_colour(question: str, named: str | None) -> None:
+    from ltmem.tools.embedding import get_embedder
+    from ltmem.tools.router import route
+
+    assert route(question, LAB_L, 10, get_embedder()).object == named
+
+
 def test_contractions_are_english() -> None:
     assert unsupported("What's missing?") is None and unsupported("Where's the sofa?") is None
     assert unsupported("Wo ist der Stuhl?") is not None and unsupported("Où est la chaise ?") is not None

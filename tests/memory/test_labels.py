@@ -58,6 +58,8 @@ SYNONYMS = [
     ("laptop", "notebook computer"),
     ("robot dog", "robotic dog"),
     ("monitor", "computer monitor"),
+    ("blue tote bag", "blue totebag"),  # the same colour on both sides: compared without it
+    ("red mug", "red cup"),
 ]
 NON_SYNONYMS = [
     ("chair", "stool"),
@@ -76,6 +78,9 @@ NON_SYNONYMS = [
     ("green chair", "red chair"),
     ("white chair near trashbin", "trashbin"),
     ("plant with white pot", "pot"),
+    ("white chair", "white desk"),  # 0.70 with the shared colour word, 0.60 without
+    ("blue chair", "blue sofa"),  # 0.72 with it
+    ("white chair near trashbin", "white desk"),  # the authors' Lab-S labels
 ]
 
 

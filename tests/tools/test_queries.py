@@ -287,3 +287,18 @@ def test_a_multi_hypothesis_track_reports_its_best_hypothesis_and_the_competitor
         {"position": [8.0, 4.0, 1.0], "confidence": round(track.hypotheses[0].confidence, 3)},
         {"position": [8.0, 4.12, 1.0], "confidence": round(track.hypotheses[1].confidence, 3)},
     ]
+
+
+def test_a_label_named_by_its_words_is_preferred_to_a_text_model_synonym(tmp_path: Path) -> None:
+    """ "chair" names the office chair (a more specific form); the armchair only by the text model's cosine (0.73),
+    so it is not a candidate while a label the words relate exists."""
+    script = {
+        "office chair": ("office chair", 0.05, {1: (1.0, 1.0, 0.0), 2: (1.0, 1.0, 0.0)}),
+        "armchair": ("armchair", 0.05, {1: (5.0, 5.0, 0.0), 2: (5.0, 5.0, 0.0)}),
+    }
+    mem = ingest_documents(write_documents(session_documents("den", 2, script), tmp_path / "s"), tmp_path / "mem")
+    with SqliteStore(mem, read_only=True) as store:
+        memory = Memory(store)
+        snap = memory.snapshot("den")
+        assert [t.label for t in memory.candidates(snap, "chair")] == ["office chair"]
+        assert [t.label for t in memory.candidates(snap, "armchair")] == ["armchair"]
