@@ -23,6 +23,7 @@ from functools import cache
 
 import numpy as np
 
+from ..config import ReidConfig
 from ..memory import queries as q
 from ..memory.labels import COLOUR_WORDS, colourless, colours_conflict, related_by_words
 from ..models import ASK_TYPES, UnsupportedValue
@@ -200,12 +201,19 @@ def find_object(
         return None, None, 0.0
     names = [q.normalise(lab) or lab for lab in labels]
     sims = embedder.encode(texts) @ embedder.encode(names).T
+    bare: dict[tuple[int, int], tuple[str, str]] = {}
     for r, text in enumerate(texts):
         for c, name in enumerate(names):
             if colours_conflict(text, name):  # a "white chair" is not the green one, however close the phrases
                 sims[r, c] = -1.0
-            elif (bare := colourless(text, name)) != (text, name):  # nor a "white desk" the white board
-                sims[r, c] = float(embedder.one(bare[0]) @ embedder.one(bare[1]))
+            elif (pair := colourless(text, name)) != (text, name):  # nor a "white desk" the white board
+                bare[(r, c)] = pair
+    if bare:  # one model call for every same-colour pair, compared without the colour
+        words_only = sorted({w for pair in bare.values() for w in pair})
+        vec = dict(zip(words_only, embedder.encode(words_only), strict=True))
+        for (r, c), (a, b) in bare.items():  # nouns of one colour must be synonyms, as labels are compatible
+            sim = float(vec[a] @ vec[b])
+            sims[r, c] = sim if sim >= ReidConfig.label_threshold else -1.0
     k = int(np.argmax(sims))
     row, col = divmod(k, sims.shape[1])
     best = float(sims[row, col])

@@ -326,6 +326,15 @@ def test_a_phrase_names_a_label_by_its_words_and_never_across_a_colour(question:
     assert route(question, LAB_L, 10, get_embedder()).object == named
 
 
+def test_nouns_of_one_colour_must_be_synonyms_for_a_phrase_to_name_a_label() -> None:
+    from ltmem.tools.embedding import get_embedder
+    from ltmem.tools.router import route
+
+    labels = [*LAB_L, "white board", "white desk"]  # chair / desk: 0.60 once "white" is set aside
+    assert route("Where is the white chair now?", labels, 10, get_embedder()).object is None
+    assert route("Where is the white desk?", labels, 10, get_embedder()).object == "white desk"
+
+
 def test_contractions_are_english() -> None:
     assert unsupported("What's missing?") is None and unsupported("Where's the sofa?") is None
     assert unsupported("Wo ist der Stuhl?") is not None and unsupported("Où est la chaise ?") is not None
