@@ -103,12 +103,16 @@ def _colours(words: Sequence[str]) -> frozenset[str]:
     return frozenset(w for w in words if w in COLOUR_WORDS)
 
 
+def _different_colours(wa: Sequence[str], wb: Sequence[str]) -> bool:
+    ca, cb = _colours(wa), _colours(wb)
+    return bool(ca and cb and ca != cb)
+
+
 def _structural(a: str, b: str) -> bool | None:
     """What the words alone settle about two label phrases with different keys: False on a colour conflict,
     True when one head phrase is a more specific form of the other, None when only meaning can tell."""
     wa, wb = head_words(a), head_words(b)
-    ca, cb = _colours(wa), _colours(wb)
-    if ca and cb and ca != cb:
+    if _different_colours(wa, wb):
         return False
     short, long_ = (wa, wb) if len(wa) <= len(wb) else (wb, wa)
     if short and long_[len(long_) - len(short) :] == short:
@@ -135,8 +139,7 @@ def colourless(a: str, b: str) -> tuple[str, str]:
 
 def colours_conflict(a: str, b: str) -> bool:
     """Whether two labels name different colours ("white chair" / "green chair")."""
-    ca, cb = _colours(head_words(label_words(a))), _colours(head_words(label_words(b)))
-    return bool(ca and cb and ca != cb)
+    return _different_colours(head_words(label_words(a)), head_words(label_words(b)))
 
 
 class LabelMatcher:

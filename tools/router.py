@@ -162,6 +162,11 @@ def mask_sessions(question: str) -> str:
     return _ORDINAL_SESSION.sub(lambda m: m.group(0) if _asks_for_session(m.string, m) else "session N", text)
 
 
+def _plain(text: str) -> list[str]:
+    """The lower-case words of a text, a possessive "'s" dropped: what object spans are counted in."""
+    return re.findall(r"[a-z0-9]+", text.lower().replace("'s ", " "))
+
+
 def _phrases(words: list[str], max_len: int = 4) -> list[tuple[int, int]]:
     spans = []
     for n in range(max_len, 0, -1):
@@ -178,7 +183,7 @@ def find_object(
 ) -> tuple[str | None, tuple[int, int] | None, float]:
     """The label a question names and the word span naming it: exact phrase first (longest), then the
     phrase most similar to a label (at least OBJECT_MIN_SCORE)."""
-    words = re.findall(r"[a-z0-9]+", question.lower().replace("'s ", " "))
+    words = _plain(question)
     if not labels or not words:
         return None, None, 0.0
     keys: dict[str, str] = {}
@@ -244,7 +249,7 @@ def _masked(question: str, span: tuple[int, int] | None) -> str:
     words = re.findall(r"[A-Za-z0-9']+|[?.!,]", text.replace("'s ", " "))
     if span is not None:
         # re-find the object's words in the session-masked text
-        plain = re.findall(r"[a-z0-9]+", question.lower().replace("'s ", " "))
+        plain = _plain(question)
         target = plain[span[0] : span[1]]
         lowered = [w.lower() for w in words]
         for i in range(len(lowered) - len(target) + 1):
@@ -318,9 +323,9 @@ def route(
         obj, span, _ = find_object(mask_sessions(question), labels, embedder)
         if span is not None:
             # spans were found on the session-masked text; recompute on the original for masking
-            masked_words = re.findall(r"[a-z0-9]+", mask_sessions(question).lower().replace("'s ", " "))
+            masked_words = _plain(mask_sessions(question))
             target = masked_words[span[0] : span[1]]
-            plain = re.findall(r"[a-z0-9]+", question.lower().replace("'s ", " "))
+            plain = _plain(question)
             span = next(((i, i + len(target)) for i in range(len(plain)) if plain[i : i + len(target)] == target), None)
     # a track id names one object, known or not ("When did T0099 disappear?" is not about what is missing)
     has_object = None if obj is not None and obj in (shared_labels or set()) else obj is not None or bool(ids)
@@ -342,7 +347,7 @@ def route(
 
 def _counted_phrase(question: str) -> str | None:
     """The thing a "how many X" question counts, unless X is objects in general or a count of events."""
-    plain = re.findall(r"[a-z0-9]+", question.lower().replace("'s ", " "))
+    plain = _plain(question)
     for i in range(len(plain) - 2):
         if plain[i : i + 2] == ["how", "many"]:
             words = list(itertools.takewhile(lambda w: w not in STOP, plain[i + 2 : i + 5]))
@@ -355,7 +360,7 @@ def _counted_phrase(question: str) -> str | None:
 def _counts(question: str, span: tuple[int, int] | None) -> bool:
     """Whether the question counts the objects its label names: "how many" right before the label (not "how many
     cars moved", which counts changes)."""
-    plain = re.findall(r"[a-z0-9]+", question.lower().replace("'s ", " "))
+    plain = _plain(question)
     if span is None or span[0] < 2 or plain[span[0] - 2 : span[0]] != ["how", "many"]:
         return False
     return not _CHANGED.search(" ".join(plain[span[1] :]))
@@ -367,7 +372,7 @@ def _unknown_object(
     """A phrase in an object's place that names no known object ("Where is the backpack?" in a memory without
     one): the question is about that object, not an aggregate question. A phrase is in an object's place when
     masking it makes a per-object type beat the aggregate winner by UNKNOWN_OBJECT_MARGIN."""
-    words = re.findall(r"[a-z0-9]+", mask_sessions(question).lower().replace("'s ", " "))
+    words = _plain(mask_sessions(question))
     best: tuple[float, str | None, str] = (own + UNKNOWN_OBJECT_MARGIN, None, qtype)
     for i, j in _phrases(words, max_len=3):
         if any(w in ENGLISH or w in ("n", "m") for w in words[i:j]):
@@ -379,5 +384,5 @@ def _unknown_object(
 
 
 def _span_in(question: str, target: list[str]) -> tuple[int, int] | None:
-    plain = re.findall(r"[a-z0-9]+", question.lower().replace("'s ", " "))
+    plain = _plain(question)
     return next(((i, i + len(target)) for i in range(len(plain)) if plain[i : i + len(target)] == target), None)
