@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 from .embedding import TextEmbedder, get_embedder
 from .router import route
-from .router_data import CALIBRATION_IN_SCOPE, CALIBRATION_LABELS, CALIBRATION_OUT_OF_SCOPE
+from .router_data import CALIBRATION_IN_SCOPE, CALIBRATION_LABELS, CALIBRATION_OUT_OF_SCOPE, CALIBRATION_SHARED
 
 CALIBRATION_SESSIONS = 10
 """The calibration questions' memory has sessions 1..10 (for "the last session")."""
@@ -44,9 +44,12 @@ def best_threshold(inside: list[float], outside: list[float]) -> float:
 def calibrate(embedder: TextEmbedder | None = None) -> Calibration:
     emb = embedder or get_embedder()
     labels = list(CALIBRATION_LABELS)
-    routed = [(route(q, labels, CALIBRATION_SESSIONS, emb), t) for q, t in CALIBRATION_IN_SCOPE]
+    shared = set(CALIBRATION_SHARED)
+    routed = [(route(q, labels, CALIBRATION_SESSIONS, emb, shared_labels=shared), t) for q, t in CALIBRATION_IN_SCOPE]
     inside = [r.score for r, _ in routed]
-    outside = [route(q, labels, CALIBRATION_SESSIONS, emb).score for q in CALIBRATION_OUT_OF_SCOPE]
+    outside = [
+        route(q, labels, CALIBRATION_SESSIONS, emb, shared_labels=shared).score for q in CALIBRATION_OUT_OF_SCOPE
+    ]
     cut = round(best_threshold(inside, outside), 3)
     return Calibration(
         threshold=cut,

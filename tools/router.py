@@ -1,17 +1,18 @@
 """The deterministic question router of `ltmem ask --llm none`: question -> (type, object, sessions) or "cannot
 answer from memory".
 
-Session references come from patterns ("Session 6", "S6", "sessions 1 and 10", "S3-S6", "the first/last
-session"; not "the first session that ..." or "what's the last session the X ...", which ask for a session
-rather than naming one). The object is the known label the question names (exactly, or by sentence-embedding
-similarity of a phrase); a phrase that picks one of several such objects ("the other", "near the sofa", "the one
-that moved") is taken out first and passed on as the narrowing. The type is the nearest prototype question by
-sentence embedding, after masking the object and the sessions, nudged by cue words for the pairs that embeddings
-confuse (busiest / quietest, most moved / most stable), and restricted to the types that fit the number of
-sessions and whether an object is named; "how many X" counts a label (an inventory of X), unless X is objects in
-general or a count of events ("how many times", "how many cars moved"). A question in another language, about an
-attribute the memory does not hold, or scoring below the calibrated confidence (`CONFIDENCE_MIN`, see
-`tools.calibration`) is unsupported. The tables are in `tools.router_data`.
+Session references come from patterns ("Session 6", "S6", "sessions 1 and 10", "S3-S6", "the first/last session",
+"the first and the last session", "from the first visit to the last"; not "the first session that ..." or "what's
+the last session the X ...", which ask for a session rather than naming one). The object is the known label the
+question names (exactly, or by sentence-embedding similarity of a phrase); a phrase that picks one of several such
+objects ("the other", "near the sofa", "the one that moved") is taken out first and passed on as the narrowing. The
+type is the nearest prototype question by sentence embedding, after masking the object and the sessions, nudged by
+cue words, and restricted to the types that fit the number of sessions and whether an object is named; within the
+pairs that embeddings confuse (busiest / quietest, most moved / most stable) the question's signs decide
+(`tools.polarity`: "the least stable" is the most moved); "how many X" counts a label (an inventory of X), unless X
+is objects in general or a count of events ("how many times", "how many cars moved"). A question in another
+language, about an attribute the memory does not hold, or scoring below the calibrated confidence (`CONFIDENCE_MIN`,
+see `tools.calibration`) is unsupported. The tables are in `tools.router_data`.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ from ..config import ReidConfig
 from ..memory import queries as q
 from ..memory.labels import COLOUR_WORDS, colourless, colours_conflict, related_by_words
 from ..models import ASK_TYPES, UnsupportedValue
+from . import polarity
 from .answers import MAX_SESSIONS, NEEDS_OBJECT, SESSIONS_NEEDED
 from .embedding import TextEmbedder
 from .memory import SEMANTIC_MARGIN
@@ -43,7 +45,7 @@ taken for an unknown object: the object-fit penalty plus slack ("the highest num
 as move_count of "highest" than as most_moved; "where is the backpack" 0.69 better as a location)."""
 OBJECT_MIN_SCORE = 0.6
 """A phrase names a label when their similarity reaches this."""
-CONFIDENCE_MIN = 0.45
+CONFIDENCE_MIN = 0.48
 """Below this routing score a question is not understood: the threshold that best separates the held-out
 in-scope questions from the out-of-scope ones of `router_data` (`python -m ltmem.tools.calibration` prints it;
 a test checks that it is the calibration's result)."""
@@ -57,6 +59,19 @@ _SESSION_LIST = re.compile(
 )
 _S_SHORT = re.compile(r"\bS\s?" + _NUM + r"\b")
 _ORDINAL_SESSION = re.compile(r"\b(" + "|".join(ORDINALS) + r"|last|latest|final|previous)\s+(?:session|visit)\b", re.I)
+_ORDINAL_PAIR = re.compile(
+    r"\b("
+    + "|".join(ORDINALS)
+    + r")\s+(?:and|to|until|through|vs\.?)\s+(?:the\s+)?("
+    + "|".join(ORDINALS)
+    + r"|last|latest|final)\s+(?:sessions?|visits?)\b",
+    re.I,
+)
+"""Two ordinals sharing one noun ("the first and the last session", "the second and fifth visits")."""
+_TO_THE_LAST = re.compile(
+    r"\b(?:to|until|through|and)\s+the\s+(last|latest|final)(?:\s+one)?\b(?!\s+(?:session|visit))", re.I
+)
+"""The elided end of a range ("from the first visit to the last"), read only after a named session."""
 _ASKS_WHICH = re.compile(r"\s+(?:that|which|in which|where|when|on which|at which|with)\b", re.I)
 _ASKS_FOR = re.compile(r"\b(?:what|which)(?:'s|\s+is|\s+was)\s+the\s+$", re.I)
 
@@ -149,6 +164,13 @@ def session_refs(question: str, last_session: int | None) -> list[int]:
             found.append((m.start(), ORDINALS[word]))
         elif last_session is not None and word in ("last", "latest", "final"):
             found.append((m.start(), last_session))
+    for m in _ORDINAL_PAIR.finditer(question):
+        first, second = m.group(1).lower(), m.group(2).lower()
+        found.append((m.start(), ORDINALS[first]))
+        if second in ORDINALS or last_session is not None:
+            found.append((m.start(2), ORDINALS.get(second, last_session or 0)))
+    if found and last_session is not None:
+        found += [(m.start(), last_session) for m in _TO_THE_LAST.finditer(question)]
     out: list[int] = []
     for _, n in sorted(found):
         if n not in out:
@@ -159,7 +181,9 @@ def session_refs(question: str, last_session: int | None) -> list[int]:
 def mask_sessions(question: str) -> str:
     text = _SESSION_LIST.sub(lambda m: "session N" + (" and session M" if m.group(2) else ""), question)
     text = _S_SHORT.sub("session N", text)
-    return _ORDINAL_SESSION.sub(lambda m: m.group(0) if _asks_for_session(m.string, m) else "session N", text)
+    text = _ORDINAL_PAIR.sub("session N and session M", text)
+    text = _ORDINAL_SESSION.sub(lambda m: m.group(0) if _asks_for_session(m.string, m) else "session N", text)
+    return _TO_THE_LAST.sub(lambda m: m.group(0) if "session N" not in text else "to session M", text)
 
 
 def _plain(text: str) -> list[str]:
@@ -277,11 +301,16 @@ def classify(
     question names a label shared by several tracks (a class of objects, e.g. "cars", fits both per-object and
     aggregate questions)."""
     types, matrix = _prototype_matrix(id(embedder), embedder)
-    masked = _masked(question, span)
-    sims = matrix @ embedder.one(masked)
+    sims = matrix @ embedder.one(_masked(question, span))
     best: dict[str, float] = {}
     for t, s in zip(types, sims, strict=True):
         best[t] = max(best.get(t, -1.0), float(s))
+    if has_object is None and span is not None:
+        # A class of objects is also what the busiest / quietest session is counted in ("the most cars"): read those
+        # types unmasked too.
+        for t, s in zip(types, matrix @ embedder.one(_masked(question, None)), strict=True):
+            if t in polarity.SESSION_PAIR:
+                best[t] = max(best[t], float(s))
     scored: dict[str, float] = {}
     confidence = -1.0
     for t in ASK_TYPES:
@@ -295,7 +324,8 @@ def classify(
             s -= OBJECT_PENALTY
         scored[t] = s
     winner = max(scored, key=lambda t: scored[t])
-    return winner, confidence, scored[winner]
+    resolved = polarity.resolve(question, winner)
+    return resolved, confidence, scored[resolved]
 
 
 def route(

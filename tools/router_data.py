@@ -14,6 +14,9 @@ PROTOTYPES: dict[str, tuple[str, ...]] = {
         "In which session did the object appear first?",
         "When did we first see the object?",
         "What is the earliest session with the object?",
+        "When did the object arrive?",
+        "In which session was the object added to the room?",
+        "Since when has the object been here?",
     ),
     "event_at": (
         "What happened to the object at session N?",
@@ -21,6 +24,9 @@ PROTOTYPES: dict[str, tuple[str, ...]] = {
         "What did the object do in session N?",
         "Describe the change of the object at session N.",
         "What was the status change of the object during session N?",
+        "What was logged for the object in session N?",
+        "Was there any change to the object in session N?",
+        "Tell me what the memory recorded about the object in session N.",
     ),
     "moved_at": (
         "Did the object move at session N?",
@@ -30,6 +36,7 @@ PROTOTYPES: dict[str, tuple[str, ...]] = {
         "Did someone shift the object in session N?",
         "Was the object taken to a different place in session N?",
         "Did the object get moved somewhere in session N?",
+        "Was the object somewhere else in session N?",
     ),
     "present_at": (
         "Was the object in the room at session N?",
@@ -37,6 +44,8 @@ PROTOTYPES: dict[str, tuple[str, ...]] = {
         "Was the object visible in session N?",
         "Did the robot see the object in session N?",
         "Did the object exist in the scene at session N?",
+        "Was the object detected in session N?",
+        "Did the object appear in the map of session N?",
     ),
     "reappeared_at": (
         "Did the object come back at session N?",
@@ -52,6 +61,8 @@ PROTOTYPES: dict[str, tuple[str, ...]] = {
         "Did the object stay put in session N?",
         "Was the object left alone in session N?",
         "Did nobody touch the object in session N?",
+        "Was the object still in its usual spot in session N?",
+        "Was the object where it had been before in session N?",
     ),
     "same_location": (
         "Was the object in the same location in session N and session M?",
@@ -65,30 +76,40 @@ PROTOTYPES: dict[str, tuple[str, ...]] = {
         "Is the object a dependable anchor for the robot's map?",
         "How volatile is the object?",
         "How stable is the object?",
+        "Is the object reliable for localization?",
+        "Does the object tend to move?",
     ),
     "move_count": (
         "How many times did the object move?",
         "What is the number of moves of the object?",
         "How many moves did the object make?",
         "How frequently was the object relocated in total?",
+        "How often did the object change place?",
+        "How many relocations did the object have?",
     ),
     "most_moved": (
         "Which object moved most frequently?",
         "What thing moves the most?",
         "Which object is the most volatile?",
         "Which item is relocated more than any other?",
+        "What is the most mobile object?",
+        "Which object is moved around the most?",
     ),
     "most_stable": (
         "Which object is the most stable?",
         "Which single object changes the least?",
         "Which object is the least volatile?",
         "What item is the most static?",
+        "Which object is the steadiest?",
+        "What object hardly ever moves?",
     ),
     "last_move": (
         "When was the last time the object moved?",
         "When did the object move most recently?",
         "What is the latest session in which the object was relocated?",
         "When was the object last displaced?",
+        "When did the object last change place?",
+        "When was the final move of the object?",
     ),
     "current_location": (
         "Where is the object now?",
@@ -97,12 +118,16 @@ PROTOTYPES: dict[str, tuple[str, ...]] = {
         "Where can I find the object?",
         "Where was the object at session N?",
         "Where did the object end up?",
+        "Where is the object located?",
+        "What is the object's position?",
     ),
     "trajectory": (
         "Where has the object been across all sessions?",
         "Show the path of the object over time.",
         "List the positions of the object in every session.",
         "What is the location history of the object?",
+        "Give the object's positions session by session.",
+        "How has the object's location changed over the visits?",
     ),
     "busiest_session": (
         "When is it hardest to find a place to park?",
@@ -111,6 +136,8 @@ PROTOTYPES: dict[str, tuple[str, ...]] = {
         "When is the car park full?",
         "When were almost no parking spaces left?",
         "At which visit was the car park most occupied?",
+        "Which session had the most occupied spaces?",
+        "When were the bays all taken?",
     ),
     "quietest_session": (
         "When should I go if I want to find a parking spot?",
@@ -119,6 +146,8 @@ PROTOTYPES: dict[str, tuple[str, ...]] = {
         "When is parking easy?",
         "When were the most parking spaces free?",
         "At which visit was it easiest to park?",
+        "Which session had the most free spaces?",
+        "When were most bays free?",
     ),
     "session_diff": (
         "What changed between session N and session M?",
@@ -127,6 +156,8 @@ PROTOTYPES: dict[str, tuple[str, ...]] = {
         "What happened in the room between session N and session M?",
         "What changed in session N?",
         "List the changes from session N to session M.",
+        "Summarise what changed from session N to session M.",
+        "What was added or removed between session N and session M?",
     ),
     "inventory": (
         "What is in the room now?",
@@ -135,6 +166,9 @@ PROTOTYPES: dict[str, tuple[str, ...]] = {
         "List everything in the room at session N.",
         "What was in the room at session N?",
         "How many things are there?",
+        "List all the objects.",
+        "What did the robot see in session N?",
+        "What was present at session N?",
     ),
     "disappearance": (
         "When did the object go missing?",
@@ -145,6 +179,7 @@ PROTOTYPES: dict[str, tuple[str, ...]] = {
         "In which sessions was the object absent?",
         "When was the object not in the room?",
         "At which visits could the object not be found?",
+        "When did the object leave the room?",
     ),
     "stable_set": (
         "Which objects never moved?",
@@ -152,12 +187,15 @@ PROTOTYPES: dict[str, tuple[str, ...]] = {
         "List all the objects that have never been moved.",
         "What objects are always in the same place?",
         "What has stayed where it was all along?",
+        "Which objects have not moved at all?",
+        "What has never changed position?",
     ),
     "present_during": (
         "Was the object here from session N to session M?",
         "Was the object present during session N to session M?",
         "Was the object in the room throughout session N and session M?",
         "Was the object there the whole time between session N and session M?",
+        "Was the object in the room the whole way from session N to session M?",
     ),
     "last_seen": (
         "When was the object last seen?",
@@ -165,6 +203,8 @@ PROTOTYPES: dict[str, tuple[str, ...]] = {
         "When was the object seen for the last time?",
         "What is the last session in which the object was observed?",
         "When was the object spotted most recently?",
+        "What is the final session the object was seen in?",
+        "Until when was the object observed?",
     ),
     "missing_set": (
         "Which objects are missing?",
@@ -176,6 +216,8 @@ PROTOTYPES: dict[str, tuple[str, ...]] = {
         "What has been taken away and not brought back?",
         "What is no longer in the room?",
         "Which objects have left the room?",
+        "What used to be here but is not anymore?",
+        "Which objects are gone for good?",
     ),
 }
 
@@ -232,6 +274,7 @@ CUES: dict[str, tuple[tuple[str, float], ...]] = {
         ("changed location", 2),
         ("change location", 2),
         ("changed place", 2),
+        ("change place", 2),
     ),
     "present_at": (
         ("in the room", 2),
@@ -309,6 +352,7 @@ CUES: dict[str, tuple[tuple[str, float], ...]] = {
         ("stay", 2),
         ("put", 1),
         ("steady", 2),
+        ("steadi", 2),
         ("unchanged", 2),
     ),
     "last_move": (
@@ -406,6 +450,11 @@ CUES: dict[str, tuple[tuple[str, float], ...]] = {
         ("what is in the", 2),
         ("what's in the", 2),
         ("what was in the", 2),
+        ("list of all", 3),
+        ("count the objects", 4),
+        ("count the items", 4),
+        ("count the things", 4),
+        ("all the items", 2),
     ),
     "disappearance": GONE_CUES,
     "missing_set": GONE_CUES,  # the same words mark going missing; naming an object or not tells the two apart
@@ -433,7 +482,6 @@ CUES: dict[str, tuple[tuple[str, float], ...]] = {
     ),
 }
 
-"""Cue phrases per type (weights): a word or two that embeddings underweight, e.g. "hardest" versus "easiest"."""
 """Cue phrases per type (weights): a word or two that embeddings underweight, e.g. "hardest" versus "easiest"."""
 
 ORDINALS = {
@@ -602,6 +650,8 @@ CALIBRATION_LABELS = (
     "white chair",
     "car",
 )
+CALIBRATION_SHARED = frozenset({"car"})
+"""Labels of many tracks in the calibration questions' memory (a car park's cars), as `route` is told in use."""
 CALIBRATION_IN_SCOPE: tuple[tuple[str, str], ...] = (
     ("At which visit was the white board first noticed?", "first_appearance"),
     ("When did the blue tote bag show up for the first time?", "first_appearance"),

@@ -221,6 +221,81 @@ PARAPHRASES_4: list[tuple[str, str, str]] = [
 ]
 
 
+# A fifth batch, written after the router's superlative signs and class readings began and run once at the end of
+# that change: 63 of 69 on its first run (the router before the change: 57 of 69).
+PARAPHRASES_5: list[tuple[str, str, str]] = [
+    ("What session did the blue tote bag make its first appearance in?", "lab", "first_appearance"),
+    ("When was the white chair spotted for the first time ever?", "lab", "first_appearance"),
+    ("Which session introduced the robot dog?", "lab", "first_appearance"),
+    ("How did the scissors change in session 5?", "lab", "event_at"),
+    ("What's the record for the white board in S7?", "lab", "event_at"),
+    ("What change was noted for the brown basket during session 3?", "lab", "event_at"),
+    ("Was the white board pushed to another location in S7?", "lab", "moved_at"),
+    ("Did the green chair's position shift in session 4?", "lab", "moved_at"),
+    ("Had someone moved the scissors by session 5?", "lab", "moved_at"),
+    ("Did the robot observe the brown basket in session 2?", "lab", "present_at"),
+    ("Was the fridge in view during S3?", "lab", "present_at"),
+    ("Could the white chair be found in session 6?", "lab", "present_at"),
+    ("Was session 8 when the scissors came back?", "lab", "reappeared_at"),
+    ("Did the green chair make a comeback in S9?", "lab", "reappeared_at"),
+    ("Had the scissors returned by the eighth session?", "lab", "reappeared_at"),
+    ("Did the printer stay exactly where it was in session 7?", "lab", "stayed_at"),
+    ("Was the white chair left in place during S4?", "lab", "stayed_at"),
+    ("Had the fridge not budged in session 9?", "lab", "stayed_at"),
+    ("Was the green chair in one and the same place in S2 and S3?", "lab", "same_location"),
+    ("Did the white board sit at the same coordinates in session 1 and session 5?", "lab", "same_location"),
+    ("Were the brown basket's positions in S1 and S6 identical?", "lab", "same_location"),
+    ("Is the white board a trustworthy landmark?", "lab", "landmark"),
+    ("Can the robot rely on the fridge when localizing?", "lab", "landmark"),
+    ("Is the brown basket too mobile to be used as a reference?", "lab", "landmark"),
+    ("How many relocations has the robot dog undergone?", "lab", "move_count"),
+    ("How many times has the green chair been moved around?", "lab", "move_count"),
+    ("What's the move count for the scissors?", "lab", "move_count"),
+    ("Which thing is relocated most often?", "lab", "most_moved"),
+    ("What object is the most restless?", "lab", "most_moved"),
+    ("Which item has been moved the greatest number of times?", "lab", "most_moved"),
+    ("Which item has been moved the fewest times?", "lab", "most_stable"),
+    ("Which object is the least likely to have moved?", "lab", "most_stable"),
+    ("What single object is the most immobile?", "lab", "most_stable"),
+    ("What was the white board's latest relocation?", "lab", "last_move"),
+    ("When was the robot dog moved for the final time?", "lab", "last_move"),
+    ("In which session did the scissors last get moved?", "lab", "last_move"),
+    ("What is the current position of the printer?", "lab", "current_location"),
+    ("Where does the white chair stand now?", "lab", "current_location"),
+    ("Where has the brown basket ended up?", "lab", "current_location"),
+    ("Where was the white board during each visit?", "lab", "trajectory"),
+    ("Show me all the places the green chair has been.", "lab", "trajectory"),
+    ("Track the robot dog's position through the sessions.", "lab", "trajectory"),
+    ("Which session saw the most parked vehicles?", "parking", "busiest_session"),
+    ("When were the fewest parking spots available?", "parking", "busiest_session"),
+    ("On which visit was the lot most packed?", "parking", "busiest_session"),
+    ("Which visit had the fewest cars?", "parking", "quietest_session"),
+    ("When was the lot least occupied?", "parking", "quietest_session"),
+    ("When was the best chance of getting a parking spot?", "parking", "quietest_session"),
+    ("How does session 3 compare to session 9?", "lab", "session_diff"),
+    ("Tell me every change between S2 and S5.", "lab", "session_diff"),
+    ("What moved, appeared or vanished from session 4 to session 8?", "lab", "session_diff"),
+    ("What is in the lab at the moment?", "lab", "inventory"),
+    ("Show me all the objects in memory.", "lab", "inventory"),
+    ("Which things did the robot record in session 2?", "lab", "inventory"),
+    ("At which session did the vacuum cleaner vanish?", "lab", "disappearance"),
+    ("When did the scissors go missing?", "lab", "disappearance"),
+    ("When was the green chair not found anymore?", "lab", "disappearance"),
+    ("Which objects have never been relocated?", "lab", "stable_set"),
+    ("What stayed in its place in every session?", "lab", "stable_set"),
+    ("Name all the things that never changed location.", "lab", "stable_set"),
+    ("Was the printer around the whole time from S2 to S9?", "lab", "present_during"),
+    ("Was the white board present throughout sessions 4 to 8?", "lab", "present_during"),
+    ("Did the fridge remain in the room between session 1 and session 10?", "lab", "present_during"),
+    ("When was the blue tote bag seen most recently?", "lab", "last_seen"),
+    ("What is the latest session with the vacuum cleaner in it?", "lab", "last_seen"),
+    ("Until which session was the scissors observed?", "lab", "last_seen"),
+    ("What is missing from the room now?", "lab", "missing_set"),
+    ("Which objects have gone and not returned?", "lab", "missing_set"),
+    ("What vanished and never came back?", "lab", "missing_set"),
+]
+
+
 @pytest.fixture(scope="module")
 def store() -> Iterator[SqliteStore]:
     with SqliteStore(shared_scripted_memory(with_parking=True), read_only=True) as s:
@@ -276,6 +351,12 @@ def test_a_fourth_batch_of_reworded_questions(memory: Memory, record_property: C
     assert len(wrong) <= 4, wrong  # at least 44 of 48
 
 
+def test_a_fifth_batch_of_reworded_questions(memory: Memory, record_property: Callable[[str, object], None]) -> None:
+    wrong = _routed_wrong(memory, PARAPHRASES_5)
+    record_property("paraphrase_5_accuracy", f"{len(PARAPHRASES_5) - len(wrong)}/{len(PARAPHRASES_5)}")
+    assert len(wrong) <= 7, wrong  # at least 62 of 69
+
+
 def test_a_third_batch_of_reworded_questions(memory: Memory, record_property: Callable[[str, object], None]) -> None:
     wrong = _routed_wrong(memory, PARAPHRASES_3)
     record_property("paraphrase_3_accuracy", f"{len(PARAPHRASES_3) - len(wrong)}/{len(PARAPHRASES_3)}")
@@ -295,6 +376,11 @@ def test_session_references_in_their_usual_forms() -> None:
     assert session_refs("Which was the first session the sofa was in?", 10) == []
     assert session_refs("Was the sofa there in the last session?", 10) == [10]
     assert session_refs("across all sessions", 10) == []
+    # two ordinals sharing one noun, and the elided end of a range
+    assert session_refs("What changed between the first and the last session?", 10) == [1, 10]
+    assert session_refs("Compare the second and fifth visits.", 10) == [2, 5]
+    assert session_refs("What changed from the first session to the last?", 10) == [1, 10]
+    assert session_refs("Was the sofa moved to the last spot?", 10) == []  # no session named before it
 
 
 def test_how_many_counts_a_label_unless_it_counts_events(memory: Memory) -> None:
