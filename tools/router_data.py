@@ -167,7 +167,6 @@ PROTOTYPES: dict[str, tuple[str, ...]] = {
         "What was in the room at session N?",
         "How many things are there?",
         "List all the objects.",
-        "What did the robot see in session N?",
         "What was present at session N?",
     ),
     "disappearance": (
