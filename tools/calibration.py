@@ -2,13 +2,18 @@
 
 The router's score for a question is its winning type's prototype similarity plus cue bonus. Scored on the
 held-out in-scope questions of `router_data` (written apart from the prototypes and from the tests' wordings)
-and on out-of-scope ones, the threshold is the score that best separates the two sets: the one with the highest
-balanced accuracy (mean of the in-scope share kept and the out-of-scope share refused), the lowest such score
-on ties (answering is preferred to refusing). `python -m ltmem.tools.calibration` prints it with both rates.
+and on out-of-scope ones, the threshold is the score that best separates the two sets: the one that misjudges
+the fewest held-out questions (in-scope ones refused plus out-of-scope ones kept), the lowest such score on ties
+(answering is preferred to refusing). Each question counts once, so the sets' sizes weigh them as the questions a
+memory is asked do: mostly in scope. Balanced accuracy, used before, let one out-of-scope question near the
+in-scope scores ("Tell me a joke about robots.", 0.585) outweigh three in-scope ones and raise the threshold from
+0.48 to 0.59 when a router change lifted one in-scope score past it. `python -m ltmem.tools.calibration` prints
+it with both rates.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 from .embedding import TextEmbedder, get_embedder
@@ -30,14 +35,14 @@ class Calibration:
 
 
 def best_threshold(inside: list[float], outside: list[float]) -> float:
-    """The midpoint between two adjacent scores with the highest balanced accuracy (the lowest on ties)."""
+    """The midpoint between two adjacent scores that misjudges the fewest questions (the lowest on ties)."""
     points = sorted(set(inside) | set(outside))
     cuts = [points[0] - 1e-3] + [(a + b) / 2 for a, b in zip(points, points[1:], strict=False)]
-    best, best_acc = cuts[0], -1.0
+    best, best_errors = cuts[0], math.inf
     for cut in cuts:
-        acc = (sum(s >= cut for s in inside) / len(inside) + sum(s < cut for s in outside) / len(outside)) / 2
-        if acc > best_acc + 1e-12:
-            best, best_acc = cut, acc
+        errors = sum(s < cut for s in inside) + sum(s >= cut for s in outside)
+        if errors < best_errors:
+            best, best_errors = cut, errors
     return best
 
 

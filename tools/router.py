@@ -268,8 +268,22 @@ def _prototype_matrix(embedder_id: int, embedder: TextEmbedder) -> tuple[list[st
     return types, embedder.encode(texts)
 
 
+_SESSION_NOUN = re.compile(
+    r"\b(each|every|which|what|all|the|a|this|that|per|any|one|first|last|latest|final|previous|next|earliest|newest"
+    r"|recent|later|earlier|other|both|two|several|many|whose)(\s+)(?:visit|recording|run|round|survey|tour)(s?)\b",
+    re.I,
+)
+"""A robot's visit, recording or run is a session: the prototypes and cue words say "session"."""
+
+
+def session_words(text: str) -> str:
+    """The question with its nouns for a session (after a determiner: "each visit", not "when should I visit")
+    written as "session"."""
+    return _SESSION_NOUN.sub(lambda m: f"{m.group(1)}{m.group(2)}session{m.group(3)}", text)
+
+
 def _masked(question: str, span: tuple[int, int] | None) -> str:
-    text = mask_sessions(question)
+    text = session_words(mask_sessions(question))
     words = re.findall(r"[A-Za-z0-9']+|[?.!,]", text.replace("'s ", " "))
     if span is not None:
         # re-find the object's words in the session-masked text
@@ -286,7 +300,7 @@ def _masked(question: str, span: tuple[int, int] | None) -> str:
 
 
 def cue_score(question: str, qtype: str) -> float:
-    text = f" {question.lower()} "
+    text = f" {session_words(question).lower()} "
     return sum(w for cue, w in CUES.get(qtype, ()) if cue in text)
 
 

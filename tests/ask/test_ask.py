@@ -383,6 +383,14 @@ def test_session_references_in_their_usual_forms() -> None:
     assert session_refs("Was the sofa moved to the last spot?", 10) == []  # no session named before it
 
 
+def test_a_visit_or_run_is_a_session_only_as_a_noun() -> None:
+    from ltmem.tools.router import session_words
+
+    assert session_words("Where was the sofa during each visit?") == "Where was the sofa during each session?"
+    assert session_words("At which runs was it full?") == "At which sessions was it full?"
+    assert session_words("When should I visit to find a space?") == "When should I visit to find a space?"
+
+
 def test_how_many_counts_a_label_unless_it_counts_events(memory: Memory) -> None:
     chairs = ask(memory, "How many chairs are in the lab now?", environment="lab")
     assert chairs.type == "inventory" and chairs.answer["label"] == "chair" and chairs.answer["count"] == 2
