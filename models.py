@@ -535,6 +535,7 @@ AskType = Literal[
     "present_during",
     "last_seen",
     "missing_set",
+    "sessions",
 ]
 """The types `ltmem ask` and `answer_query` answer: the paper's taxonomy plus the questions people also ask."""
 ASK_TYPES: tuple[str, ...] = get_args(AskType)
@@ -669,6 +670,22 @@ class MissingSetValue(_Body):
     coverage are not among them: nobody saw them gone."""
 
 
+class SessionsValue(_Body):
+    count: int
+    """Sessions recorded."""
+    first: int | None
+    last: int | None
+    held: list[int]
+    """Sessions the integrity check held (their frame did not match the memory's: nothing in them was applied)."""
+    realigned: list[int]
+    """Sessions held and then corrected by their estimated frame error (`ingest --realign`)."""
+    unverifiable: list[int]
+    """Sessions with too few stable objects to check their frame (the first session is one)."""
+    session: int | None = None
+    """The session the question named, if any, and its check's outcome (`status`)."""
+    status: IntegrityStatus | None = None
+
+
 class PresenceValue(_Body):
     session_from: int
     session_to: int
@@ -742,6 +759,7 @@ ANSWER_BODIES: dict[str, type[_Body]] = {
     "present_during": PresenceValue,
     "last_seen": SessionValue,
     "missing_set": MissingSetValue,
+    "sessions": SessionsValue,
     "unsupported": UnsupportedValue,
 }
 """The answer body of every type (`unsupported`: what the memory cannot answer, and why)."""
@@ -755,6 +773,7 @@ PER_OBJECT_TYPES = frozenset(ASK_TYPES) - {
     "inventory",
     "stable_set",
     "missing_set",
+    "sessions",
 }
 """Types about one object: a description that fits several tracks is answered per candidate."""
 

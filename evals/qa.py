@@ -2,6 +2,7 @@
 
 Answer schemas by `type` (the same shapes `ltmem ask --json` returns):
 - `first_appearance`, `last_move`, `last_seen`, `busiest_session`, `quietest_session`: {"session": int | null}
+- `sessions`: {"count": int, "held": [int]}: the sessions recorded, and the misaligned ones (held)
 - `event_at`: {"session": int, "event": "APPEAR|DISAPPEAR|MOVE|NONE|REAPPEAR", "from": [x,y,z] | null,
   "to": [x,y,z] | null}; `from` is the previous position (MOVE, REAPPEAR, DISAPPEAR), `to` the new one (APPEAR,
   MOVE, REAPPEAR); for NONE both are the current position, or null when absent.
@@ -134,6 +135,11 @@ TEMPLATES: dict[str, tuple[str, ...]] = {
         "Which visit was the final one on which the {obj} was spotted?",
         "When did the {obj} come into view for the final time?",
     ),
+    "sessions": (
+        "How many recordings of the room does the memory hold, and were any of them out of alignment?",
+        "Which visits did the frame check reject?",
+        "Over how many visits has the robot mapped this place, and which ones were discarded as misregistered?",
+    ),
     "missing_set": (
         "What has left the room for good?",
         "What does the room lack today that it once had?",
@@ -179,6 +185,7 @@ QUOTAS: dict[str, int] = {
     "present_during": 3,
     "last_seen": 3,
     "missing_set": 1,
+    "sessions": 1,
 }
 SINCE_WORDING = "Since Session {a}, what has been added, removed or shifted?"
 """A session diff up to the last session ("since")."""
@@ -525,6 +532,10 @@ def _more_questions(rng: np.random.Generator, f: _Facts, ask: Callable[..., None
             missing.append({"object": o.label, "track_id": None, "session": presence[-1]["session"]})
     for _ in range(QUOTAS["missing_set"]):
         ask("missing_set", {"objects": missing})
+
+    # sessions: how many, and which were misaligned (the integrity check should have held exactly those)
+    for _ in range(QUOTAS["sessions"]):
+        ask("sessions", {"count": f.T, "held": sorted(f.misaligned)})
 
 
 def _last_known(f: _Facts, oid: str, t: int) -> tuple[bool, Vec3 | None]:

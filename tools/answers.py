@@ -32,6 +32,7 @@ from ..models import (
     EventAtValue,
     EventType,
     EventView,
+    IntegrityStatus,
     InventoryItem,
     InventoryValue,
     LeaderValue,
@@ -44,6 +45,7 @@ from ..models import (
     QueryAnswer,
     SessionDiffValue,
     SessionPick,
+    SessionsValue,
     SessionValue,
     Stability,
     StableSetValue,
@@ -65,7 +67,7 @@ SESSIONS_NEEDED = {
     "session_diff": 1,
 }
 """Types that need session numbers, and how many at least."""
-MAX_SESSIONS = {**SESSIONS_NEEDED, "current_location": 1, "inventory": 1, "session_diff": 2}
+MAX_SESSIONS = {**SESSIONS_NEEDED, "current_location": 1, "inventory": 1, "session_diff": 2, "sessions": 1}
 """How many session numbers a type takes at most (the others take none)."""
 NEEDS_OBJECT = PER_OBJECT_TYPES
 COUNTS_A_LABEL = frozenset({"inventory"})
@@ -95,7 +97,7 @@ def _yes(value: bool) -> str:
     return "Yes" if value else "No"
 
 
-def _sessions(ks: Sequence[int]) -> str:
+def _session_names(ks: Sequence[int]) -> str:
     return ", ".join(f"S{k}" for k in ks) if ks else "none"
 
 
@@ -339,8 +341,8 @@ class Composer:
         if not gone:
             text = f"{name} never went missing."
         else:
-            text = f"{name} went missing in {_sessions(gone)}"
-            text += f" and came back in {_sessions(back)}" if back else ""
+            text = f"{name} went missing in {_session_names(gone)}"
+            text += f" and came back in {_session_names(back)}" if back else ""
             text += "; it is here now." if now else "; it has not come back."
         return DisappearanceValue(sessions=gone, reappeared=back, present_now=now), text
 
@@ -358,7 +360,7 @@ class Composer:
         elif not present:
             text = f"No: {name} was not there in any session from S{a} to S{b}."
         else:
-            text = f"Not throughout: {name} was there in {_sessions(present)}, not in {_sessions(absent)}."
+            text = f"Not throughout: {name} was there in {_session_names(present)}, not in {_session_names(absent)}."
         return PresenceValue(session_from=a, session_to=b, value=every, present=present, absent=absent), text
 
     def _last_seen(self, t: Any, s: list[int]) -> tuple[_Body, str]:
@@ -497,6 +499,47 @@ class Composer:
         return InventoryValue(
             as_of_session=res.as_of_session, count=len(items), objects=listed, omitted=more, label=key
         ), text
+
+    def _sessions(self, t: Any, s: list[int]) -> tuple[_Body, str]:
+        views, cursor = [], None
+        while True:  # every page: a lifelong memory may hold more sessions than one page
+            res = self.call(tq.list_sessions, limit=500, cursor=cursor)
+            views += res.sessions
+            if (cursor := res.next_cursor) is None:
+                break
+
+        def having(status: IntegrityStatus) -> list[int]:
+            return [v.index for v in views if v.integrity is not None and v.integrity.status is status]
+
+        held, realigned = having(IntegrityStatus.HELD), having(IntegrityStatus.REALIGNED)
+        first, last = (views[0].index, views[-1].index) if views else (None, None)
+        named = next((v for v in views if s and v.index == s[0]), None)
+        status = named.integrity.status if named is not None and named.integrity is not None else None
+        body = SessionsValue(
+            count=len(views),
+            first=first,
+            last=last,
+            held=held,
+            realigned=realigned,
+            unverifiable=having(IntegrityStatus.UNVERIFIABLE),
+            session=named.index if named is not None else None,
+            status=status,
+        )
+        if not views:
+            return body, "No session has been recorded."
+        text = f"{_plural(len(views), 'session')}, S{first} to S{last}"
+        if views[-1].recorded_at:
+            text += f" (the last recorded at {views[-1].recorded_at})"
+        text += f"; held as misaligned: {_session_names(held)}"
+        if realigned:
+            text += f"; realigned: {_session_names(realigned)}"
+        if named is not None:
+            off = ""
+            if named.integrity is not None and named.integrity.shift_m is not None:
+                off = f", frame off by {named.integrity.shift_m:.2f} m and {named.integrity.yaw_deg or 0.0:.1f} deg"
+            seen = _plural(named.observations, "observation")
+            text += f". Session {named.index}: {status or 'not checked'}{off}, {seen}"
+        return body, text + "."
 
     def _session_diff(self, t: Any, s: list[int]) -> tuple[_Body, str]:
         # two sessions: what changed after the first, up to the second; one: what changed in it

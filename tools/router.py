@@ -32,7 +32,7 @@ from . import polarity
 from .answers import MAX_SESSIONS, NEEDS_OBJECT, SESSIONS_NEEDED
 from .embedding import TextEmbedder
 from .memory import SEMANTIC_MARGIN
-from .router_data import ATTRIBUTES, CUES, ENGLISH, NOT_COUNTED, ORDINALS, PROTOTYPES, STOP
+from .router_data import ATTRIBUTES, CUES, ENGLISH, NOT_COUNTED, OBSERVERS, ORDINALS, PROTOTYPES, STOP
 
 CUE_BONUS = 0.05
 """Score added per unit of cue weight (capped at MAX_CUE_BONUS)."""
@@ -58,7 +58,12 @@ _SESSION_LIST = re.compile(
     re.I,
 )
 _S_SHORT = re.compile(r"\bS\s?" + _NUM + r"\b")
-_ORDINAL_SESSION = re.compile(r"\b(" + "|".join(ORDINALS) + r"|last|latest|final|previous)\s+(?:session|visit)\b", re.I)
+_LAST_WORDS = ("last", "latest", "final", "newest", "most recent")
+_ORDINAL_SESSION = re.compile(
+    r"\b(" + "|".join(ORDINALS) + r"|last|latest|final|newest|most recent|previous)"
+    r"\s+(?:session|visit|recording|run)\b",
+    re.I,
+)
 _ORDINAL_PAIR = re.compile(
     r"\b("
     + "|".join(ORDINALS)
@@ -162,7 +167,7 @@ def session_refs(question: str, last_session: int | None) -> list[int]:
         word = m.group(1).lower()
         if word in ORDINALS:
             found.append((m.start(), ORDINALS[word]))
-        elif last_session is not None and word in ("last", "latest", "final"):
+        elif last_session is not None and word in _LAST_WORDS:
             found.append((m.start(), last_session))
     for m in _ORDINAL_PAIR.finditer(question):
         first, second = m.group(1).lower(), m.group(2).lower()
@@ -220,11 +225,15 @@ def find_object(
             return hit, (i, j), 1.0
     # "chair" of "white chair", or "white" alone, is not a phrase that names an object: the one with its colour is
     spans = [(i, j) for i, j in spans if not (i and words[i - 1] in COLOUR_WORDS) and set(words[i:j]) - COLOUR_WORDS]
+    # "the robot" who recorded the sessions is the observer, not the robot dog it observed: a phrase with an
+    # observer's word names an object only exactly (above) or by its words
+    similar = [(i, j) for i, j in spans if not set(words[i:j]) & OBSERVERS]
     for i, j in spans:  # the words alone relate it to labels: "plant" / "plant with white pot", "chair" / "white chair"
         phrase = " ".join(words[i:j])
         named = sorted({lab for lab in labels if related_by_words(phrase, lab)})
         if named:  # one label: it; several: the phrase, which object resolution lists them for
             return (named[0] if len(named) == 1 else phrase), (i, j), 1.0
+    spans = similar
     texts = [" ".join(words[i:j]) for i, j in spans]
     if not texts:
         return None, None, 0.0

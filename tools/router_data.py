@@ -205,6 +205,16 @@ PROTOTYPES: dict[str, tuple[str, ...]] = {
         "What is the final session the object was seen in?",
         "Until when was the object observed?",
     ),
+    "sessions": (
+        "How many sessions are there?",
+        "How many sessions has the robot recorded?",
+        "Which sessions were held as misaligned?",
+        "Was any session misaligned?",
+        "List the sessions.",
+        "Did session N pass the alignment check?",
+        "Was session N held?",
+        "When did session N take place?",
+    ),
     "missing_set": (
         "Which objects are missing?",
         "What is gone?",
@@ -455,6 +465,11 @@ CUES: dict[str, tuple[tuple[str, float], ...]] = {
         ("count the things", 4),
         ("all the items", 2),
     ),
+    "sessions": (
+        ("misalign", 4),
+        ("held", 2),
+        ("how many sessions", 4),
+    ),
     "disappearance": GONE_CUES,
     "missing_set": GONE_CUES,  # the same words mark going missing; naming an object or not tells the two apart
     "stable_set": (
@@ -600,9 +615,16 @@ STOP = {
 }
 
 
+OBSERVERS = frozenset({"robot", "camera", "scanner", "sensor", "platform"})
+"""Words for the one who observes: alone, they name no observed object by similarity ("the robot" is not the robot
+dog), though an exact label still matches."""
+
 NOT_COUNTED = frozenset(
-    "objects things items stuff pieces kinds types different distinct unique moves changes events sessions visits"
-    " days mornings evenings relocations appearances disappearances state".split()
+    (
+        "objects things items stuff pieces kinds types different distinct unique moves changes events sessions visits"
+        " recordings runs scans rounds surveys tours days mornings evenings relocations appearances disappearances"
+        " state"
+    ).split()
 )
 """Words after "how many" that count no label: objects in general, or events and sessions (a question counting an
 unknown label, "how many pianos", is about that label)."""
@@ -718,6 +740,9 @@ CALIBRATION_IN_SCOPE: tuple[tuple[str, str], ...] = (
     ("Up to which visit was the blue tote bag still being observed?", "last_seen"),
     ("Which things are gone now?", "missing_set"),
     ("Tell me what has disappeared from the room.", "missing_set"),
+    ("How many times was the room scanned?", "sessions"),
+    ("Were any of the recordings rejected for bad registration?", "sessions"),
+    ("Did session 5 get flagged by the integrity check?", "sessions"),
 )
 CALIBRATION_OUT_OF_SCOPE: tuple[str, ...] = (
     "What is the weather like today?",

@@ -296,6 +296,81 @@ PARAPHRASES_5: list[tuple[str, str, str]] = [
 ]
 
 
+# A sixth batch, written after the fifth's change had landed and run once: 68 of 69 on its first run (the router
+# before the fifth's change: 65 of 69).
+PARAPHRASES_6: list[tuple[str, str, str]] = [
+    ("When did the fridge first get mapped?", "lab", "first_appearance"),
+    ("First sighting of the scissors: which session?", "lab", "first_appearance"),
+    ("Which run was the scissors' debut?", "lab", "first_appearance"),
+    ("What event does the memory have for the robot dog at S9?", "lab", "event_at"),
+    ("In the eighth session, what happened to the scissors?", "lab", "event_at"),
+    ("Session 4: any event for the green chair?", "lab", "event_at"),
+    ("Between session 5 and the one before, did the white board move?", "lab", "moved_at"),
+    ("Did the vacuum cleaner get carried somewhere else in S8?", "lab", "moved_at"),
+    ("Was the robot dog displaced at the sixth visit?", "lab", "moved_at"),
+    ("Was the printer observed in session 6?", "lab", "present_at"),
+    ("Did session 2 include the white chair?", "lab", "present_at"),
+    ("Was the blue tote bag anywhere to be seen in S5?", "lab", "present_at"),
+    ("Did the green chair return during session 9?", "lab", "reappeared_at"),
+    ("Was S8 the session in which the scissors reappeared?", "lab", "reappeared_at"),
+    ("Did the vacuum cleaner show up again at session 10?", "lab", "reappeared_at"),
+    ("Did the white board stay where it was in session 8?", "lab", "stayed_at"),
+    ("In S6 did the fridge remain in its spot?", "lab", "stayed_at"),
+    ("Was the printer undisturbed in session 9?", "lab", "stayed_at"),
+    ("Did the white chair occupy the same spot in S4 and S9?", "lab", "same_location"),
+    ("Were the green chair's locations in session 1 and session 3 the same?", "lab", "same_location"),
+    ("Same position for the robot dog in S6 and S8?", "lab", "same_location"),
+    ("Is the printer good for localisation?", "lab", "landmark"),
+    ("Could the robot navigate by the white board?", "lab", "landmark"),
+    ("How dependable is the fridge as a reference point?", "lab", "landmark"),
+    ("Number of times the brown basket was moved?", "lab", "move_count"),
+    ("How frequently has the white board been repositioned?", "lab", "move_count"),
+    ("In total, how many moves did the scissors make?", "lab", "move_count"),
+    ("Which object has the most moves?", "lab", "most_moved"),
+    ("What gets moved the most in the lab?", "lab", "most_moved"),
+    ("What is the most volatile item?", "lab", "most_moved"),
+    ("Which object has moved the least?", "lab", "most_stable"),
+    ("What's the most static object?", "lab", "most_stable"),
+    ("Which object almost never changes place?", "lab", "most_stable"),
+    ("When was the most recent relocation of the robot dog?", "lab", "last_move"),
+    ("What was the last session in which the white board got moved?", "lab", "last_move"),
+    ("Last time the brown basket moved?", "lab", "last_move"),
+    ("Where is the vacuum cleaner right now?", "lab", "current_location"),
+    ("Current location of the scissors?", "lab", "current_location"),
+    ("Where can the green chair be found at present?", "lab", "current_location"),
+    ("Where has the scissors been over time?", "lab", "trajectory"),
+    ("Give me the location of the white board in every session.", "lab", "trajectory"),
+    ("Describe the path the brown basket took across the visits.", "lab", "trajectory"),
+    ("When were the most cars in the lot?", "parking", "busiest_session"),
+    ("Which visit had the fewest empty bays?", "parking", "busiest_session"),
+    ("When was parking hardest?", "parking", "busiest_session"),
+    ("When was the lot emptiest?", "parking", "quietest_session"),
+    ("Which session had the fewest vehicles?", "parking", "quietest_session"),
+    ("When was it easiest to find a free bay?", "parking", "quietest_session"),
+    ("What are the differences between S1 and S6?", "lab", "session_diff"),
+    ("What changed from session 7 to session 10?", "lab", "session_diff"),
+    ("List what moved, appeared or disappeared between session 2 and session 3.", "lab", "session_diff"),
+    ("What objects are in the lab right now?", "lab", "inventory"),
+    ("Which items were there in session 4?", "lab", "inventory"),
+    ("List the contents of the room.", "lab", "inventory"),
+    ("When did the green chair vanish?", "lab", "disappearance"),
+    ("In which session did the scissors go away?", "lab", "disappearance"),
+    ("When was the vacuum cleaner last missing?", "lab", "disappearance"),
+    ("Which objects have never moved?", "lab", "stable_set"),
+    ("What has stayed in the same place all along?", "lab", "stable_set"),
+    ("List every object that was never relocated.", "lab", "stable_set"),
+    ("Was the white chair present from session 2 until session 8?", "lab", "present_during"),
+    ("Was the fridge in the room throughout S1 to S10?", "lab", "present_during"),
+    ("Did the printer stay present between session 3 and session 7?", "lab", "present_during"),
+    ("When did the robot last see the scissors?", "lab", "last_seen"),
+    ("What is the last session that includes the green chair?", "lab", "last_seen"),
+    ("Most recent sighting of the blue tote bag?", "lab", "last_seen"),
+    ("What is gone from the lab?", "lab", "missing_set"),
+    ("Which objects are no longer around?", "lab", "missing_set"),
+    ("Tell me which things disappeared without coming back.", "lab", "missing_set"),
+]
+
+
 @pytest.fixture(scope="module")
 def store() -> Iterator[SqliteStore]:
     with SqliteStore(shared_scripted_memory(with_parking=True), read_only=True) as s:
@@ -357,6 +432,12 @@ def test_a_fifth_batch_of_reworded_questions(memory: Memory, record_property: Ca
     assert len(wrong) <= 7, wrong  # at least 62 of 69
 
 
+def test_a_sixth_batch_of_reworded_questions(memory: Memory, record_property: Callable[[str, object], None]) -> None:
+    wrong = _routed_wrong(memory, PARAPHRASES_6)
+    record_property("paraphrase_6_accuracy", f"{len(PARAPHRASES_6) - len(wrong)}/{len(PARAPHRASES_6)}")
+    assert len(wrong) <= 4, wrong  # at least 65 of 69
+
+
 def test_a_third_batch_of_reworded_questions(memory: Memory, record_property: Callable[[str, object], None]) -> None:
     wrong = _routed_wrong(memory, PARAPHRASES_3)
     record_property("paraphrase_3_accuracy", f"{len(PARAPHRASES_3) - len(wrong)}/{len(PARAPHRASES_3)}")
@@ -381,6 +462,8 @@ def test_session_references_in_their_usual_forms() -> None:
     assert session_refs("Compare the second and fifth visits.", 10) == [2, 5]
     assert session_refs("What changed from the first session to the last?", 10) == [1, 10]
     assert session_refs("Was the sofa moved to the last spot?", 10) == []  # no session named before it
+    assert session_refs("What was here on the newest visit?", 10) == [10]
+    assert session_refs("in the most recent recording", 10) == [10]
 
 
 def test_a_visit_or_run_is_a_session_only_as_a_noun() -> None:
@@ -427,6 +510,17 @@ def test_nouns_of_one_colour_must_be_synonyms_for_a_phrase_to_name_a_label() -> 
     labels = [*LAB_L, "white board", "white desk"]  # chair / desk: 0.60 once "white" is set aside
     assert route("Where is the white chair now?", labels, 10, get_embedder()).object is None
     assert route("Where is the white desk?", labels, 10, get_embedder()).object == "white desk"
+
+
+def test_the_robot_alone_is_the_observer_and_sessions_are_counted_not_labels() -> None:
+    from ltmem.tools.embedding import get_embedder
+    from ltmem.tools.router import route
+
+    for question in ("How many sessions has the robot recorded?", "How many times has the robot visited the lab?"):
+        routed = route(question, LAB_L, 10, get_embedder())
+        assert (routed.type, routed.object, routed.unknown_object) == ("sessions", None, None), question
+    assert route("How many recordings does the memory hold?", LAB_L, 10, get_embedder()).unknown_object is None
+    assert route("Where is the robot dog?", LAB_L, 10, get_embedder()).object == "robot dog"
 
 
 def test_contractions_are_english() -> None:

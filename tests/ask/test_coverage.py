@@ -1,8 +1,8 @@
 """The questions beyond the paper's taxonomy (session diff, inventory, disappearance, stable set, presence over a
-range, last seen, what is missing), the questions the memory cannot answer, and labels shared by several objects:
-each through the three ways in, `ltmem ask --json`, the MCP server (in-memory client: `answer_query` and `ask`)
-and `ltmem tool`, on real memories of scripted scenes (`support.scripted`: the lab, and an office with two
-backpacks and two stools).
+range, last seen, what is missing, the sessions and their integrity checks), the questions the memory cannot answer,
+and labels shared by several objects: each through the three ways in, `ltmem ask --json`, the MCP server (in-memory
+client: `answer_query` and `ask`) and `ltmem tool`, on real memories of scripted scenes (`support.scripted`: the
+lab, and an office with two backpacks and two stools).
 """
 
 from __future__ import annotations
@@ -34,6 +34,14 @@ def ids() -> dict[str, str]:
 
 def _change(ids: dict[str, str], label: str, session: int, position: list[float]) -> dict[str, Any]:
     return {"track_id": ids[label], "label": label, "session": session, "position": position}
+
+
+def _lab_sessions(session: int | None = None, status: str | None = None) -> dict[str, Any]:
+    """The scripted lab's ten sessions: none held, the first unverifiable (nothing to compare it with)."""
+    return {"count": 10, "first": 1, "last": 10, "held": [], "realigned": [], "unverifiable": [1]} | {
+        "session": session,
+        "status": status,
+    }
 
 
 # (question, answer_query arguments, expected answer as a function of the lab's track ids)
@@ -122,6 +130,16 @@ CASES: list[tuple[str, dict[str, Any], Any]] = [
         "When was {vacuum} last seen?",
         {"type": "last_seen", "object": "{vacuum}"},
         lambda ids: {"session": 7},
+    ),
+    (
+        "How many sessions has the robot recorded, and were any misaligned?",
+        {"type": "sessions"},
+        lambda ids: _lab_sessions(),
+    ),
+    (
+        "Did session 4 pass the integrity check?",
+        {"type": "sessions", "sessions": [4]},
+        lambda ids: _lab_sessions(session=4, status="verified"),
     ),
     (
         "Was the fridge present from session 2 to session 8?",

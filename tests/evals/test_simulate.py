@@ -321,6 +321,9 @@ def _check_answer_shape(qtype: str, answer: dict[str, Any], sessions: int) -> No
         assert set(answer) == {"objects"}
         rows = answer["objects"]
         assert all(set(o) == {"object", "track_id", "session"} and 1 < o["session"] <= sessions for o in rows)
+    elif qtype == "sessions":
+        assert set(answer) == {"count", "held"} and answer["count"] == sessions
+        assert all(1 < k <= sessions for k in answer["held"])  # the first session is never misaligned
     else:
         raise AssertionError(qtype)
 
@@ -339,7 +342,9 @@ def test_qa_answers_agree_with_the_ground_truth(labs: list[SimulationResult]) ->
                 shared = [label for label in set(label_of.values()) - unique if f"the {label}" in q["question"]]
                 assert shared and len(q["answer"]["candidates"]) == Counter(label_of.values())[max(shared, key=len)]
                 continue
-            if q["type"] not in ("most_moved", "most_stable", "session_diff", "inventory", "stable_set", "missing_set"):
+            aggregate = ("most_moved", "most_stable", "session_diff", "inventory", "stable_set", "missing_set")
+            aggregate += ("sessions",)
+            if q["type"] not in aggregate:
                 assert named, f"asks about an object with a unique label: {q['question']}"
             held = set(_sessions_in(q["question"])) & set(gt["misaligned_sessions"])
             if held:  # a held session: nothing is dated to it, but presence is known
@@ -358,6 +363,8 @@ def test_qa_answers_agree_with_the_ground_truth(labs: list[SimulationResult]) ->
                         latest[e["object"]] = e
                 gone = sorted((label_of[o], e["session"]) for o, e in latest.items() if e["type"] == "DISAPPEAR")
                 assert sorted((o["object"], o["session"]) for o in q["answer"]["objects"]) == gone
+            if q["type"] == "sessions":  # the misaligned sessions are the ones to hold
+                assert q["answer"] == {"count": gt["sessions"], "held": sorted(gt["misaligned_sessions"])}
             if q["type"] == "last_seen":
                 label = max(named, key=len)
                 oid = next(o for o, lab in label_of.items() if lab == label)
