@@ -29,7 +29,7 @@ from .embedding import TextEmbedder, get_embedder
 log = logging.getLogger(__name__)
 
 SEMANTIC_MIN_SCORE = 0.55
-"""Below this cosine similarity a description does not name a label."""
+"""Below this cosine similarity the anchor of a description ("the mug near the sofa") names no label."""
 SEMANTIC_MARGIN = 0.08
 """A semantic match is unique only when it beats the next label by this margin."""
 FIND_MIN_SCORE = 0.45
@@ -263,12 +263,8 @@ class Memory:
         compatible = [t for lab in fits for t in snap.by_key[q.label_key(lab)]]
         if compatible:
             return sorted(compatible, key=lambda t: t.track_id)
-        hits = self._semantic_labels(snap, ref)
-        if not hits:
-            raise self.unknown(snap, reference)
-        best_score = hits[0][1]
-        close = [lab for lab, score in hits if score >= best_score - SEMANTIC_MARGIN]
-        return sorted((t for lab in close for t in snap.by_key.get(q.label_key(lab), [])), key=lambda t: t.track_id)
+        # No label is compatible: a "sofa" is not the chairs of a room without one, however close the words (0.61)
+        raise self.unknown(snap, reference)
 
     def check_label(self, snap: Snapshot, label: str) -> None:
         """A label filter must name a label the environment holds: a typo is the same not-found error as an
@@ -278,11 +274,6 @@ class Memory:
         if key in snap.by_key or any(q.label_key(lab) == key for lab in counted):
             return
         raise self.unknown(snap, label)
-
-    def _semantic_labels(self, snap: Snapshot, text: str) -> list[tuple[str, float]]:
-        sims = self.label_similarity(snap, text)
-        order = np.argsort(-sims)
-        return [(snap.labels[i], float(sims[i])) for i in order if sims[i] >= SEMANTIC_MIN_SCORE]
 
     def _ambiguous(self, snap: Snapshot, reference: str, tracks: Sequence[Any]) -> AmbiguousError:
         listed = "; ".join(

@@ -43,8 +43,9 @@ UNKNOWN_OBJECT_MARGIN = 0.4
 """How far a per-object reading (a phrase masked as the object) must beat the aggregate winner for the phrase to be
 taken for an unknown object: the object-fit penalty plus slack ("the highest number of moves" reads 0.36 better
 as move_count of "highest" than as most_moved; "where is the backpack" 0.69 better as a location)."""
-OBJECT_MIN_SCORE = 0.6
-"""A phrase names a label when their similarity reaches this."""
+OBJECT_MIN_SCORE = ReidConfig.label_threshold
+"""A phrase names a label when their similarity reaches this: the labels' own compatibility threshold, so that a
+question names the objects re-identification would call by that label ("sofa" is not "chair", 0.61)."""
 CONFIDENCE_MIN = 0.48
 """Below this routing score a question is not understood: the threshold that best separates the held-out
 in-scope questions from the out-of-scope ones of `router_data` (`python -m ltmem.tools.calibration` prints it;

@@ -297,6 +297,16 @@ def test_a_label_of_two_objects_is_answered_for_each(
     ]
 
 
+def test_a_reference_names_only_the_labels_it_is_compatible_with(capsys: pytest.CaptureFixture[str]) -> None:
+    # the office has stools and a sofa, no chair: "chair" / "stool" (0.60) and "armchair" / "sofa" are not synonyms,
+    # as re-identification decides (the reference used to fall back to any label above 0.55: the stools and the sofa)
+    for question in ("Where is the chair now?", "Where is the armchair now?"):
+        code, doc = _ask_cli(capsys, OFFICE, question, None)
+        assert code == 1 and doc["type"] is None and "no object matches" in doc["text"], question
+    code, doc = _ask_cli(capsys, OFFICE, "Where is the couch now?", None)  # a synonym (0.86)
+    assert code == 0 and doc["answer"] == {"position": [0.0, 0.5, 0.0], "as_of_session": 4}
+
+
 NARROWED = [
     ("Where is the other backpack?", "the other", 1),
     ("Where is the backpack near the sofa?", "near the sofa", 0),
