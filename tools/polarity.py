@@ -14,7 +14,7 @@ import re
 
 # Word stems, matched at the start of a word ("relocat" matches "relocated"); degrees are whole words or pairs.
 MOVING = tuple("move moving mobil relocat displac shift wander volatil unstable unsteady chang".split())
-STAYING = tuple("stable stabl immobil static steady steadi stationar reliabl fixed unchang stay still".split())
+STAYING = tuple("stable stabl immobil static steady steadi stationar reliabl fixed unchang stay".split())
 OCCUPIED = tuple("car vehicle occupied taken full busy busi crowd packed parked hard difficult struggl congest".split())
 FREE = tuple("free empty empti available open vacan easy easi quiet".split())
 SPACES = ("space", "spot", "bay", "place")

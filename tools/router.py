@@ -60,22 +60,23 @@ _SESSION_LIST = re.compile(
 )
 _S_SHORT = re.compile(r"\bS\s?" + _NUM + r"\b")
 _LAST_WORDS = ("last", "latest", "final", "newest", "most recent")
+_LAST = "|".join(_LAST_WORDS)
 _ORDINAL_SESSION = re.compile(
-    r"\b(" + "|".join(ORDINALS) + r"|last|latest|final|newest|most recent|previous)"
-    r"\s+(?:session|visit|recording|run)\b",
-    re.I,
+    r"\b(" + "|".join(ORDINALS) + "|" + _LAST + r"|previous)\s+(?:session|visit|recording|run)\b", re.I
 )
 _ORDINAL_PAIR = re.compile(
     r"\b("
     + "|".join(ORDINALS)
     + r")\s+(?:and|to|until|through|vs\.?)\s+(?:the\s+)?("
     + "|".join(ORDINALS)
-    + r"|last|latest|final)\s+(?:sessions?|visits?)\b",
+    + "|"
+    + _LAST
+    + r")\s+(?:sessions?|visits?|recordings?|runs?)\b",
     re.I,
 )
 """Two ordinals sharing one noun ("the first and the last session", "the second and fifth visits")."""
 _TO_THE_LAST = re.compile(
-    r"\b(?:to|until|through|and)\s+the\s+(last|latest|final)(?:\s+one)?\b(?!\s+(?:session|visit))", re.I
+    r"\b(?:to|until|through|and)\s+the\s+(" + _LAST + r")(?:\s+one)?\b(?!\s+(?:session|visit|recording|run))", re.I
 )
 """The elided end of a range ("from the first visit to the last"), read only after a named session."""
 _ASKS_WHICH = re.compile(r"\s+(?:that|which|in which|where|when|on which|at which|with)\b", re.I)
