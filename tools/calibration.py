@@ -17,7 +17,7 @@ import math
 from dataclasses import dataclass
 
 from .embedding import TextEmbedder, get_embedder
-from .router import route
+from .router import Routed, route
 from .router_data import CALIBRATION_IN_SCOPE, CALIBRATION_LABELS, CALIBRATION_OUT_OF_SCOPE, CALIBRATION_SHARED
 
 CALIBRATION_SESSIONS = 10
@@ -50,11 +50,13 @@ def calibrate(embedder: TextEmbedder | None = None) -> Calibration:
     emb = embedder or get_embedder()
     labels = list(CALIBRATION_LABELS)
     shared = set(CALIBRATION_SHARED)
-    routed = [(route(q, labels, CALIBRATION_SESSIONS, emb, shared_labels=shared), t) for q, t in CALIBRATION_IN_SCOPE]
+
+    def routed_one(question: str) -> Routed:
+        return route(question, labels, CALIBRATION_SESSIONS, emb, shared_labels=shared)
+
+    routed = [(routed_one(q), t) for q, t in CALIBRATION_IN_SCOPE]
     inside = [r.score for r, _ in routed]
-    outside = [
-        route(q, labels, CALIBRATION_SESSIONS, emb, shared_labels=shared).score for q in CALIBRATION_OUT_OF_SCOPE
-    ]
+    outside = [routed_one(q).score for q in CALIBRATION_OUT_OF_SCOPE]
     cut = round(best_threshold(inside, outside), 3)
     return Calibration(
         threshold=cut,

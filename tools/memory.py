@@ -1,5 +1,5 @@
 """The query side's view of a store: per-environment snapshots (cached until a session lands) and object
-resolution (exact id, unique label, then semantic match).
+resolution (exact id, unique label, then the labels compatible with it as re-identification decides).
 
 `Memory` reads through the store's read API only (`StoreReader`); it never writes.
 """
@@ -30,8 +30,6 @@ log = logging.getLogger(__name__)
 
 SEMANTIC_MIN_SCORE = 0.55
 """Below this cosine similarity the anchor of a description ("the mug near the sofa") names no label."""
-SEMANTIC_MARGIN = 0.08
-"""A semantic match is unique only when it beats the next label by this margin."""
 FIND_MIN_SCORE = 0.45
 """find_objects leaves out tracks whose label is less similar than this to the description."""
 NEAR_SCALE_M = 3.0
@@ -225,7 +223,7 @@ class Memory:
     # -- objects -------------------------------------------------------------------------------
 
     def resolve(self, snap: Snapshot, reference: str) -> Any:
-        """The one track a reference names: exact track id, then unique label, then semantic match."""
+        """The one track a reference names: exact track id, then unique label, then a compatible label."""
         tracks = self.candidates(snap, reference)
         if len(tracks) == 1:
             return tracks[0]

@@ -31,7 +31,6 @@ from ..models import ASK_TYPES, UnsupportedValue
 from . import polarity
 from .answers import MAX_SESSIONS, NEEDS_OBJECT, SESSIONS_NEEDED
 from .embedding import TextEmbedder
-from .memory import SEMANTIC_MARGIN
 from .router_data import ATTRIBUTES, CUES, ENGLISH, NOT_COUNTED, OBSERVERS, ORDINALS, PROTOTYPES, STOP
 
 CUE_BONUS = 0.05
@@ -43,6 +42,8 @@ UNKNOWN_OBJECT_MARGIN = 0.4
 """How far a per-object reading (a phrase masked as the object) must beat the aggregate winner for the phrase to be
 taken for an unknown object: the object-fit penalty plus slack ("the highest number of moves" reads 0.36 better
 as move_count of "highest" than as most_moved; "where is the backpack" 0.69 better as a location)."""
+SEMANTIC_MARGIN = 0.08
+"""A phrase names one label by similarity only when it beats the next label by this margin."""
 OBJECT_MIN_SCORE = ReidConfig.label_threshold
 """A phrase names a label when their similarity reaches this: the labels' own compatibility threshold, so that a
 question names the objects re-identification would call by that label ("sofa" is not "chair", 0.61)."""

@@ -406,42 +406,28 @@ def _routed_wrong(memory: Memory, batch: list[tuple[str, str, str]]) -> list[tup
     return [r for r in routed if r[1] != r[2]]
 
 
+BATCHES = [
+    ("paraphrase_accuracy", PARAPHRASES, 2),  # at least 30 of 32 unseen wordings
+    ("paraphrase_2_accuracy", PARAPHRASES_2, 2),  # at least 14 of 16
+    ("paraphrase_3_accuracy", PARAPHRASES_3, 2),  # at least 20 of 22
+    ("paraphrase_4_accuracy", PARAPHRASES_4, 4),  # at least 44 of 48
+    ("paraphrase_5_accuracy", PARAPHRASES_5, 7),  # at least 62 of 69
+    ("paraphrase_6_accuracy", PARAPHRASES_6, 4),  # at least 65 of 69
+]
+"""(the accuracy's name in the test report, the batch, how many of it may route elsewhere)."""
+
+
+@pytest.mark.parametrize(("name", "batch", "most_wrong"), BATCHES, ids=[b[0] for b in BATCHES])
 def test_reworded_questions_route_to_the_same_types(
-    memory: Memory, record_property: Callable[[str, object], None]
+    memory: Memory,
+    record_property: Callable[[str, object], None],
+    name: str,
+    batch: list[tuple[str, str, str]],
+    most_wrong: int,
 ) -> None:
-    wrong = _routed_wrong(memory, PARAPHRASES)
-    record_property("paraphrase_accuracy", f"{len(PARAPHRASES) - len(wrong)}/{len(PARAPHRASES)}")
-    assert len(wrong) <= 2, wrong  # at least 30 of 32 unseen wordings
-
-
-def test_a_second_batch_of_reworded_questions(memory: Memory, record_property: Callable[[str, object], None]) -> None:
-    wrong = _routed_wrong(memory, PARAPHRASES_2)
-    record_property("paraphrase_2_accuracy", f"{len(PARAPHRASES_2) - len(wrong)}/{len(PARAPHRASES_2)}")
-    assert len(wrong) <= 2, wrong  # at least 14 of 16
-
-
-def test_a_fourth_batch_of_reworded_questions(memory: Memory, record_property: Callable[[str, object], None]) -> None:
-    wrong = _routed_wrong(memory, PARAPHRASES_4)
-    record_property("paraphrase_4_accuracy", f"{len(PARAPHRASES_4) - len(wrong)}/{len(PARAPHRASES_4)}")
-    assert len(wrong) <= 4, wrong  # at least 44 of 48
-
-
-def test_a_fifth_batch_of_reworded_questions(memory: Memory, record_property: Callable[[str, object], None]) -> None:
-    wrong = _routed_wrong(memory, PARAPHRASES_5)
-    record_property("paraphrase_5_accuracy", f"{len(PARAPHRASES_5) - len(wrong)}/{len(PARAPHRASES_5)}")
-    assert len(wrong) <= 7, wrong  # at least 62 of 69
-
-
-def test_a_sixth_batch_of_reworded_questions(memory: Memory, record_property: Callable[[str, object], None]) -> None:
-    wrong = _routed_wrong(memory, PARAPHRASES_6)
-    record_property("paraphrase_6_accuracy", f"{len(PARAPHRASES_6) - len(wrong)}/{len(PARAPHRASES_6)}")
-    assert len(wrong) <= 4, wrong  # at least 65 of 69
-
-
-def test_a_third_batch_of_reworded_questions(memory: Memory, record_property: Callable[[str, object], None]) -> None:
-    wrong = _routed_wrong(memory, PARAPHRASES_3)
-    record_property("paraphrase_3_accuracy", f"{len(PARAPHRASES_3) - len(wrong)}/{len(PARAPHRASES_3)}")
-    assert len(wrong) <= 2, wrong  # at least 20 of 22
+    wrong = _routed_wrong(memory, batch)
+    record_property(name, f"{len(batch) - len(wrong)}/{len(batch)}")
+    assert len(wrong) <= most_wrong, wrong
 
 
 def test_session_references_in_their_usual_forms() -> None:
