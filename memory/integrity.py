@@ -15,14 +15,16 @@ Correspondences come from label compatibility and geometry only (every compatibl
    (yaw and shift; pairs whose lengths disagree are skipped), and the identity, scored by MSAC (squared
    normalised residuals of the inliers plus a fixed cost per unexplained observation). A frame error must explain
    most observations, and more than the identity by a margin plus what the memory's own symmetry under it
-   explains (remembered look-alikes it maps onto each other).
+   explains (remembered look-alikes it maps onto each other). Look-alikes need more of the session than distinct
+   objects, unless the identity explains too little to verify it and the frame maps no look-alike onto another.
 3. The best hypothesis is refined by weighted least squares on its inliers, re-selecting them until they settle
    (a set the re-fit grows must still explain most observations).
 4. Its shift at the anchors' centroid and its yaw are tested against the noise: the session is held when the
    error is significant (`z` standard errors, Student's t) and could reach tau_align (tau_rotation_m at the
    farthest anchor) within `tau_reach_se` standard errors. A memory with noisy positions needs more evidence
-   than a precise one, and a decision on few anchors more than one on many. The verdict must survive dropping
-   any one anchor; a verified session records the smallest shift and yaw it would have held (its sensitivity).
+   than a precise one, and a decision on few anchors more than one on many. The verdict (held or not, by shift
+   or by yaw) must survive dropping any one anchor; a verified session records the smallest shift and yaw it
+   would have held (its sensitivity).
 
 Anchors that really moved are outliers of the fit; a third of them moving leaves the check intact. With fewer
 than `min_anchors` inliers the session is `unverifiable` and passes unchanged.
@@ -383,8 +385,14 @@ def check(
     # room they outnumbered the few unmoved ones, and a misaligned session was applied.
     explained_by_identity = set(oi[id_idx].tolist())
 
-    def explains_most(idx: np.ndarray, sample: int) -> bool:
-        if int(np.count_nonzero(unique[idx])) < config.min_anchors:
+    def explains_most(idx: np.ndarray, sample: int, h: RigidCorrection | None = None) -> bool:
+        distinct = int(np.count_nonzero(unique[idx])) >= config.min_anchors
+        if not distinct and h is not None and len(id_idx) < config.min_anchors:
+            # The memory's frame explains too little to be verified: the choice is between a frame that several
+            # look-alikes agree on and none. One that maps no remembered look-alike onto another is not the memory's
+            # own symmetry (a car park's bays), so the look-alikes count as distinct objects do.
+            distinct = symmetry(h) == 0
+        if not distinct:
             need = config.min_inlier_share * n_seen
         else:
             need = config.min_inlier_share_distinct * len(explained_by_identity | set(oi[idx].tolist()))
@@ -402,9 +410,11 @@ def check(
         return len(_inliers(h, anchor_pos[aj], anchor_pos[ak], aj, ak, noise[ak], cutoff)[0]) if len(aj) else 0
 
     best_idx, best_cost = id_idx, cost(id_idx, id_sse)
+    most = len(id_idx)  # the most correspondences any frame explains (the reason of an unverifiable session)
     for h, sample in _hypotheses(p, q, unique, config, seed):
         idx, sse = _inliers(h, p, q, oi, ti, sigma, cutoff)
-        if not explains_most(idx, sample) or len(idx) < len(id_idx) + config.model_margin:
+        most = max(most, len(idx))
+        if len(idx) < len(id_idx) + config.model_margin or not explains_most(idx, sample, h):
             continue
         total = cost(idx, sse)
         if total < best_cost - 1e-9 and len(idx) >= len(id_idx) + config.model_margin + symmetry(h):
@@ -414,7 +424,7 @@ def check(
             IntegrityStatus.UNVERIFIABLE,
             len(best_idx),
             n_corr,
-            reason=f"only {len(best_idx)} anchors agree on any frame, fewer than {config.min_anchors}",
+            reason=f"no frame explains enough of the {n_seen} observations with an anchor (the best explains {most})",
         )
     # Refine: a weighted least-squares fit on the inliers, inliers again, until the set settles. A set the fit grows
     # must still explain most observations, as a hypothesis must: the identity's few inliers in a much-changed
@@ -435,24 +445,25 @@ def check(
     else:
         w = 1.0 / sigma[idx] ** 2
     test = _test(p[idx], q[idx], w, samples, config)
-    shifted, rotated = test.shifted, test.rotated
+    held = test.shifted or test.rotated
     min_shift, min_yaw = test.detectable_shift_m, test.detectable_yaw_rad
     # The verdict must not rest on one anchor: dropping any single one keeps the same verdict (so the check's
-    # sensitivity is that of its weakest such subset).
+    # sensitivity is that of its weakest such subset). The verdict, not its reading: a yaw about a pivot beside the
+    # anchors is mostly a shift at their centroid, and one anchor fewer may show the same frame error as the other.
     for drop in range(len(idx)):
         rest = np.delete(np.arange(len(idx)), drop)
         again = _test(p[idx][rest], q[idx][rest], w[rest], samples, config)
-        shifted, rotated = shifted and again.shifted, rotated and again.rotated
+        held = held and (again.shifted or again.rotated)
         min_shift, min_yaw = max(min_shift, again.detectable_shift_m), max(min_yaw, again.detectable_yaw_rad)
     n, rms, shift, yaw = len(idx), test.rms_m, test.shift_m, test.yaw_rad
     tx, ty, tz = in_frame(np.asarray(test.correction.translation_m), up).tolist()
     corr = RigidCorrection(yaw, (tx, ty, tz), up)
     ids = tuple(sorted(anchors[int(ti[k])].track_id for k in idx))
-    status = IntegrityStatus.HELD if (shifted or rotated) else IntegrityStatus.VERIFIED
+    status = IntegrityStatus.HELD if held else IntegrityStatus.VERIFIED
     reason = ""
     if status == IntegrityStatus.HELD:
-        parts = [f"shift {shift:.2f} m"] if shifted else []
-        parts += [f"yaw {math.degrees(yaw):.1f} deg"] if rotated else []
+        parts = [f"shift {shift:.2f} m"] if test.shifted else []
+        parts += [f"yaw {math.degrees(yaw):.1f} deg"] if test.rotated else []
         reason = " and ".join(parts) + f" over {n} anchors"
     return IntegrityCheck(
         status,

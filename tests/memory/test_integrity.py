@@ -139,6 +139,53 @@ def test_objects_that_moved_under_either_frame_do_not_outvote_a_frame_error() ->
     assert run_check(observe(group, None, 0.05, 11), state).status is IntegrityStatus.VERIFIED
 
 
+def look_alike_room() -> tuple[EnvironmentState, np.ndarray, list[str]]:
+    """Pairs of look-alikes and one fridge: no correspondence but the fridge's is label-unique."""
+    labels = ["mug", "mug", "chair", "chair", "crate", "crate", "lamp", "lamp", "fridge"]
+    places = np.array([[1, 1], [6, 5], [2, 4], [7, 1.5], [3.5, 0.8], [5, 3.5], [0.8, 5], [4, 5.2], [7.2, 4]])
+    places = np.column_stack([places, np.full(len(places), 0.5)])
+    state = EnvironmentState("room", last_session=1, last_applied_session=1)
+    for k, label in enumerate(labels):
+        tid = f"T{k + 1:04d}"
+        state.tracks[tid] = TrackState(tid, label, 1, 0.05, 0.05, Status.PRESENT, tuple(places[k]), 1)  # type: ignore[arg-type]
+    return state, places, labels
+
+
+def test_a_frame_error_look_alikes_agree_on_is_held_when_the_memorys_frame_explains_nothing() -> None:
+    # A much-changed room (4 of 9 objects gone, 4 new) observed 0.7 m off: the memory's frame explains none of the
+    # session, one shift explains the 5 that stayed. Only the fridge is label-unique, so the look-alikes' rule (60% of
+    # the session) called it unverifiable, the session was applied, and the healthy one after it was held. With the
+    # identity explaining too little to be verified, the choice is between a frame that five objects agree on and
+    # none; that frame maps no remembered look-alike onto another, so it is not the memory's own symmetry.
+    state, places, labels = look_alike_room()
+    rng = np.random.default_rng(3)
+    stay = [0, 2, 4, 6, 8]
+    pts = places[stay] + rng.normal(0, 0.03, (5, 3)) + [0.1, 0.7, 0.0]
+    seen = [Observation(id=f"o{j}", label=labels[j], centroid=tuple(p)) for j, p in zip(stay, pts, strict=True)]  # type: ignore[arg-type]
+    new = [("mug", (3.0, 2.5, 0.5)), ("chair", (5.5, 0.5, 0.5)), ("crate", (1.5, 2.5, 0.5)), ("lamp", (6.5, 2.5, 0.5))]
+    seen += [Observation(id=f"n{k}", label=lab, centroid=c) for k, (lab, c) in enumerate(new)]  # type: ignore[arg-type]
+    out = run_check(seen, state)
+    assert out.held and out.anchors == 5 and out.shift_m == pytest.approx(0.71, abs=0.1), out.details()
+    # The same session in the memory's own frame is verified on the five.
+    back = [o.model_copy(update={"centroid": tuple(np.subtract(o.centroid, [0.1, 0.7, 0.0]))}) for o in seen[:5]]
+    out = run_check(back + seen[5:], state)
+    assert out.status is IntegrityStatus.VERIFIED and out.anchors == 5, out.details()
+
+
+def test_the_verdict_not_its_reading_must_survive_dropping_an_anchor() -> None:
+    # Five anchors, a 5 degree yaw about a point 2.5 m beside them: mostly a 0.18 m shift at their centroid. The full
+    # fit reads a yaw; without one of the five the lever arm is short and the same error reads as a shift. Requiring
+    # each reading to survive on its own missed it (and such misses in the stress suite were 1 in 10 at 3-5 degrees).
+    state, places = room(5, 0)
+    pivot = places.mean(axis=0) + [2.5, 0.0, 0.0]
+    rng = np.random.default_rng(100)
+    pts = RigidCorrection(math.radians(5.0), (0.0, 0.0, 0.0)).apply(places + rng.normal(0, 0.05, places.shape) - pivot)
+    seen = [Observation(id=f"o{k}", label=LABELS[k], centroid=tuple(p + pivot)) for k, p in enumerate(pts)]  # type: ignore[arg-type]
+    out = run_check(seen, state)
+    assert out.held and out.yaw_deg == pytest.approx(5.2, abs=0.5) and out.shift_m < 0.3, out.details()
+    assert run_check(observe(places, None, 0.05, 200), state).status is IntegrityStatus.VERIFIED
+
+
 def test_places_set_once_by_an_unverifiable_session_are_not_anchors() -> None:
     # Session 3 could not be checked and was misaligned by 1 m: the six objects it saw moved on its word. Compared with
     # those places, the healthy session 4 looks shifted by -1 m; compared with the three places it did not set, it is
