@@ -402,12 +402,15 @@ def check(
     # bay of a car park) explains that many unchanged objects of a healthy session by coincidence, so it must
     # explain that many more than the identity before it counts.
     pairs: list[tuple[np.ndarray, np.ndarray]] = []  # built once, and only when a frame error comes close
+    mapped: dict[RigidCorrection, int] = {}  # per hypothesis: asked by the look-alike rule and by the margin
 
     def symmetry(h: RigidCorrection) -> int:
-        if not pairs:
-            pairs.append(_look_alike_pairs(anchor_keys, groups))
-        aj, ak = pairs[0]
-        return len(_inliers(h, anchor_pos[aj], anchor_pos[ak], aj, ak, noise[ak], cutoff)[0]) if len(aj) else 0
+        if h not in mapped:
+            if not pairs:
+                pairs.append(_look_alike_pairs(anchor_keys, groups))
+            aj, ak = pairs[0]
+            mapped[h] = len(_inliers(h, anchor_pos[aj], anchor_pos[ak], aj, ak, noise[ak], cutoff)[0]) if len(aj) else 0
+        return mapped[h]
 
     best_idx, best_cost = id_idx, cost(id_idx, id_sse)
     most = len(id_idx)  # the most correspondences any frame explains (the reason of an unverifiable session)

@@ -62,9 +62,9 @@ _SESSION_LIST = re.compile(
 _S_SHORT = re.compile(r"\bS\s?" + _NUM + r"\b")
 _LAST_WORDS = ("last", "latest", "final", "newest", "most recent")
 _LAST = "|".join(_LAST_WORDS)
-_ORDINAL_SESSION = re.compile(
-    r"\b(" + "|".join(ORDINALS) + "|" + _LAST + r"|previous)\s+(?:session|visit|recording|run)\b", re.I
-)
+_NOUN = "(?:session|visit|recording|run)"
+"""What an ordinal names a session by ("the third visit")."""
+_ORDINAL_SESSION = re.compile(r"\b(" + "|".join(ORDINALS) + "|" + _LAST + r"|previous)\s+" + _NOUN + r"\b", re.I)
 _ORDINAL_PAIR = re.compile(
     r"\b("
     + "|".join(ORDINALS)
@@ -72,13 +72,13 @@ _ORDINAL_PAIR = re.compile(
     + "|".join(ORDINALS)
     + "|"
     + _LAST
-    + r")\s+(?:sessions?|visits?|recordings?|runs?)\b",
+    + r")\s+"
+    + _NOUN
+    + r"s?\b",
     re.I,
 )
 """Two ordinals sharing one noun ("the first and the last session", "the second and fifth visits")."""
-_TO_THE_LAST = re.compile(
-    r"\b(?:to|until|through|and)\s+the\s+(" + _LAST + r")(?:\s+one)?\b(?!\s+(?:session|visit|recording|run))", re.I
-)
+_TO_THE_LAST = re.compile(r"\b(?:to|until|through|and)\s+the\s+(" + _LAST + r")(?:\s+one)?\b(?!\s+" + _NOUN + ")", re.I)
 """The elided end of a range ("from the first visit to the last"), read only after a named session."""
 _ASKS_WHICH = re.compile(r"\s+(?:that|which|in which|where|when|on which|at which|with)\b", re.I)
 _ASKS_FOR = re.compile(r"\b(?:what|which)(?:'s|\s+is|\s+was)\s+the\s+$", re.I)
@@ -381,8 +381,7 @@ def route(
             # spans were found on the session-masked text; recompute on the original for masking
             masked_words = _plain(mask_sessions(question))
             target = masked_words[span[0] : span[1]]
-            plain = _plain(question)
-            span = next(((i, i + len(target)) for i in range(len(plain)) if plain[i : i + len(target)] == target), None)
+            span = _span_in(question, target)
     # a track id names one object, known or not ("When did T0099 disappear?" is not about what is missing)
     has_object = None if obj is not None and obj in (shared_labels or set()) else obj is not None or bool(ids)
     qtype, score, own = classify(question, has_object, len(sessions), embedder, span)
