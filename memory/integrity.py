@@ -440,6 +440,13 @@ def check(
         if len(settled) > len(idx) and not explains_most(settled, 0):
             break
         idx = settled
+    # The verdict is tested on what either frame explains. An object the memory's own frame explains and the frame
+    # error does not speaks against the error: out of sample (seeds 6-45 of the stress levels), healthy sessions in
+    # which a few objects moved alike, and noisy ones explained within their noise either way, were held as a
+    # 0.3 m shift that the frame error's own inliers alone showed as significant.
+    explained, used = set(oi[idx].tolist()), set(ti[idx].tolist())
+    against = [int(k) for k in id_idx if int(oi[k]) not in explained and int(ti[k]) not in used]
+    idx = np.concatenate([idx, np.asarray(against, dtype=idx.dtype)])
     if samples == 0:
         # No anchor has a history: the noise is what the session's own fit leaves (the t-test pays for that).
         fit = _fit(p[idx], q[idx])

@@ -443,3 +443,38 @@ def test_a_frame_error_that_maps_the_memory_onto_itself_needs_that_much_more_evi
     shifted = [Observation(id=f"c{k}", label="car", centroid=tuple(p)) for k, p in enumerate(pts)]  # type: ignore[arg-type]
     out = run_check(shifted, state)
     assert out.held and out.shift_m == pytest.approx(2.6, abs=0.2), out.details()
+
+
+MOVED_ALIKE_LABELS = LABELS + ["bookcase"]
+
+
+def moved_alike(seed: int) -> tuple[EnvironmentState, list[Observation]]:
+    """A healthy session of a room of ten objects, three of them precisely placed and seven wandering 0.15 m (as
+    their histories say), in which three objects were pushed 0.35-0.5 m the same way."""
+    rng = np.random.default_rng(seed)
+    n = len(MOVED_ALIKE_LABELS)
+    places = np.column_stack([rng.uniform(0.5, 7.5, n), rng.uniform(0.5, 5.5, n), rng.uniform(0.2, 1.0, n)])
+    sigma = np.where(np.arange(n) % 4 == 0, 0.03, 0.15)
+    state = EnvironmentState("room", last_session=3, last_applied_session=3)
+    for k in range(n):
+        tid = f"T{k + 1:04d}"
+        track = TrackState(tid, MOVED_ALIKE_LABELS[k], 1, 0.05, 0.05, Status.PRESENT, tuple(places[k]), 3)  # type: ignore[arg-type]
+        track.residuals_m = [round(float(np.linalg.norm(rng.normal(0, sigma[k], 3))), 3) for _ in range(3)]
+        state.tracks[tid] = track
+    pts = places + rng.normal(0, 1, places.shape) * sigma[:, None] * np.array([1.0, 1.0, 0.2])
+    angle = rng.uniform(0, 2 * math.pi)
+    pushed = rng.choice(n, size=3, replace=False)
+    pts[pushed] += np.array([math.cos(angle), math.sin(angle), 0]) * rng.uniform(0.35, 0.5)
+    labels = MOVED_ALIKE_LABELS
+    return state, [Observation(id=f"o{k}", label=labels[k], centroid=tuple(p)) for k, p in enumerate(pts)]  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("seed", [371, 460, 701])
+def test_objects_the_memorys_frame_explains_speak_against_a_frame_error(seed: int) -> None:
+    # A frame shifted about 0.35 m explains the three pushed objects and the wandering ones; only the precise ones,
+    # which the memory's own frame explains, speak against it. Tested on its own inliers the shift was significant
+    # and the session held; tested on what either frame explains, it is verified. Over 1,000 such sessions (this
+    # generator) 12 were held before and 6 are now. Found among those 1,000.
+    state, observations = moved_alike(seed)
+    out = run_check(observations, state)
+    assert out.status is IntegrityStatus.VERIFIED, out.details()
