@@ -26,6 +26,14 @@ def _seeds(text: str) -> list[int]:
     return out
 
 
+def _stress_seeds(text: str) -> list[int]:
+    """`--stress --seeds`: a count N (seeds 1..N) or a list of seeds as `--simulate` takes them."""
+    try:
+        return list(range(1, int(text) + 1)) if text.strip().isdigit() else _seeds(text)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(f"not a seed count or list: {text!r}") from e
+
+
 def configure(parser: argparse.ArgumentParser) -> None:
     from ..evals.harness import METHODS
 
@@ -52,10 +60,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--seeds",
-        type=int,
+        type=_stress_seeds,
         default=None,
-        metavar="N",
-        help="--stress: seeds 1..N per level (default 5)",
+        metavar="N|LIST",
+        help="--stress: seeds 1..N per level (default 5), or a list of seeds (e.g. 6-25: scenes the suite's "
+        "figures were not made on)",
     )
     parser.add_argument("--quick", action="store_true", help="--stress: one seed and one level per family")
     parser.add_argument(
@@ -181,9 +190,9 @@ def _stress(args: argparse.Namespace) -> int:
     from ..errors import InputError
     from ..evals import stress
 
-    seeds = stress.DEFAULT_SEEDS if args.seeds is None else args.seeds
-    if seeds < 1:
-        raise InputError("--seeds must be at least 1", field="--seeds")
+    seeds = list(range(1, stress.DEFAULT_SEEDS + 1)) if args.seeds is None else args.seeds
+    if not seeds or min(seeds) < 0:
+        raise InputError("--seeds needs at least one seed, none negative", field="--seeds")
 
     def progress(jobs: list[tuple[stress.Family, stress.Level, int]]) -> object:
         bar = tqdm(jobs, desc="stress", unit="scene", file=sys.stderr)

@@ -23,7 +23,7 @@ import re
 import shutil
 import tempfile
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
@@ -295,18 +295,27 @@ def _add(total: dict[str, int], part: dict[str, int]) -> dict[str, int]:
     return {k: total.get(k, 0) + v for k, v in part.items()}
 
 
+def _seed_span(seeds: Sequence[int]) -> str:
+    """ "6-25" for a run of consecutive seeds, else the list."""
+    if list(seeds) == list(range(seeds[0], seeds[0] + len(seeds))):
+        return f"{seeds[0]}-{seeds[-1]}" if len(seeds) > 1 else str(seeds[0])
+    return ", ".join(map(str, seeds))
+
+
 def run_stress(
-    seeds: int = DEFAULT_SEEDS,
+    seeds: int | Sequence[int] = DEFAULT_SEEDS,
     *,
     quick: bool = False,
     families: Iterable[str] | None = None,
     workdir: Path | None = None,
     progress: Progress | None = None,
 ) -> StressReport:
-    """Every level of every family (or of `families`) over seeds 1..`seeds` (`quick`: one seed, the quick
-    levels); scenario folders and memories go to `workdir` (a temporary folder, removed, when None)."""
+    """Every level of every family (or of `families`) over seeds 1..`seeds`, or the seeds listed (`quick`: the
+    first seed, the quick levels); scenario folders and memories go to `workdir` (a temporary folder, removed,
+    when None)."""
     started = time.perf_counter()
-    seed_list = list(range(1, (1 if quick else seeds) + 1))
+    seed_list = list(range(1, seeds + 1)) if isinstance(seeds, int) else list(dict.fromkeys(seeds))
+    seed_list = seed_list[:1] if quick else seed_list
     levels = selected_levels(quick, families)
     results = {
         (f.name, lv.name): LevelResult(f.name, lv.name, dict(lv.options), seed_list, lv.generator) for f, lv in levels
@@ -397,7 +406,7 @@ def format_table(report: StressReport) -> str:
     seeds = report.seeds
     head = (
         f"Robustness suite: event F1 per method, {len(seeds)} seed{'s' if len(seeds) != 1 else ''} per level "
-        f"({seeds[0]}-{seeds[-1]}), exact retrieval (no Chroma), {report.seconds:.0f} s"
+        f"({_seed_span(seeds)}), exact retrieval (no Chroma), {report.seconds:.0f} s"
     )
     note = (
         "Tracks/object: tracks of `full` per true object (1.00: no fragmentation). Misaligned caught / healthy "

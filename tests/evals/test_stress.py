@@ -236,6 +236,16 @@ def test_a_family_filter_runs_only_the_named_families(tmp_path: Path) -> None:
         stress.run_stress(1, families=["yawn"])
 
 
+def test_the_suite_runs_on_the_seeds_listed(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # Other seeds than the figures were made on: the suite's levels met anew.
+    report = stress.run_stress([7, 4, 7], families=["default"], workdir=tmp_path)
+    assert [r.seeds for r in report.results] == [[7, 4]]
+    assert "2 seeds per level (7, 4)" in stress.format_table(report)
+    with pytest.raises(SystemExit):
+        main(["eval", "--stress", "--seeds", "2-x"])
+    assert "not a seed count or list: '2-x'" in capsys.readouterr().err
+
+
 def test_cli_stress_rejects_scenario_folders_and_seeds_without_stress(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
