@@ -245,6 +245,9 @@ GONE_CUES: tuple[tuple[str, float], ...] = (
     ("went away", 3),
     ("lost", 3),
     ("gone", 3),
+    ("for good", 3),
+    ("never came back", 3),
+    ("never returned", 3),
 )
 """Cue phrases of going missing (`disappearance` of one object, `missing_set` of all)."""
 
@@ -472,6 +475,15 @@ CUES: dict[str, tuple[tuple[str, float], ...]] = {
     ),
     "disappearance": GONE_CUES,
     "missing_set": GONE_CUES,  # the same words mark going missing; naming an object or not tells the two apart
+    "last_seen": (
+        ("last observ", 3),
+        ("last spot", 3),
+        ("last sight", 3),
+        ("recently observ", 3),
+        ("recently spot", 3),
+        ("recently seen", 3),
+        ("recently sight", 3),
+    ),
     "stable_set": (
         ("never moved", 4),
         ("never been moved", 4),

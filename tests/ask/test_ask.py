@@ -430,6 +430,20 @@ def test_reworded_questions_route_to_the_same_types(
     assert len(wrong) <= most_wrong, wrong
 
 
+@pytest.mark.parametrize(
+    ("question", "qtype"),
+    [
+        ("When did the robot last observe the white board?", "last_seen"),
+        ("When was the printer most recently sighted?", "last_seen"),
+        ("What has left the lab for good?", "missing_set"),
+        ("Which objects never came back?", "missing_set"),
+    ],
+)
+def test_a_sighting_asked_by_its_verb_and_what_left_for_good(memory: Memory, question: str, qtype: str) -> None:
+    # "last" alone reads as the last move; "left for good" as an inventory of what is left.
+    assert ask(memory, question, environment="lab").type == qtype
+
+
 def test_session_references_in_their_usual_forms() -> None:
     assert session_refs("in S1 and S10", 10) == [1, 10]
     assert session_refs("at Session 6", 10) == [6]
