@@ -296,7 +296,7 @@ def _add(total: dict[str, int], part: dict[str, int]) -> dict[str, int]:
 
 
 def _seed_span(seeds: Sequence[int]) -> str:
-    """ "6-25" for a run of consecutive seeds, else the list."""
+    """A run of consecutive seeds as "6-25", else the list."""
     if list(seeds) == list(range(seeds[0], seeds[0] + len(seeds))):
         return f"{seeds[0]}-{seeds[-1]}" if len(seeds) > 1 else str(seeds[0])
     return ", ".join(map(str, seeds))

@@ -441,9 +441,9 @@ def check(
             break
         idx = settled
     # The verdict is tested on what either frame explains. An object the memory's own frame explains and the frame
-    # error does not speaks against the error: out of sample (seeds 6-45 of the stress levels), healthy sessions in
-    # which a few objects moved alike, and noisy ones explained within their noise either way, were held as a
-    # 0.3 m shift that the frame error's own inliers alone showed as significant.
+    # error does not speaks against the error: on stress seeds other than the suite's (found on 6-25, checked on
+    # 26-45), healthy sessions in which a few objects moved alike, and noisy ones explained within their noise either
+    # way, were held as a 0.3 m shift that the frame error's own inliers alone showed as significant.
     explained, used = set(oi[idx].tolist()), set(ti[idx].tolist())
     against = [int(k) for k in id_idx if int(oi[k]) not in explained and int(ti[k]) not in used]
     idx = np.concatenate([idx, np.asarray(against, dtype=idx.dtype)])

@@ -19,15 +19,20 @@ LABELS = ["fridge", "sofa", "printer", "shelf", "desk", "cabinet", "white board"
 CENTRE = np.array([4.0, 3.0, 0.0])
 
 
+def stable_room(labels: list[str], places: np.ndarray, session: int = 1) -> EnvironmentState:
+    """Stable tracks T0001... of these labels at these places, last set in `session`."""
+    state = EnvironmentState("room", last_session=session, last_applied_session=session)
+    for k, label in enumerate(labels):
+        tid = f"T{k + 1:04d}"
+        state.tracks[tid] = TrackState(tid, label, 1, 0.05, 0.05, Status.PRESENT, tuple(places[k]), session)  # type: ignore[arg-type]
+    return state
+
+
 def room(n: int = 9, seed: int = 0) -> tuple[EnvironmentState, np.ndarray]:
     """Stable tracks spread over an 8 x 6 m room."""
     rng = np.random.default_rng(seed)
     places = np.column_stack([rng.uniform(0.5, 7.5, n), rng.uniform(0.5, 5.5, n), rng.uniform(0.2, 1.0, n)])
-    state = EnvironmentState("room", last_session=1, last_applied_session=1)
-    for k in range(n):
-        tid = f"T{k + 1:04d}"
-        state.tracks[tid] = TrackState(tid, LABELS[k], 1, 0.05, 0.05, Status.PRESENT, tuple(places[k]), 1)  # type: ignore[arg-type]
-    return state, places
+    return stable_room(LABELS[:n], places), places
 
 
 def observe(places: np.ndarray, corr: RigidCorrection | None, noise: float, seed: int) -> list[Observation]:
@@ -144,11 +149,7 @@ def look_alike_room() -> tuple[EnvironmentState, np.ndarray, list[str]]:
     labels = ["mug", "mug", "chair", "chair", "crate", "crate", "lamp", "lamp", "fridge"]
     places = np.array([[1, 1], [6, 5], [2, 4], [7, 1.5], [3.5, 0.8], [5, 3.5], [0.8, 5], [4, 5.2], [7.2, 4]])
     places = np.column_stack([places, np.full(len(places), 0.5)])
-    state = EnvironmentState("room", last_session=1, last_applied_session=1)
-    for k, label in enumerate(labels):
-        tid = f"T{k + 1:04d}"
-        state.tracks[tid] = TrackState(tid, label, 1, 0.05, 0.05, Status.PRESENT, tuple(places[k]), 1)  # type: ignore[arg-type]
-    return state, places, labels
+    return stable_room(labels, places), places, labels
 
 
 def test_a_frame_error_look_alikes_agree_on_is_held_when_the_memorys_frame_explains_nothing() -> None:
@@ -455,18 +456,15 @@ def moved_alike(seed: int) -> tuple[EnvironmentState, list[Observation]]:
     n = len(MOVED_ALIKE_LABELS)
     places = np.column_stack([rng.uniform(0.5, 7.5, n), rng.uniform(0.5, 5.5, n), rng.uniform(0.2, 1.0, n)])
     sigma = np.where(np.arange(n) % 4 == 0, 0.03, 0.15)
-    state = EnvironmentState("room", last_session=3, last_applied_session=3)
-    for k in range(n):
-        tid = f"T{k + 1:04d}"
-        track = TrackState(tid, MOVED_ALIKE_LABELS[k], 1, 0.05, 0.05, Status.PRESENT, tuple(places[k]), 3)  # type: ignore[arg-type]
-        track.residuals_m = [round(float(np.linalg.norm(rng.normal(0, sigma[k], 3))), 3) for _ in range(3)]
-        state.tracks[tid] = track
+    state = stable_room(MOVED_ALIKE_LABELS, places, session=3)
+    for track, s in zip(state.tracks.values(), sigma, strict=True):
+        track.residuals_m = [round(float(np.linalg.norm(rng.normal(0, s, 3))), 3) for _ in range(3)]
     pts = places + rng.normal(0, 1, places.shape) * sigma[:, None] * np.array([1.0, 1.0, 0.2])
     angle = rng.uniform(0, 2 * math.pi)
     pushed = rng.choice(n, size=3, replace=False)
     pts[pushed] += np.array([math.cos(angle), math.sin(angle), 0]) * rng.uniform(0.35, 0.5)
-    labels = MOVED_ALIKE_LABELS
-    return state, [Observation(id=f"o{k}", label=labels[k], centroid=tuple(p)) for k, p in enumerate(pts)]  # type: ignore[arg-type]
+    seen = zip(MOVED_ALIKE_LABELS, pts, strict=True)
+    return state, [Observation(id=f"o{k}", label=lab, centroid=tuple(p)) for k, (lab, p) in enumerate(seen)]  # type: ignore[arg-type]
 
 
 @pytest.mark.parametrize("seed", [371, 460, 701])
