@@ -29,8 +29,11 @@ look-alike's. Each sample therefore records how many independent sightings its t
 single-sighting one times sqrt(n / (1 + (n - 1) rho)), rho being the cosine between two single sightings of one
 object (`single_look_cos`; the blend's noise shrinks with n). Every cosine, sampled or scored, is brought back to
 one sighting before the posterior is read, so a track seen once is judged by what a sighting of it can look like.
-rho is learnt: the value that separates the samples best (AUC), and 1 (no correction) unless it separates them
-clearly better, since an embedder whose sighting noise does not average out gains nothing from blending.
+rho is measured on the positives: each implies one (the root of cos = rho / sqrt(rho + (1 - rho) / n)), and their
+median is robust to a wrong pair among them. It stays 1 (no correction) where the positives' cosines do not grow
+with their tracks' sightings (a constant fits them better than the blending curve): an embedder whose sighting
+noise does not average out gains nothing from blending. (Choosing rho by the samples' AUC instead picked values
+far from the positives' own, 0.25 where they showed 0.9, on the few look-alike negatives it had to go by.)
 
 Samples are bounded (the most recent are kept), so the calibration follows an embedder or a light that drifts
 over months; the store persists them with the memory. The two samples are chosen from each session by
@@ -52,8 +55,6 @@ POSITIVE_PRIOR = 10.0
 COMPATIBLE_PRIOR = 2.0
 """Label-compatible negatives weigh alpha = m / (m + COMPATIBLE_PRIOR) of the negative distribution: they are
 the confusions that matter (every candidate has a compatible label), and few of them soon outweigh the rest."""
-GAIN_MIN_AUC = 0.005
-"""A correction for blended track appearances is adopted only when it raises the samples' AUC by this much."""
 
 Sample = tuple[float, float]
 """(cosine, effective looks of the track's appearance)."""
@@ -92,6 +93,13 @@ class CalibrationSamples:
             out.looks[kind] = (self.looks_of(kind) + [n for _, n in new])[-bound:]
         return out
 
+    def of_other_labels(self) -> CalibrationSamples:
+        """These samples without the label-compatible negatives: what a cosine means against objects of other
+        labels (the question when an observation may be a track under another name)."""
+        out = CalibrationSamples(list(self.positives), list(self.negatives), [])
+        out.looks = {k: list(v) for k, v in self.looks.items() if k != "compatible_negatives"}
+        return out
+
     def to_json(self) -> dict[str, Any]:
         out: dict[str, Any] = {kind: [round(x, 4) for x in getattr(self, kind)] for kind in KINDS}
         out["looks"] = {kind: [round(x, 3) for x in self.looks[kind]] for kind in KINDS if kind in self.looks}
@@ -127,27 +135,28 @@ def _to_one_look(cosines: np.ndarray, looks: np.ndarray, rho: float) -> np.ndarr
     return np.asarray(cosines * np.sqrt((1.0 + (looks - 1.0) * rho) / looks))
 
 
-def _blending_gain(samples: CalibrationSamples, neg_w: np.ndarray) -> float:
-    """rho: the single-sighting cosine under which the samples, brought back to one sighting, separate positives
-    from negatives best (ROC AUC over a grid of rho). 1 (no correction) unless a correction separates them
-    better by `GAIN_MIN_AUC`: an embedder whose sighting noise does not average out gains nothing from blending,
-    and the correction must not invent a gain."""
-    looks = [np.asarray(samples.looks_of(kind), dtype=np.float64) for kind in KINDS]
-    raw = [np.asarray(getattr(samples, kind), dtype=np.float64) for kind in KINDS]
-    if all(np.all(n <= 1.0) for n in looks):
+def _implied_rho(cosine: float, looks: float) -> float:
+    """The single-sighting cosine rho under which a sighting sits at `cosine` to a blend of `looks` sightings of
+    its object: the root of cosine = rho / sqrt(rho + (1 - rho) / looks)."""
+    c2, inv = max(cosine, 1e-3) ** 2, 1.0 / looks
+    return (c2 * (1.0 - inv) + math.sqrt((c2 * (1.0 - inv)) ** 2 + 4.0 * c2 * inv)) / 2.0
+
+
+def _single_look_cos(samples: CalibrationSamples) -> float:
+    """rho, measured on the positives: the median of what each implies (robust to a wrong pair among them), if
+    the positives' cosines do grow with their tracks' sightings as blending predicts; 1 (no correction) if a
+    cosine that does not depend on the sightings fits them better (an embedder whose sighting noise does not
+    average out gains nothing from blending, and the correction must not invent a gain). Both readings have one
+    parameter, so the better fit (least absolute deviation) decides."""
+    cos = np.asarray(samples.positives, dtype=np.float64)
+    looks = np.asarray(samples.looks_of("positives"), dtype=np.float64)
+    if not len(cos) or np.all(looks <= 1.0):
         return 1.0
-
-    def auc(rho: float) -> float:
-        pos, neg, comp = (_to_one_look(c, n, rho) for c, n in zip(raw, looks, strict=True))
-        return _auc(pos, np.concatenate([neg, comp]), neg_w)
-
-    plain = auc(1.0)
-    best, best_auc = 1.0, plain + GAIN_MIN_AUC
-    for rho in np.linspace(0.95, 0.05, 19):
-        a = auc(float(rho))
-        if a > best_auc:
-            best, best_auc = float(rho), a
-    return best
+    rho = float(np.clip(np.median([_implied_rho(c, n) for c, n in zip(cos, looks, strict=True)]), 0.05, 1.0))
+    blended = rho / np.sqrt(rho + (1.0 - rho) / looks)
+    if np.sum(np.abs(cos - blended)) < np.sum(np.abs(cos - np.median(cos))):
+        return rho
+    return 1.0
 
 
 GRID = np.linspace(-1.0, 1.0, 201)
@@ -217,7 +226,7 @@ class Calibration:
         alpha = n_comp / (n_comp + COMPATIBLE_PRIOR) if n_neg else 1.0
         neg_w = np.concatenate([np.full(n_neg, (1.0 - alpha) / max(n_neg, 1)), np.full(n_comp, alpha / max(n_comp, 1))])
         # Every cosine as against a single sighting, so that tracks seen once and tracks seen often share a scale.
-        rho = _blending_gain(samples, neg_w)
+        rho = _single_look_cos(samples)
         pos, neg_all, comp = (
             _to_one_look(arr(getattr(samples, kind)), arr(samples.looks_of(kind)), rho) for kind in KINDS
         )

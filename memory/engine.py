@@ -129,6 +129,7 @@ def process_session(
     # themselves are scored by what earlier sessions taught, so that no sample calibrates its own decision.
     samples = new.calibration
     calibrations = [samples.fit()] * len(observations)
+    across = [samples.of_other_labels().fit()] * len(observations)
     env_sigma = environment_sigma_m(t.residuals_m for t in state.tracks.values())
     if config.use_reid and any(e is not None for e in embs):
         pos, neg, comp = collect_samples(
@@ -141,9 +142,10 @@ def process_session(
             config.reid.appearance_rate,
         )
         samples = samples.extended([pos[i] for i in sorted(pos)], neg, comp)
-        learned = samples.fit()
+        learned, learned_across = samples.fit(), samples.of_other_labels().fit()
         calibrations = [calibrations[i] if i in pos else learned for i in range(len(observations))]
-    assoc = associate(new, idx, observations, embs, config, judge, retriever, labels, calibrations)
+        across = [across[i] if i in pos else learned_across for i in range(len(observations))]
+    assoc = associate(new, idx, observations, embs, config, judge, retriever, labels, calibrations, across)
     labels_seen = Counter(o.label for o in session.observations)
     record = SessionRecord(
         environment=session.environment,

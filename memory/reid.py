@@ -235,10 +235,12 @@ def associate(
     retriever: Retriever | None = None,
     labels: LabelMatcher | None = None,
     calibrations: Sequence[Calibration] | None = None,
+    across_labels: Sequence[Calibration] | None = None,
 ) -> AssociationResult:
     """Re-identify a session's observations. `calibrations` (one per observation) give appearance its meaning
-    here (without them, appearance carries no weight); `labels` decides label compatibility (keys only
-    without one)."""
+    here (without them, appearance carries no weight); `across_labels` its meaning against objects of other
+    labels, for an observation that may be a track under another name (default: `calibrations`); `labels`
+    decides label compatibility (keys only without one)."""
     rc = config.reid
     labels = labels or LabelMatcher()
     if calibrations is None:
@@ -325,7 +327,7 @@ def associate(
             result.assignments.append(
                 Assignment(obs, Decision.HOLD, None, s, rule, held_track_id=proposed, evidence=explain)
             )
-    _relabel(state, session_index, observations, embeddings, result, labels, calibrations, rc, fixed_v)
+    _relabel(state, session_index, observations, embeddings, result, labels, across_labels or calibrations, rc, fixed_v)
     return result
 
 
@@ -344,7 +346,9 @@ def _relabel(
     that this session has not seen stands, is that track when everything but the label says so (a score that
     matches outright, and informative calibrated appearance that finds the two more likely one object than two),
     one to one. The text model misses synonyms a detector uses (rucksack / backpack at 0.36, shelves / bookcase at
-    0.60), and an object renamed in place would otherwise disappear while a twin appeared on its spot."""
+    0.60), and an object renamed in place would otherwise disappear while a twin appeared on its spot. Appearance
+    is read against objects of other labels (`calibrations` are those): the other story is another object standing
+    there under its own name, not a look-alike of the track's label."""
     taken = {a.track_id for a in result.assignments if a.track_id} | {
         a.held_track_id for a in result.assignments if a.held_track_id
     }

@@ -126,6 +126,34 @@ def test_a_track_seen_once_is_judged_by_what_one_sighting_of_it_looks_like() -> 
     assert flat.posterior(typical) < fitted.posterior(typical, looks=1.0)
 
 
+def test_the_single_sighting_cosine_is_read_from_the_positives_not_from_a_few_look_alikes() -> None:
+    # Sightings of one object sit at cosine 0.9 to one another; tracks seen once and ten times; a few positives
+    # are wrong pairs (a look-alike that replaced the object), and only 14 look-alikes were ever seen apart: too
+    # few for their separation to say which correction is right, while the positives show it directly.
+    rng = np.random.default_rng(11)
+    dim, rho, rate = 64, 0.9, 0.3
+    objects = rng.normal(size=(200, dim))
+    objects = 0.9 * objects[0] + 0.3 * objects / np.linalg.norm(objects, axis=1, keepdims=True)
+    objects /= np.linalg.norm(objects, axis=1, keepdims=True)
+    pos: list[tuple[float, float]] = []
+    neg: list[tuple[float, float]] = []
+    for k in range(60):
+        blends = 1 if k % 2 else 10
+        seen = _sightings(rng, objects[2 * k], blends + 1, rho)
+        appearance = seen[0]
+        for x in seen[1:blends]:
+            appearance = (1 - rate) * appearance + rate * x
+        appearance /= np.linalg.norm(appearance)
+        n = effective_looks(blends, rate)
+        wrong = k % 20 == 0
+        probe = _sightings(rng, objects[2 * k + 1], 1, rho)[0] if wrong else seen[blends]
+        pos.append((float(probe @ appearance), n))
+        if k < 14:
+            neg.append((float(_sightings(rng, objects[2 * k + 1], 1, rho)[0] @ appearance), n))
+    fitted = CalibrationSamples().extended(pos, [], neg).fit()
+    assert abs(fitted.single_look_cos - rho) < 0.03
+
+
 def test_no_gain_from_blending_is_invented_where_the_positives_show_none() -> None:
     # An embedder whose sighting noise does not average out: much-seen tracks match no better than once-seen ones.
     rng = np.random.default_rng(4)

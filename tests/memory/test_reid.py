@@ -161,3 +161,34 @@ def test_evidence_is_stored_with_each_decision() -> None:
     assert set(cand) >= {"E1", "E2", "E3", "E4", "E5", "score"}
     assert rec.evidence["rule"] == "clear evidence"
     assert abs(cand["score"] - rec.score) < 1e-6
+
+
+def test_a_renamed_object_is_recognised_where_look_alikes_of_one_label_keep_appearance_weak() -> None:
+    # Five boxes that look all but alike (and are seen with noise) keep appearance weak among boxes: their
+    # sightings sit as close to the other boxes as to themselves. Against objects of other labels it is clear,
+    # and that is the question for a backpack seen in its place as a "rucksack": the other story is another
+    # object standing there under its own name, not another box.
+    box = look(60)
+
+    def seen(k: int, bag: dict) -> list[dict]:  # type: ignore[type-arg]
+        boxes = [
+            obs(
+                f"b{j}-{k}",
+                "box",
+                (4.0 + 2 * j, 6.0, 0.5),
+                look(300 + 17 * k + j, like=look(70 + j, like=box, cos=0.99), cos=0.9),
+            )
+            for j in range(5)
+        ]
+        return [bag, *context(k)[:5], *boxes]
+
+    history = [session(k, seen(k, obs(f"bp{k}", "backpack", (1, 1, 0.2), look(20)))) for k in (1, 2, 3)]
+    state, outs = run(*history)
+    assert state.calibration.fit().informativeness < 0.5 < state.calibration.of_other_labels().fit().informativeness
+    backpack = track_of(outs[0], "bp1")
+    same = process_session(
+        state, session(4, seen(4, obs("rs4", "rucksack", (1.05, 1, 0.2), look(21, like=look(20), cos=0.97))))
+    )
+    assert track_of(same, "rs4") == backpack
+    other = process_session(state, session(4, seen(4, obs("rs4", "rucksack", (1.05, 1, 0.2), look(22)))))
+    assert track_of(other, "rs4") != backpack
