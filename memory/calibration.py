@@ -135,11 +135,11 @@ def _to_one_look(cosines: np.ndarray, looks: np.ndarray, rho: float) -> np.ndarr
     return np.asarray(cosines * np.sqrt((1.0 + (looks - 1.0) * rho) / looks))
 
 
-def _implied_rho(cosine: float, looks: float) -> float:
-    """The single-sighting cosine rho under which a sighting sits at `cosine` to a blend of `looks` sightings of
+def _implied_rho(cosines: np.ndarray, looks: np.ndarray) -> np.ndarray:
+    """The single-sighting cosine rho under which a sighting sits at each cosine to a blend of `looks` sightings of
     its object: the root of cosine = rho / sqrt(rho + (1 - rho) / looks)."""
-    c2, inv = max(cosine, 1e-3) ** 2, 1.0 / looks
-    return (c2 * (1.0 - inv) + math.sqrt((c2 * (1.0 - inv)) ** 2 + 4.0 * c2 * inv)) / 2.0
+    c2, inv = np.maximum(cosines, 1e-3) ** 2, 1.0 / looks
+    return np.asarray((c2 * (1.0 - inv) + np.sqrt((c2 * (1.0 - inv)) ** 2 + 4.0 * c2 * inv)) / 2.0)
 
 
 def _single_look_cos(samples: CalibrationSamples) -> float:
@@ -152,7 +152,7 @@ def _single_look_cos(samples: CalibrationSamples) -> float:
     looks = np.asarray(samples.looks_of("positives"), dtype=np.float64)
     if not len(cos) or np.all(looks <= 1.0):
         return 1.0
-    rho = float(np.clip(np.median([_implied_rho(c, n) for c, n in zip(cos, looks, strict=True)]), 0.05, 1.0))
+    rho = float(np.clip(np.median(_implied_rho(cos, looks)), 0.05, 1.0))
     blended = rho / np.sqrt(rho + (1.0 - rho) / looks)
     if np.sum(np.abs(cos - blended)) < np.sum(np.abs(cos - np.median(cos))):
         return rho

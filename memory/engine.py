@@ -28,6 +28,7 @@ from ..models import (
 )
 from . import volatility as vol
 from .anchor_noise import footprint, own_noise, size_prior
+from .calibration import Calibration, CalibrationSamples
 from .frame import vertical_axis
 from .geometry import Box6, as_vec3, unit
 from .integrity import IntegrityCheck, RigidCorrection, check
@@ -128,8 +129,8 @@ def process_session(
     # Calibration learns from this session's unambiguous pairs before the others are scored; those pairs
     # themselves are scored by what earlier sessions taught, so that no sample calibrates its own decision.
     samples = new.calibration
-    calibrations = [samples.fit()] * len(observations)
-    across = [samples.of_other_labels().fit()] * len(observations)
+    earlier = _fits(samples)
+    chosen = [earlier] * len(observations)
     env_sigma = environment_sigma_m(t.residuals_m for t in state.tracks.values())
     if config.use_reid and any(e is not None for e in embs):
         pos, neg, comp = collect_samples(
@@ -142,9 +143,9 @@ def process_session(
             config.reid.appearance_rate,
         )
         samples = samples.extended([pos[i] for i in sorted(pos)], neg, comp)
-        learned, learned_across = samples.fit(), samples.of_other_labels().fit()
-        calibrations = [calibrations[i] if i in pos else learned for i in range(len(observations))]
-        across = [across[i] if i in pos else learned_across for i in range(len(observations))]
+        learned = _fits(samples)
+        chosen = [earlier if i in pos else learned for i in range(len(observations))]
+    calibrations, across = [c for c, _ in chosen], [a for _, a in chosen]
     assoc = associate(new, idx, observations, embs, config, judge, retriever, labels, calibrations, across)
     labels_seen = Counter(o.label for o in session.observations)
     record = SessionRecord(
@@ -231,6 +232,11 @@ def process_session(
         changed_tracks=changed,
         label_pairs=dict(labels.added),
     )
+
+
+def _fits(samples: CalibrationSamples) -> tuple[Calibration, Calibration]:
+    """The calibration, and the one against objects of other labels (what relabelling asks)."""
+    return samples.fit(), samples.of_other_labels().fit()
 
 
 def _size_prior(
