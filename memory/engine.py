@@ -132,13 +132,17 @@ def process_session(
     earlier = _fits(samples)
     chosen = [earlier] * len(observations)
     env_sigma = environment_sigma_m(t.residuals_m for t in state.tracks.values())
+
+    def tolerance(t: TrackState) -> float:
+        return tolerance_m(config, t.volatility, t.residuals_m, env_sigma)
+
     if config.use_reid and any(e is not None for e in embs):
         pos, neg, comp = collect_samples(
             new,
             observations,
             embs,
             labels,
-            lambda t: tolerance_m(config, t.volatility, t.residuals_m, env_sigma),
+            tolerance,
             idx,
             config.reid.appearance_rate,
         )
@@ -146,7 +150,7 @@ def process_session(
         learned = _fits(samples)
         chosen = [earlier if i in pos else learned for i in range(len(observations))]
     calibrations, across = [c for c, _ in chosen], [a for _, a in chosen]
-    assoc = associate(new, idx, observations, embs, config, judge, retriever, labels, calibrations, across)
+    assoc = associate(new, idx, observations, embs, config, judge, retriever, labels, calibrations, across, tolerance)
     labels_seen = Counter(o.label for o in session.observations)
     record = SessionRecord(
         environment=session.environment,

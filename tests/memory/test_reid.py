@@ -163,24 +163,28 @@ def test_evidence_is_stored_with_each_decision() -> None:
     assert abs(cand["score"] - rec.score) < 1e-6
 
 
+def alike_boxes(k: int) -> list[dict]:  # type: ignore[type-arg]
+    """Five boxes that look all but alike (seen with noise): look-alikes seen apart that keep appearance weak
+    here (informativeness below 0.5), with objects of other labels that calibrate it."""
+    box = look(60)
+    return context(k)[:5] + [
+        obs(
+            f"b{j}-{k}",
+            "box",
+            (4.0 + 2 * j, 6.0, 0.5),
+            look(300 + 17 * k + j, like=look(70 + j, like=box, cos=0.99), cos=0.9),
+        )
+        for j in range(5)
+    ]
+
+
 def test_a_renamed_object_is_recognised_where_look_alikes_of_one_label_keep_appearance_weak() -> None:
     # Five boxes that look all but alike (and are seen with noise) keep appearance weak among boxes: their
     # sightings sit as close to the other boxes as to themselves. Against objects of other labels it is clear,
     # and that is the question for a backpack seen in its place as a "rucksack": the other story is another
     # object standing there under its own name, not another box.
-    box = look(60)
-
     def seen(k: int, bag: dict) -> list[dict]:  # type: ignore[type-arg]
-        boxes = [
-            obs(
-                f"b{j}-{k}",
-                "box",
-                (4.0 + 2 * j, 6.0, 0.5),
-                look(300 + 17 * k + j, like=look(70 + j, like=box, cos=0.99), cos=0.9),
-            )
-            for j in range(5)
-        ]
-        return [bag, *context(k)[:5], *boxes]
+        return [bag, *alike_boxes(k)]
 
     history = [session(k, seen(k, obs(f"bp{k}", "backpack", (1, 1, 0.2), look(20)))) for k in (1, 2, 3)]
     state, outs = run(*history)
@@ -192,3 +196,36 @@ def test_a_renamed_object_is_recognised_where_look_alikes_of_one_label_keep_appe
     assert track_of(same, "rs4") == backpack
     other = process_session(state, session(4, seen(4, obs("rs4", "rucksack", (1.05, 1, 0.2), look(22)))))
     assert track_of(other, "rs4") != backpack
+
+
+def bag_history() -> tuple:  # type: ignore[type-arg]
+    state, outs = run(
+        *[session(k, [obs(f"bp{k}", "backpack", (1, 1, 0.2), look(20)), *alike_boxes(k)]) for k in (1, 2, 3)]
+    )
+    assert state.calibration.fit().informativeness < 0.5
+    return state, track_of(outs[0], "bp1")
+
+
+def test_a_look_alike_arriving_where_its_label_left_is_not_the_one_that_left() -> None:
+    # The only backpack is not seen, and a backpack that calibrated appearance all but rules out stands 2.5 m away.
+    # Place and label alone (the only backpack for the only backpack track) would make it a move; in a room that has
+    # shown objects of one label apart, it is another backpack. Weak appearance (the boxes) does not excuse that:
+    # the calibrated cosine is what rules it out, not how well appearance ranks the boxes.
+    state, backpack = bag_history()
+    other = process_session(state, session(4, [obs("bp4", "backpack", (3.5, 1, 0.2), look(22)), *alike_boxes(4)]))
+    assert track_of(other, "bp4") != backpack
+    assert {e.type for e in other.events if e.track_id == backpack} == {EventType.DISAPPEAR}
+    same = process_session(
+        state, session(4, [obs("bp4", "backpack", (3.5, 1, 0.2), look(21, like=look(20), cos=0.97)), *alike_boxes(4)])
+    )
+    assert track_of(same, "bp4") == backpack
+    assert {e.type for e in same.events if e.track_id == backpack} == {EventType.MOVE}
+
+
+def test_a_poor_sighting_in_the_objects_own_place_is_not_ruled_out_by_appearance() -> None:
+    # The same look as above, but where the backpack stood: a bad crop or new light is likelier there than a
+    # look-alike taking its exact place, so appearance only weighs and place keeps the track.
+    state, backpack = bag_history()
+    out = process_session(state, session(4, [obs("bp4", "backpack", (1.05, 1, 0.2), look(22)), *alike_boxes(4)]))
+    assert track_of(out, "bp4") == backpack
+    assert {e.type for e in out.events if e.track_id == backpack} == {EventType.NONE}
