@@ -279,6 +279,7 @@ def associate(
     lone = _lone_pairs(state, observations, labels)
     pair: dict[tuple[int, str], ev.Evidence] = {}
     edges: dict[tuple[int, str], float] = {}
+    vetoed: set[tuple[int, str]] = set()
     for i, (obs, tids) in enumerate(zip(observations, cands, strict=True)):
         for tid in tids:
             track = state.tracks[tid]
@@ -287,7 +288,11 @@ def associate(
             )
             pair[(i, tid)] = e
             s = e.score(rc)
-            if s >= rc.reject_score and not _vetoed(e, calibrations[i], track, tolerance, rc):
+            if s < rc.reject_score:
+                continue
+            if _vetoed(e, calibrations[i], track, tolerance, rc):
+                vetoed.add((i, tid))
+            else:
                 edges[(i, tid)] = s
 
     assigned = _assign(edges, len(observations))
@@ -304,14 +309,14 @@ def associate(
         if proposed is None:
             why = "no candidate track of this label" if not cands[i] else "no admissible candidate"
             result.assignments.append(
-                Assignment(obs, Decision.NEW_TRACK, rule=why, evidence=_explain(i, cands[i], pair, rc))
+                Assignment(obs, Decision.NEW_TRACK, rule=why, evidence=_explain(i, cands[i], pair, rc, vetoed))
             )
             continue
         s = edges[(i, proposed)]
         e = pair[(i, proposed)]
         competitors = [x for x, t in row_best[i] if t != proposed] + [x for x, j in col_best[proposed] if j != i]
         margin = s - max(competitors) if competitors else s
-        explain = _explain(i, cands[i], pair, rc)
+        explain = _explain(i, cands[i], pair, rc, vetoed)
         explain["margin"] = round(margin, 4)
         # Calibrated appearance must not say "more likely another object" for a hard rule to match.
         clear_look = e.e_feature is None or e.feature_factor == 0.0 or e.e_feature >= 0.5
@@ -406,9 +411,21 @@ def _relabel(
             )
 
 
-def _explain(i: int, tids: Sequence[str], pair: dict[tuple[int, str], ev.Evidence], rc: Any) -> dict[str, Any]:
+def _explain(
+    i: int,
+    tids: Sequence[str],
+    pair: dict[tuple[int, str], ev.Evidence],
+    rc: Any,
+    vetoed: set[tuple[int, str]],
+) -> dict[str, Any]:
+    """The best candidates' evidence; `vetoed` marks those the appearance veto made inadmissible."""
     scored = sorted(((pair[(i, t)].score(rc), t) for t in tids), reverse=True)[:5]
-    return {"candidates": [{"track_id": t, **pair[(i, t)].as_dict(rc)} for _, t in scored]}
+    return {
+        "candidates": [
+            {"track_id": t, **pair[(i, t)].as_dict(rc), **({"vetoed": True} if (i, t) in vetoed else {})}
+            for _, t in scored
+        ]
+    }
 
 
 def _case(

@@ -215,6 +215,9 @@ def test_a_look_alike_arriving_where_its_label_left_is_not_the_one_that_left() -
     other = process_session(state, session(4, [obs("bp4", "backpack", (3.5, 1, 0.2), look(22)), *alike_boxes(4)]))
     assert track_of(other, "bp4") != backpack
     assert {e.type for e in other.events if e.track_id == backpack} == {EventType.DISAPPEAR}
+    record = next(o for o in other.observations if o.observation_id == "bp4")
+    cand = next(c for c in record.evidence["candidates"] if c["track_id"] == backpack)
+    assert record.evidence["rule"] == "no admissible candidate" and cand["vetoed"] and cand["E3"] < 0.1
     same = process_session(
         state, session(4, [obs("bp4", "backpack", (3.5, 1, 0.2), look(21, like=look(20), cos=0.97)), *alike_boxes(4)])
     )
