@@ -47,13 +47,11 @@ class ReidConfig:
     """Ablation switch: False ignores embeddings (re-identification on label and geometry alone)."""
     appearance_trusted_above: float = 0.5
     """Calibrated informativeness (ltmem.memory.calibration) from which appearance is trusted to pre-filter
-    candidates (top k plus the tracks nearby; below it every compatible track is a candidate) and to relabel."""
+    candidates (top k plus the tracks nearby; below it every compatible track is a candidate) and to veto."""
     appearance_veto_posterior: float = 0.1
-    """A pair whose calibrated P(same | cosine) is below this is inadmissible, once the environment has shown
-    objects of one label apart (a label-compatible negative), where the track would have moved to the observation
-    (beyond its motion tolerance); a calibration on fewer than 9 samples of either kind cannot go below it..."""
+    """With trusted appearance, a pair whose calibrated P(same | cosine) is below this is inadmissible..."""
     appearance_veto_min_compatible: int = 10
-    """...and in the track's own place too with trusted appearance and this many label-compatible negatives."""
+    """...once the calibration holds at least this many label-compatible negatives (look-alikes seen apart)."""
     exhaustive_up_to: int = 50
     """Without trusted appearance every compatible track is a candidate while there are at most this many; in a
     larger pool the top k by appearance and the tracks nearby are (the assignment would grow quadratically)."""

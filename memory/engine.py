@@ -132,17 +132,13 @@ def process_session(
     earlier = _fits(samples)
     chosen = [earlier] * len(observations)
     env_sigma = environment_sigma_m(t.residuals_m for t in state.tracks.values())
-
-    def tolerance(t: TrackState) -> float:
-        return tolerance_m(config, t.volatility, t.residuals_m, env_sigma)
-
     if config.use_reid and any(e is not None for e in embs):
         pos, neg, comp = collect_samples(
             new,
             observations,
             embs,
             labels,
-            tolerance,
+            lambda t: tolerance_m(config, t.volatility, t.residuals_m, env_sigma),
             idx,
             config.reid.appearance_rate,
         )
@@ -150,7 +146,7 @@ def process_session(
         learned = _fits(samples)
         chosen = [earlier if i in pos else learned for i in range(len(observations))]
     calibrations, across = [c for c, _ in chosen], [a for _, a in chosen]
-    assoc = associate(new, idx, observations, embs, config, judge, retriever, labels, calibrations, across, tolerance)
+    assoc = associate(new, idx, observations, embs, config, judge, retriever, labels, calibrations, across)
     labels_seen = Counter(o.label for o in session.observations)
     record = SessionRecord(
         environment=session.environment,

@@ -15,7 +15,7 @@
 from __future__ import annotations
 
 from collections import Counter, defaultdict
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -29,7 +29,6 @@ from .calibration import Calibration, effective_looks
 from .geometry import distance
 from .judge import CandidateEvidence, Judge, JudgeCase
 from .labels import LabelMatcher, label_key
-from .policy import tolerance_m
 from .state import EnvironmentState, TrackState
 
 
@@ -173,27 +172,16 @@ def _lone_pairs(state: EnvironmentState, observations: Sequence[Observation], la
     return out
 
 
-def _vetoed(
-    e: ev.Evidence, calibration: Calibration, track: TrackState, tolerance: Callable[[TrackState], float], rc: Any
-) -> bool:
-    """Calibrated appearance all but rules the pair out (P(same | cosine) below the veto, which a fit on few samples
-    cannot reach), in an environment that has shown objects of one label apart (label-compatible negatives: a
-    look-alike is a story it has seen; where every label names one object, an observation of it is that object
-    however it looks, and appearance only weighs). Then it is another object where the track would have moved here
-    (beyond its motion tolerance), however weak appearance is overall: how well it ranks look-alikes says little
-    about a cosine that no sighting of one object reaches. In the track's own place a poor sighting (a bad crop,
-    new light) is likelier than a look-alike taking its exact place, so there it takes trusted appearance and
-    look-alikes seen apart often."""
-    if e.e_feature is None or e.feature_factor == 0.0 or e.e_feature >= rc.appearance_veto_posterior:
-        return False
-    if calibration.compatible_negatives == 0:
-        return False
-    if (
-        e.feature_factor >= rc.appearance_trusted_above
+def _vetoed(e: ev.Evidence, calibration: Calibration, rc: Any) -> bool:
+    """Calibrated, informative appearance all but rules the pair out: another object, wherever it stands. Only
+    once the environment has shown look-alike candidates apart (label-compatible negatives): that objects of
+    different classes look different says little about two objects of one label."""
+    return (
+        e.e_feature is not None
+        and e.feature_factor >= rc.appearance_trusted_above
         and calibration.compatible_negatives >= rc.appearance_veto_min_compatible
-    ):
-        return True
-    return e.distance_m > tolerance(track)
+        and e.e_feature < rc.appearance_veto_posterior
+    )
 
 
 def _components(n_obs: int, edges: dict[tuple[int, str], float]) -> list[tuple[list[int], list[str]]]:
@@ -248,19 +236,12 @@ def associate(
     labels: LabelMatcher | None = None,
     calibrations: Sequence[Calibration] | None = None,
     across_labels: Sequence[Calibration] | None = None,
-    tolerance: Callable[[TrackState], float] | None = None,
 ) -> AssociationResult:
     """Re-identify a session's observations. `calibrations` (one per observation) give appearance its meaning
     here (without them, appearance carries no weight); `across_labels` its meaning against objects of other
     labels, for an observation that may be a track under another name (default: `calibrations`); `labels`
-    decides label compatibility (keys only without one); `tolerance` is a track's motion tolerance (default:
-    from its own noise, without the environment's)."""
+    decides label compatibility (keys only without one)."""
     rc = config.reid
-
-    def own_tolerance(t: TrackState) -> float:
-        return tolerance_m(config, t.volatility, t.residuals_m)
-
-    tolerance = tolerance or own_tolerance
     labels = labels or LabelMatcher()
     if calibrations is None:
         calibrations = [Calibration()] * len(observations)
@@ -290,7 +271,7 @@ def associate(
             s = e.score(rc)
             if s < rc.reject_score:
                 continue
-            if _vetoed(e, calibrations[i], track, tolerance, rc):
+            if _vetoed(e, calibrations[i], rc):
                 vetoed.add((i, tid))
             else:
                 edges[(i, tid)] = s

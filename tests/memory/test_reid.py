@@ -94,6 +94,9 @@ def test_a_different_look_in_the_same_place_is_a_new_track_once_looks_are_calibr
     assert track_of(outs[3], "b") != track_of(outs[0], "a1")
     cal = outs[2].state.calibration.fit()  # what session 4 was scored with
     assert cal.informativeness > 0.5 and cal.posterior(0.97) > 0.9 > 0.1 > cal.posterior(0.1)
+    record = next(o for o in outs[3].observations if o.observation_id == "b")
+    bag = next(c for c in record.evidence["candidates"] if c["track_id"] == track_of(outs[0], "a1"))
+    assert record.evidence["rule"] == "no admissible candidate" and bag["vetoed"] and bag["E3"] < 0.1
 
 
 def renamed(fourth: list[dict], suitcase: bool = False) -> tuple:  # type: ignore[type-arg]
@@ -206,28 +209,10 @@ def bag_history() -> tuple:  # type: ignore[type-arg]
     return state, track_of(outs[0], "bp1")
 
 
-def test_a_look_alike_arriving_where_its_label_left_is_not_the_one_that_left() -> None:
-    # The only backpack is not seen, and a backpack that calibrated appearance all but rules out stands 2.5 m away.
-    # Place and label alone (the only backpack for the only backpack track) would make it a move; in a room that has
-    # shown objects of one label apart, it is another backpack. Weak appearance (the boxes) does not excuse that:
-    # the calibrated cosine is what rules it out, not how well appearance ranks the boxes.
-    state, backpack = bag_history()
-    other = process_session(state, session(4, [obs("bp4", "backpack", (3.5, 1, 0.2), look(22)), *alike_boxes(4)]))
-    assert track_of(other, "bp4") != backpack
-    assert {e.type for e in other.events if e.track_id == backpack} == {EventType.DISAPPEAR}
-    record = next(o for o in other.observations if o.observation_id == "bp4")
-    cand = next(c for c in record.evidence["candidates"] if c["track_id"] == backpack)
-    assert record.evidence["rule"] == "no admissible candidate" and cand["vetoed"] and cand["E3"] < 0.1
-    same = process_session(
-        state, session(4, [obs("bp4", "backpack", (3.5, 1, 0.2), look(21, like=look(20), cos=0.97)), *alike_boxes(4)])
-    )
-    assert track_of(same, "bp4") == backpack
-    assert {e.type for e in same.events if e.track_id == backpack} == {EventType.MOVE}
-
-
 def test_a_poor_sighting_in_the_objects_own_place_is_not_ruled_out_by_appearance() -> None:
-    # The same look as above, but where the backpack stood: a bad crop or new light is likelier there than a
-    # look-alike taking its exact place, so appearance only weighs and place keeps the track.
+    # A backpack that calibrated appearance all but rules out, where the backpack stood, in a room whose look-alikes
+    # keep appearance weak (the boxes): a bad crop or new light is likelier than a look-alike taking its exact
+    # place, so appearance only weighs and place keeps the track (the veto waits for trusted appearance).
     state, backpack = bag_history()
     out = process_session(state, session(4, [obs("bp4", "backpack", (1.05, 1, 0.2), look(22)), *alike_boxes(4)]))
     assert track_of(out, "bp4") == backpack
