@@ -201,19 +201,15 @@ def test_a_renamed_object_is_recognised_where_look_alikes_of_one_label_keep_appe
     assert track_of(other, "rs4") != backpack
 
 
-def bag_history() -> tuple:  # type: ignore[type-arg]
-    state, outs = run(
-        *[session(k, [obs(f"bp{k}", "backpack", (1, 1, 0.2), look(20)), *alike_boxes(k)]) for k in (1, 2, 3)]
-    )
-    assert state.calibration.fit().informativeness < 0.5
-    return state, track_of(outs[0], "bp1")
-
-
 def test_a_poor_sighting_in_the_objects_own_place_is_not_ruled_out_by_appearance() -> None:
     # A backpack that calibrated appearance all but rules out, where the backpack stood, in a room whose look-alikes
     # keep appearance weak (the boxes): a bad crop or new light is likelier than a look-alike taking its exact
     # place, so appearance only weighs and place keeps the track (the veto waits for trusted appearance).
-    state, backpack = bag_history()
+    state, outs = run(
+        *[session(k, [obs(f"bp{k}", "backpack", (1, 1, 0.2), look(20)), *alike_boxes(k)]) for k in (1, 2, 3)]
+    )
+    assert state.calibration.fit().informativeness < 0.5
+    backpack = track_of(outs[0], "bp1")
     out = process_session(state, session(4, [obs("bp4", "backpack", (1.05, 1, 0.2), look(22)), *alike_boxes(4)]))
     assert track_of(out, "bp4") == backpack
     assert {e.type for e in out.events if e.track_id == backpack} == {EventType.NONE}
