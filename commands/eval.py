@@ -88,6 +88,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
         help="replay the authors' Lab-S / Lab-L memories in this folder and report agreement with their output",
     )
     parser.add_argument(
+        "--look-alikes",
+        action="store_true",
+        help="--ltmem-demo: also replay each lab once per pair of its objects observed under one label, with "
+        "images and without (90 replays, about 2 minutes)",
+    )
+    parser.add_argument(
         "--workdir",
         type=Path,
         metavar="DIR",
@@ -127,6 +133,8 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--seeds, --quick and --family go with --stress")
     if not dirs and not args.simulate and not args.ltmem_demo:
         raise InputError("give scenario folders, --simulate SEEDS, --ltmem-demo PATH or --stress")
+    if args.look_alikes and not args.ltmem_demo:
+        raise InputError("--look-alikes goes with --ltmem-demo PATH", field="--look-alikes")
     out_doc: dict[str, object] = {}
     with tempfile.TemporaryDirectory(prefix="ltmem-eval-scenarios-") as tmp:
         if args.simulate:
@@ -173,10 +181,21 @@ def run(args: argparse.Namespace) -> int:
                 print()
             print(replay.format_report(report))
             out_doc["ltmem_demo"] = report
+            if args.look_alikes:
+                from ..evals import lookalikes
+
+                alike = lookalikes.replay_look_alikes(
+                    args.ltmem_demo, progress=lambda xs: tqdm(list(xs), desc="look-alikes", file=sys.stderr)
+                )
+                print()
+                print(lookalikes.format_look_alikes(alike))
+                report["look_alikes"] = alike
             if args.plots:
-                from ..evals.plots import write_replay_plots
+                from ..evals.plots import plot_look_alikes, write_replay_plots
 
                 written = write_replay_plots(report, args.plots)
+                if args.look_alikes:
+                    written.append(plot_look_alikes(report["look_alikes"], args.plots / "replay-look-alikes.png"))
                 print(f"\nplots: {', '.join(str(p) for p in written)}")
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)

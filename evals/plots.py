@@ -492,6 +492,31 @@ def write_replay_plots(report: dict[str, Any], out_dir: str | Path) -> list[Path
     return written
 
 
+def plot_look_alikes(report: dict[str, Any], path: Path) -> Path:
+    """Per lab, each pair of objects under one label: event F1 with images (y) against label + geometry (x);
+    below the diagonal, images agree less with the authors."""
+    plt = _pyplot()
+    labs = list(report["summary"])
+    fig, axes = plt.subplots(1, len(labs), figsize=(4.6 * len(labs), 4.4), squeeze=False)
+    for ax, env in zip(axes[0], labs, strict=True):
+        rows = [r for r in report["pairs"] if r["environment"] == env]
+        xs, ys = [r["none"]["f1"] for r in rows], [r["image"]["f1"] for r in rows]
+        worse = [y < x - 1e-9 for x, y in zip(xs, ys, strict=True)]
+        ax.scatter(xs, ys, s=18, c=["#d62728" if w else "#1f77b4" for w in worse], alpha=0.75)
+        lo = min(xs + ys) - 0.03
+        ax.plot([lo, 1], [lo, 1], color="grey", lw=0.8, ls="--")
+        ax.set_xlim(lo, 1)
+        ax.set_ylim(lo, 1)
+        s = report["summary"][env]
+        ax.set_title(f"{env}: {s['image_worse']} of {s['pairs']} pairs worse with images (red)", fontsize=9)
+        ax.set_xlabel("event F1, label + geometry")
+        ax.set_ylabel("event F1, visual embeddings")
+        ax.grid(alpha=0.25)
+    fig.suptitle("Look-alike replays: two of a lab's objects under one label, against the authors' events", fontsize=10)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
 # -- robustness suite ----------------------------------------------------------------------------------------------
 
 

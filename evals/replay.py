@@ -74,6 +74,15 @@ def documents(env: str, root: Path, appearance: str = "image") -> list[dict[str,
     return docs
 
 
+def relabelled(docs: list[dict[str, Any]], names: dict[str, str]) -> list[dict[str, Any]]:
+    """Copies of the documents with each object named in `names` observed under its new label (ids, positions
+    and embeddings unchanged, so the authors' truth still applies)."""
+    return [
+        {**doc, "observations": [{**o, "label": names.get(o["label"], o["label"])} for o in doc["observations"]]}
+        for doc in docs
+    ]
+
+
 def _spearman(a: list[float], b: list[float]) -> float | None:
     from scipy.stats import spearmanr
 
@@ -114,8 +123,18 @@ def _facts(objects: list[dict[str, Any]]) -> dict[str, tuple[str, bool]]:
     return out
 
 
-def replay_environment(env: str, root: Path, workdir: Path, appearance: str = "image") -> dict[str, Any]:
-    """Ingest one environment and compare it with the authors' run (see the module docstring)."""
+def replay_environment(
+    env: str,
+    root: Path,
+    workdir: Path,
+    appearance: str = "image",
+    docs: list[dict[str, Any]] | None = None,
+    *,
+    questions: bool = True,
+) -> dict[str, Any]:
+    """Ingest one environment and compare it with the authors' run (see the module docstring); `docs` replaces
+    the published session documents (e.g. relabelled ones); without `questions` the paper's claims are not
+    asked."""
     from ..commands.shipped import Ingestor
     from ..errors import LtMemError
     from ..ingestion.session_files import session_from_document
@@ -126,7 +145,7 @@ def replay_environment(env: str, root: Path, workdir: Path, appearance: str = "i
 
     memory = ltmem_demo.load_memory(env, root)
     truth = authors_truth(env, memory)
-    docs = documents(env, root, appearance)
+    docs = documents(env, root, appearance) if docs is None else docs
     with SqliteStore(workdir) as store:
         Ingestor(store, index=ChromaIndex(workdir)).ingest([session_from_document(d) for d in docs])
         export = store.export(env).model_dump(mode="json")
@@ -134,7 +153,7 @@ def replay_environment(env: str, root: Path, workdir: Path, appearance: str = "i
         answers: dict[str, Any] = {}
         mem = Memory(store)
         for q_env, claim, question, _ in QUALITATIVE:
-            if q_env == env:
+            if q_env == env and questions:
                 try:
                     answers[claim] = ask(mem, question, environment=env).answer
                 except LtMemError as exc:
@@ -208,6 +227,7 @@ def replay_environment(env: str, root: Path, workdir: Path, appearance: str = "i
         },
         "volatility_spearman": rho,
         "held_sessions": [s["index"] for s in export["sessions"] if s["held"]],
+        "tracks": len(export["tracks"]),
         "objects": objects,
         "qualitative": qualitative,
         "disagreements": disagreements,

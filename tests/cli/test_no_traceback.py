@@ -80,6 +80,8 @@ CASES: dict[str, list[str]] = {
         "--simulate 1 --workdir {user}",
         "--simulate 1 --plots {user}",
         "--ltmem-demo {missing}",
+        "--ltmem-demo {missing} --look-alikes",
+        "--simulate 1 --look-alikes",
     ],
     "migrate": [
         "--from {missing} --to {missing}",
