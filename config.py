@@ -68,7 +68,8 @@ class ReidConfig:
     occlusion_absent_score: float = 0.6
     """E5 of a track seen gone: a return stays possible, with less support than plain continuity."""
     lone_pair_prior: float = 0.9
-    """Prior probability that the only compatible observation of a session is the only compatible track."""
+    """Prior probability that the only compatible observation of a session is the only compatible track (also once
+    the clear matches have set the others of their labels aside)."""
     label_threshold: float = 0.70
     """Text-model cosine at or above which two labels with different keys are compatible (ltmem.memory.labels).
     Measured on real pairs (tests/memory/test_labels.py): synonyms such as couch/sofa 0.86, trash bin/trash can

@@ -8,7 +8,9 @@
 2. Evidence E1..E5 and their weighted score per (observation, candidate) pair; E3 is the calibrated
    P(same | cosine) and weighs by the calibration's informativeness (ltmem.memory.calibration).
 3. A globally consistent one-to-one assignment per connected group of observations and tracks
-   (Hungarian method), never greedy first-come matching.
+   (Hungarian method), never greedy first-come matching. An observation that the clear matches leave alone
+   with its labels, facing the only track of them left, is then scored as a lone pair, and the assignment
+   made again.
 4. Hard rules settle the clear cases; the rest go to the judge (MATCH / NEW_TRACK / HOLD).
 """
 
@@ -152,17 +154,28 @@ def _candidates(
     return out
 
 
-def _lone_pairs(state: EnvironmentState, observations: Sequence[Observation], labels: LabelMatcher) -> dict[int, str]:
-    """Observations that are the only one of their compatible labels, facing the only such track."""
+def _lone_pairs(
+    state: EnvironmentState,
+    observations: Sequence[Observation],
+    labels: LabelMatcher,
+    settled: dict[int, str] | None = None,
+) -> dict[int, str]:
+    """Observations that are the only one of their compatible labels, facing the only such track; with `settled`
+    (clear matches, observation -> track), once those observations and tracks are set aside."""
+    settled = settled or {}
+    taken = set(settled.values())
     compat = labels.groups([n for t in state.tracks.values() for n in t.names()] + [o.label for o in observations])
     tracks: dict[str, set[str]] = defaultdict(set)
     for t in state.tracks.values():
-        for n in t.names():
-            tracks[label_key(n)].add(t.track_id)
+        if t.track_id not in taken:
+            for n in t.names():
+                tracks[label_key(n)].add(t.track_id)
     obs_keys = [label_key(o.label) for o in observations]
-    per_key = Counter(obs_keys)
+    per_key = Counter(k for i, k in enumerate(obs_keys) if i not in settled)
     out: dict[int, str] = {}
     for i, key in enumerate(obs_keys):
+        if i in settled:
+            continue
         keys = compat.get(key, {key})
         if sum(per_key[k] for k in keys) != 1:
             continue  # (an observation's key group is asked for its tracks only when it is alone in the session)
@@ -170,6 +183,34 @@ def _lone_pairs(state: EnvironmentState, observations: Sequence[Observation], la
         if len(partners) == 1:
             out[i] = next(iter(partners))
     return out
+
+
+Rows = dict[int, list[tuple[float, str]]]
+Cols = dict[str, list[tuple[float, int]]]
+
+
+def _competition(edges: dict[tuple[int, str], float]) -> tuple[Rows, Cols]:
+    """Each observation's scored tracks and each track's scored observations."""
+    rows: Rows = defaultdict(list)
+    cols: Cols = defaultdict(list)
+    for (i, tid), s in edges.items():
+        rows[i].append((s, tid))
+        cols[tid].append((s, i))
+    return rows, cols
+
+
+def _margin(i: int, tid: str, s: float, rows: Rows, cols: Cols) -> float:
+    """How far the pair's score `s` lies above every competitor: the observation's other tracks and the track's
+    other observations."""
+    competitors = [x for x, t in rows[i] if t != tid] + [x for x, j in cols[tid] if j != i]
+    return s - max(competitors) if competitors else s
+
+
+def _clear(e: ev.Evidence, s: float, margin: float, rc: Any) -> bool:
+    """A hard-rule match: a high score, a clear margin, and calibrated appearance not saying "more likely another
+    object"."""
+    clear_look = e.e_feature is None or e.feature_factor == 0.0 or e.e_feature >= 0.5
+    return s >= rc.accept_score and margin >= rc.clear_margin and clear_look
 
 
 def _vetoed(e: ev.Evidence, calibration: Calibration, rc: Any) -> bool:
@@ -261,27 +302,40 @@ def associate(
     pair: dict[tuple[int, str], ev.Evidence] = {}
     edges: dict[tuple[int, str], float] = {}
     vetoed: set[tuple[int, str]] = set()
-    for i, (obs, tids) in enumerate(zip(observations, cands, strict=True)):
-        for tid in tids:
-            track = state.tracks[tid]
-            e = ev.compute(
-                obs.centroid, embeddings[i], track, session_index, rc, calibrations[i], fixed_v, lone.get(i) == tid
-            )
-            pair[(i, tid)] = e
-            s = e.score(rc)
-            if s < rc.reject_score:
-                continue
-            if _vetoed(e, calibrations[i], rc):
-                vetoed.add((i, tid))
-            else:
-                edges[(i, tid)] = s
 
+    def score(i: int, tid: str, alone: bool) -> None:
+        at, track = observations[i].centroid, state.tracks[tid]
+        e = ev.compute(at, embeddings[i], track, session_index, rc, calibrations[i], fixed_v, alone)
+        pair[(i, tid)] = e
+        edges.pop((i, tid), None)
+        vetoed.discard((i, tid))
+        s = e.score(rc)
+        if s < rc.reject_score:
+            return
+        if _vetoed(e, calibrations[i], rc):
+            vetoed.add((i, tid))
+        else:
+            edges[(i, tid)] = s
+
+    for i, tids in enumerate(cands):
+        for tid in tids:
+            score(i, tid, lone.get(i) == tid)
     assigned = _assign(edges, len(observations))
-    row_best: dict[int, list[tuple[float, str]]] = defaultdict(list)
-    col_best: dict[str, list[tuple[float, int]]] = defaultdict(list)
-    for (i, tid), s in edges.items():
-        row_best[i].append((s, tid))
-        col_best[tid].append((s, i))
+    # Once the clear matches are made, an observation left alone with its labels facing the only track left of
+    # them is a lone pair too: the other chair matched in its place says nothing against this chair having moved.
+    row_best, col_best = _competition(edges)
+    clear = {
+        i: t
+        for i, t in assigned.items()
+        if _clear(pair[(i, t)], edges[(i, t)], _margin(i, t, edges[(i, t)], row_best, col_best), rc)
+    }
+    later = {i: t for i, t in _lone_pairs(state, observations, labels, clear).items() if i not in lone}
+    for i, tid in later.items():
+        if tid in cands[i]:
+            score(i, tid, True)
+    if later:
+        assigned = _assign(edges, len(observations))
+        row_best, col_best = _competition(edges)
 
     result = AssociationResult([], pair_evidence=pair)
     claimed = set(assigned.values())
@@ -295,13 +349,10 @@ def associate(
             continue
         s = edges[(i, proposed)]
         e = pair[(i, proposed)]
-        competitors = [x for x, t in row_best[i] if t != proposed] + [x for x, j in col_best[proposed] if j != i]
-        margin = s - max(competitors) if competitors else s
+        margin = _margin(i, proposed, s, row_best, col_best)
         explain = _explain(i, cands[i], pair, rc, vetoed)
         explain["margin"] = round(margin, 4)
-        # Calibrated appearance must not say "more likely another object" for a hard rule to match.
-        clear_look = e.e_feature is None or e.feature_factor == 0.0 or e.e_feature >= 0.5
-        if s >= rc.accept_score and margin >= rc.clear_margin and clear_look:
+        if _clear(e, s, margin, rc):
             result.assignments.append(Assignment(obs, Decision.MATCH, proposed, s, "clear evidence", evidence=explain))
             continue
         case = _case(state, session_index, obs, proposed, i, row_best, col_best, pair, rc)
@@ -415,8 +466,8 @@ def _case(
     obs: Observation,
     tid: str,
     i: int,
-    row_best: dict[int, list[tuple[float, str]]],
-    col_best: dict[str, list[tuple[float, int]]],
+    row_best: Rows,
+    col_best: Cols,
     pair: dict[tuple[int, str], ev.Evidence],
     rc: Any,
 ) -> JudgeCase:

@@ -213,3 +213,42 @@ def test_a_poor_sighting_in_the_objects_own_place_is_not_ruled_out_by_appearance
     out = process_session(state, session(4, [obs("bp4", "backpack", (1.05, 1, 0.2), look(22)), *alike_boxes(4)]))
     assert track_of(out, "bp4") == backpack
     assert {e.type for e in out.events if e.track_id == backpack} == {EventType.NONE}
+
+
+def chairs_history(fifth: list[dict], other: bool = True) -> tuple:  # type: ignore[type-arg]
+    """A chair (with, if `other`, a second chair 3 m away) seen in sessions 1-3, gone in session 4 while the rest
+    is seen; then a fifth session. The context calibrates appearance."""
+    a, b = look(30), look(31)
+
+    def seen(k: int, chair: bool = True) -> list[dict]:  # type: ignore[type-arg]
+        first = [obs(f"a{k}", "chair", (0, 0, 0.4), look(200 + k, like=a, cos=0.97))] if chair else []
+        second = [obs(f"b{k}", "chair", (3, 0, 0.4), look(300 + k, like=b, cos=0.97))] if other else []
+        return [*first, *second, *context(k)]
+
+    fifth_b = [obs("b5", "chair", (3.02, 0, 0.4), look(305, like=b, cos=0.97))] if other else []
+    sessions = [session(k, seen(k)) for k in (1, 2, 3)] + [session(4, seen(4, chair=False))]
+    return run(*sessions, session(5, [*fifth, *fifth_b, *context(5)]))
+
+
+def test_a_moved_object_seen_poorly_is_judged_as_if_alone_once_the_other_of_its_label_is_matched_in_place() -> None:
+    # The chair comes back 3 m away in a poor crop (cosine 0.6 to its own look, as a real frame against another
+    # background can be). The other chair, matched in its own place, says nothing against this one having moved:
+    # the decision is the one a room with a single chair gets, not a new chair founded on appearance alone.
+    back = [obs("a5", "chair", (0, 3, 0.4), look(205, like=look(30), cos=0.6))]
+    _, outs = chairs_history(back)
+    _, alone = chairs_history(back, other=False)
+    assert track_of(outs[4], "a5") == track_of(outs[0], "a1")
+    assert track_of(alone[4], "a5") == track_of(alone[0], "a1")
+    assert track_of(outs[4], "b5") == track_of(outs[0], "b1")
+    mine = {e.type for e in outs[4].events if e.track_id == track_of(outs[0], "a1")}
+    assert mine == {e.type for e in alone[4].events if e.track_id == track_of(alone[0], "a1")}
+    assert EventType.APPEAR not in {e.type for e in outs[4].events}
+
+
+def test_two_poor_sightings_left_for_one_track_are_not_a_lone_pair() -> None:
+    # Two chairs far away, both unlike the missing one: which, if either, it is stays for the evidence to say,
+    # and it says neither.
+    unlike = [obs(f"x{k}", "chair", (k, 3, 0.4), look(400 + k, like=look(30), cos=0.6)) for k in (0, 2)]
+    _, outs = chairs_history(unlike)
+    first = track_of(outs[0], "a1")
+    assert first not in {track_of(outs[4], "x0"), track_of(outs[4], "x2")}
