@@ -91,7 +91,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
         "--look-alikes",
         action="store_true",
         help="--ltmem-demo: also replay each lab once per pair of its objects observed under one label, with "
-        "images and without (90 replays, about 2 minutes)",
+        "images and without (180 replays, about 2 minutes)",
     )
     parser.add_argument(
         "--workdir",
