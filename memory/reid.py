@@ -335,6 +335,7 @@ def associate(
             score(i, tid, True)
     if later:
         assigned = _assign(edges, len(observations))
+        del row_best, col_best  # (one pair of these at a time: at 10,000 observations each holds every edge)
         row_best, col_best = _competition(edges)
 
     result = AssociationResult([], pair_evidence=pair)
