@@ -108,16 +108,16 @@ def _candidates(
     embeddings: Sequence[np.ndarray | None],
     config: Config,
     retriever: Retriever | None,
-    labels: LabelMatcher,
+    compat: dict[str, set[str]],
     calibration: Calibration,
 ) -> list[list[str]]:
+    """Each observation's candidate tracks (module docstring, step 1); `compat`: label key -> compatible keys."""
     members: dict[str, list[TrackState]] = defaultdict(list)
     track_keys: dict[str, set[str]] = {}
     for track in state.tracks.values():
         track_keys[track.track_id] = set(track.name_keys())
         for key in track.name_keys():
             members[key].append(track)
-    compat = labels.groups([n for t in state.tracks.values() for n in t.names()] + [o.label for o in observations])
     pools: dict[str, _LabelGroup] = {}
 
     trusted = calibration.informativeness >= config.reid.appearance_trusted_above
@@ -157,14 +157,14 @@ def _candidates(
 def _lone_pairs(
     state: EnvironmentState,
     observations: Sequence[Observation],
-    labels: LabelMatcher,
+    compat: dict[str, set[str]],
     settled: dict[int, str] | None = None,
 ) -> dict[int, str]:
-    """Observations that are the only one of their compatible labels, facing the only such track; with `settled`
-    (clear matches, observation -> track), once those observations and tracks are set aside."""
+    """Observations that are the only one of their compatible labels (`compat`: label key -> compatible keys),
+    facing the only such track; with `settled` (clear matches, observation -> track), once those observations and
+    tracks are set aside."""
     settled = settled or {}
     taken = set(settled.values())
-    compat = labels.groups([n for t in state.tracks.values() for n in t.names()] + [o.label for o in observations])
     tracks: dict[str, set[str]] = defaultdict(set)
     for t in state.tracks.values():
         if t.track_id not in taken:
@@ -295,10 +295,12 @@ def associate(
         retriever = None
     elif retriever is None:
         retriever = ExactRetriever(list(state.tracks.values()))
-    cands = _candidates(state, observations, embeddings, config, retriever, labels, calibration)
+    # Label compatibility among this session's labels and the tracks' names, once for every step below.
+    compat = labels.groups([n for t in state.tracks.values() for n in t.names()] + [o.label for o in observations])
+    cands = _candidates(state, observations, embeddings, config, retriever, compat, calibration)
     fixed_v = None if config.use_volatility else config.fixed_volatility
 
-    lone = _lone_pairs(state, observations, labels)
+    lone = _lone_pairs(state, observations, compat)
     pair: dict[tuple[int, str], ev.Evidence] = {}
     edges: dict[tuple[int, str], float] = {}
     vetoed: set[tuple[int, str]] = set()
@@ -329,7 +331,7 @@ def associate(
         for i, t in assigned.items()
         if _clear(pair[(i, t)], edges[(i, t)], _margin(i, t, edges[(i, t)], row_best, col_best), rc)
     }
-    later = {i: t for i, t in _lone_pairs(state, observations, labels, clear).items() if i not in lone}
+    later = {i: t for i, t in _lone_pairs(state, observations, compat, clear).items() if i not in lone}
     for i, tid in later.items():
         if tid in cands[i]:
             score(i, tid, True)
