@@ -1,10 +1,11 @@
 """Cross-session re-identification: candidates, evidence, one-to-one assignment, hard rules, judge.
 
-1. Candidates per observation: top-k tracks by appearance from the retriever (the persistent vector
-   index), label-compatible only (ltmem.memory.labels); when retrieval is not confident (appearance
-   uninformative in this environment by its calibration, or the best hit more likely another object, or no
-   appearance), all compatible tracks. Compatible tracks whose place lies near the observation join as well,
-   so a look-alike can never crowd the right track out of the top k.
+1. Candidates per observation: the top k of the label-compatible tracks (ltmem.memory.labels) by appearance,
+   retrieved among those tracks only (the persistent vector index); a pool of k tracks or fewer is all of it.
+   When retrieval is not confident (appearance uninformative in this environment by its calibration, or the
+   best hit more likely another object, or no appearance), all compatible tracks. Compatible tracks whose
+   place lies near the observation join as well, so a look-alike can never crowd the right track out of the
+   top k.
 2. Evidence E1..E5 and their weighted score per (observation, candidate) pair; E3 is the calibrated
    P(same | cosine) and weighs by the calibration's informativeness (ltmem.memory.calibration).
 3. A globally consistent one-to-one assignment per connected group of observations and tracks
@@ -35,9 +36,12 @@ from .state import EnvironmentState, TrackState
 
 
 class Retriever(Protocol):
-    """Top-k tracks by cosine similarity of appearance, as of the previous session."""
+    """Top-k tracks by cosine similarity of appearance, as of the previous session; with `labels`, among the
+    tracks whose (canonical) label is one of them."""
 
-    def query(self, vectors: np.ndarray, k: int) -> list[list[tuple[str, float]]]: ...
+    def query(
+        self, vectors: np.ndarray, k: int, labels: Sequence[str] | None = None
+    ) -> list[list[tuple[str, float]]]: ...
 
 
 class ExactRetriever:
@@ -45,19 +49,21 @@ class ExactRetriever:
 
     def __init__(self, tracks: Sequence[TrackState]) -> None:
         self.ids = [t.track_id for t in tracks if t.appearance is not None]
+        self.labels = np.array([t.label for t in tracks if t.appearance is not None], dtype=object)
         mats = [t.appearance for t in tracks if t.appearance is not None]
         self.matrix = np.vstack(mats).astype(np.float32) if mats else None
 
-    def query(self, vectors: np.ndarray, k: int) -> list[list[tuple[str, float]]]:
-        if self.matrix is None or len(vectors) == 0:
+    def query(self, vectors: np.ndarray, k: int, labels: Sequence[str] | None = None) -> list[list[tuple[str, float]]]:
+        cols = np.arange(len(self.ids)) if labels is None else np.flatnonzero(np.isin(self.labels, list(labels)))
+        if self.matrix is None or len(vectors) == 0 or len(cols) == 0:
             return [[] for _ in range(len(vectors))]
-        sims = vectors.astype(np.float32) @ self.matrix.T
+        sims = vectors.astype(np.float32) @ self.matrix[cols].T
         k = min(k, sims.shape[1])
         top = np.argpartition(-sims, k - 1, axis=1)[:, :k]
         out = []
         for row, idx in enumerate(top):
             order = idx[np.argsort(-sims[row, idx])]
-            out.append([(self.ids[j], float(sims[row, j])) for j in order])
+            out.append([(self.ids[cols[j]], float(sims[row, j])) for j in order])
         return out
 
 
@@ -119,24 +125,34 @@ def _candidates(
         for key in track.name_keys():
             members[key].append(track)
     pools: dict[str, _LabelGroup] = {}
+    obs_keys = [label_key(o.label) for o in observations]
+    for key in obs_keys:
+        if key not in pools:
+            keys = compat.get(key, {key})
+            pools[key] = _LabelGroup(list({t.track_id: t for k in sorted(keys) for t in members.get(k, [])}.values()))
 
     trusted = calibration.informativeness >= config.reid.appearance_trusted_above
-    with_emb = [i for i, e in enumerate(embeddings) if e is not None]
+    top_k = config.reid.top_k
+    # Retrieval asks each label pool for its own top k: asked for the top k of every track, an embedder whose
+    # vectors all point alike (CLIP) fills it with other labels and leaves the right track out.
+    by_pool: dict[str, list[int]] = defaultdict(list)
+    for i, e in enumerate(embeddings):
+        if e is not None and len(pools[obs_keys[i]].tracks) > top_k:
+            by_pool[obs_keys[i]].append(i)
     retrieved: dict[int, list[tuple[str, float]]] = {}
-    if with_emb and retriever is not None:
-        mat = np.vstack([e for i in with_emb if (e := embeddings[i]) is not None])
-        for i, hits in zip(with_emb, retriever.query(mat, config.reid.top_k), strict=True):
-            retrieved[i] = hits
+    if retriever is not None:
+        for key, rows in by_pool.items():
+            mat = np.vstack([e for i in rows if (e := embeddings[i]) is not None])
+            names = sorted({t.label for t in pools[key].tracks})
+            for i, hits in zip(rows, retriever.query(mat, top_k, names), strict=True):
+                retrieved[i] = hits
 
     out: list[list[str]] = []
-    for i, obs in enumerate(observations):
-        key = label_key(obs.label)
+    for i, (obs, key) in enumerate(zip(observations, obs_keys, strict=True)):
         keys = compat.get(key, {key})
-        if key not in pools:
-            pools[key] = _LabelGroup(list({t.track_id: t for k in sorted(keys) for t in members.get(k, [])}.values()))
         group = pools[key]
-        if not group.tracks:
-            out.append([])
+        if len(group.tracks) <= top_k:
+            out.append([t.track_id for t in group.tracks])  # (the pool's top k is all of it)
             continue
         hits = [(tid, s) for tid, s in retrieved.get(i, []) if track_keys.get(tid, set()) & keys]
         confident = trusted and any(

@@ -1,5 +1,6 @@
 """Cross-session re-identification rules, on hand-made scenes."""
 
+import numpy as np
 from support.scenes import look, obs, session
 
 from ltmem.memory.engine import process_session
@@ -252,3 +253,41 @@ def test_two_poor_sightings_left_for_one_track_are_not_a_lone_pair() -> None:
     _, outs = chairs_history(unlike)
     first = track_of(outs[0], "a1")
     assert first not in {track_of(outs[4], "x0"), track_of(outs[4], "x2")}
+
+
+def test_the_top_k_is_asked_of_the_observations_label_pool_not_of_every_track() -> None:
+    # A CLIP-like room: every look lies in one narrow cone, so objects of other labels sit at cosine 0.83 to
+    # each other. A monitor comes back 3 m from its place in a crop the embedder puts nearer the other monitor
+    # (seen in place) and eight objects of other labels than its own track. Asked for the top 5 of every track,
+    # retrieval returned no room for it: it was no candidate, founded a track, and the monitor DISAPPEARed. Asked
+    # of the two monitors, it is a candidate, and once the other monitor is matched in place, a lone pair.
+    rng = np.random.default_rng(7)
+
+    def unit(v: np.ndarray) -> list[float]:
+        return [round(float(x), 6) for x in v / np.linalg.norm(v)]
+
+    axis = np.eye(16)
+    cone = [np.asarray(unit(axis[0] + 0.45 * axis[k])) for k in range(16)]
+
+    def noisy(v: np.ndarray) -> list[float]:
+        return unit(v + 0.03 * rng.normal(size=16))
+
+    names = ["printer", "sofa", "fridge", "desk", "shelf", "lamp", "bin", "plant"]
+
+    def seen(k: int, moved: list[float] | None = None) -> list[dict]:  # type: ignore[type-arg]
+        rest = [obs(f"{n}{k}", n, (4.0 + 1.5 * j, 3.0, 0.5), noisy(cone[2 + j])) for j, n in enumerate(names)]
+        first = obs(f"a{k}", "monitor", (0, 3, 0.9) if moved else (0, 0, 0.9), moved or noisy(cone[12]))
+        return [*rest, first, obs(f"b{k}", "monitor", (3, 0, 0.9), noisy(cone[13]))]
+
+    state, outs = run(*[session(k, seen(k)) for k in (1, 2, 3)])
+    assert state.calibration.fit().informativeness >= 0.5  # appearance is trusted here, retrieval narrows
+    poor = np.asarray(unit(cone[13] + 0.05 * axis[2:10].sum(axis=0) - 0.1 * axis[12]))
+    first = track_of(outs[0], "a1")
+    own = float(poor @ np.asarray(state.tracks[first].appearance))
+    assert sum(float(poor @ np.asarray(t.appearance)) > own for t in state.tracks.values()) >= 5
+    out = process_session(state, session(4, seen(4, moved=poor.tolist())))
+    rec = next(o for o in out.observations if o.observation_id == "a4")
+    assert first in [c["track_id"] for c in rec.evidence["candidates"]]
+    assert rec.track_id == first
+    assert {e.type for e in out.events if e.track_id == first} == {EventType.MOVE}
+    assert EventType.APPEAR not in {e.type for e in out.events}
