@@ -39,8 +39,9 @@ class ReidConfig:
     use_retrieval: bool = True
     """Pre-filter candidates by top-k appearance retrieval; False compares with every compatible track."""
     top_k: int = 5
-    """Candidates retrieved per observation from the vector index, among its label-compatible tracks (paper: k=5);
-    a label pool of k tracks or fewer is a candidate whole."""
+    """Candidates retrieved per observation, the top k of its label-compatible tracks (paper: k=5): from the
+    vector index where its top k of every track holds k of them, else by an exact search over the pool; a label
+    pool of k tracks or fewer is a candidate whole."""
     reindex_below_cosine: float = 0.97
     """A track's vector in the index is refreshed once its running appearance drifts below this cosine of the
     indexed one (an index-maintenance tolerance, not evidence)."""

@@ -1,7 +1,8 @@
 """Cross-session re-identification: candidates, evidence, one-to-one assignment, hard rules, judge.
 
-1. Candidates per observation: the top k of the label-compatible tracks (ltmem.memory.labels) by appearance,
-   retrieved among those tracks only (the persistent vector index); a pool of k tracks or fewer is all of it.
+1. Candidates per observation: the top k of the label-compatible tracks (ltmem.memory.labels) by appearance:
+   those of the persistent vector index's top k of every track when it holds k of them, else an exact search
+   over the label pool's own tracks; a pool of k tracks or fewer is all of it.
    When retrieval is not confident (appearance uninformative in this environment by its calibration, or the
    best hit more likely another object, or no appearance), all compatible tracks. Compatible tracks whose
    place lies near the observation join as well, so a look-alike can never crowd the right track out of the
@@ -36,12 +37,9 @@ from .state import EnvironmentState, TrackState
 
 
 class Retriever(Protocol):
-    """Top-k tracks by cosine similarity of appearance, as of the previous session; with `labels`, among the
-    tracks whose (canonical) label is one of them."""
+    """Top-k tracks by cosine similarity of appearance, as of the previous session."""
 
-    def query(
-        self, vectors: np.ndarray, k: int, labels: Sequence[str] | None = None
-    ) -> list[list[tuple[str, float]]]: ...
+    def query(self, vectors: np.ndarray, k: int) -> list[list[tuple[str, float]]]: ...
 
 
 class ExactRetriever:
@@ -49,21 +47,19 @@ class ExactRetriever:
 
     def __init__(self, tracks: Sequence[TrackState]) -> None:
         self.ids = [t.track_id for t in tracks if t.appearance is not None]
-        self.labels = np.array([t.label for t in tracks if t.appearance is not None], dtype=object)
         mats = [t.appearance for t in tracks if t.appearance is not None]
         self.matrix = np.vstack(mats).astype(np.float32) if mats else None
 
-    def query(self, vectors: np.ndarray, k: int, labels: Sequence[str] | None = None) -> list[list[tuple[str, float]]]:
-        cols = np.arange(len(self.ids)) if labels is None else np.flatnonzero(np.isin(self.labels, list(labels)))
-        if self.matrix is None or len(vectors) == 0 or len(cols) == 0:
+    def query(self, vectors: np.ndarray, k: int) -> list[list[tuple[str, float]]]:
+        if self.matrix is None or len(vectors) == 0:
             return [[] for _ in range(len(vectors))]
-        sims = vectors.astype(np.float32) @ self.matrix[cols].T
+        sims = vectors.astype(np.float32) @ self.matrix.T
         k = min(k, sims.shape[1])
         top = np.argpartition(-sims, k - 1, axis=1)[:, :k]
         out = []
         for row, idx in enumerate(top):
             order = idx[np.argsort(-sims[row, idx])]
-            out.append([(self.ids[cols[j]], float(sims[row, j])) for j in order])
+            out.append([(self.ids[j], float(sims[row, j])) for j in order])
         return out
 
 
@@ -100,6 +96,27 @@ class _LabelGroup:
                 owners.append(k)
         self.places = np.asarray(rows, dtype=np.float64).reshape(-1, 3)
         self.owners = np.asarray(owners, dtype=np.int64)
+        self._looks: tuple[list[str], np.ndarray] | None = None
+
+    def top(self, vectors: np.ndarray, k: int) -> list[list[tuple[str, float]]]:
+        """Per row of `vectors`, the k tracks of the group most like it (exact cosine search over their
+        appearance)."""
+        if self._looks is None:
+            looks = [(t.track_id, t.appearance) for t in self.tracks if t.appearance is not None]
+            mat = np.vstack([a for _, a in looks]) if looks else np.zeros((0, vectors.shape[1]))
+            self._looks = ([tid for tid, _ in looks], mat.astype(np.float32))
+        ids, mat = self._looks
+        if not ids:
+            return [[] for _ in range(len(vectors))]
+        sims = vectors.astype(np.float32) @ mat.T
+        # A few beyond k, ranked by (similarity, track id): ties at the cut are broken by id, not by chance.
+        m = min(len(ids), k + 5)
+        heads = np.argpartition(-sims, m - 1, axis=1)[:, :m] if m < len(ids) else np.tile(np.arange(m), (len(sims), 1))
+        out = []
+        for row, head in zip(sims, heads, strict=True):
+            order = sorted(head.tolist(), key=lambda j: (-float(row[j]), ids[j]))[:k]
+            out.append([(ids[j], float(row[j])) for j in order])
+        return out
 
     def near(self, point: Sequence[float], radius: float) -> list[str]:
         if not len(self.places):
@@ -133,28 +150,34 @@ def _candidates(
 
     trusted = calibration.informativeness >= config.reid.appearance_trusted_above
     top_k = config.reid.top_k
-    # Retrieval asks each label pool for its own top k: asked for the top k of every track, an embedder whose
-    # vectors all point alike (CLIP) fills it with other labels and leaves the right track out.
-    by_pool: dict[str, list[int]] = defaultdict(list)
-    for i, e in enumerate(embeddings):
-        if e is not None and len(pools[obs_keys[i]].tracks) > top_k:
-            by_pool[obs_keys[i]].append(i)
+    with_emb = [i for i, e in enumerate(embeddings) if e is not None]
     retrieved: dict[int, list[tuple[str, float]]] = {}
-    if retriever is not None:
-        for key, rows in by_pool.items():
-            mat = np.vstack([e for i in rows if (e := embeddings[i]) is not None])
-            names = sorted({t.label for t in pools[key].tracks})
-            for i, hits in zip(rows, retriever.query(mat, top_k, names), strict=True):
-                retrieved[i] = hits
+    if with_emb and retriever is not None:
+        mat = np.vstack([e for i in with_emb if (e := embeddings[i]) is not None])
+        for i, hits in zip(with_emb, retriever.query(mat, top_k), strict=True):
+            retrieved[i] = hits
+
+    # The label pool's top k: the index's top k of every track, where it holds k of the pool; else (under an
+    # embedder whose vectors all point alike, CLIP, other labels fill it) an exact search over the pool itself.
+    pool_hits: dict[int, list[tuple[str, float]]] = {}
+    short: dict[str, list[int]] = defaultdict(list)
+    for i, hits in retrieved.items():
+        key = obs_keys[i]
+        keys = compat.get(key, {key})
+        pool_hits[i] = [(tid, s) for tid, s in hits if track_keys.get(tid, set()) & keys]
+        if len(pool_hits[i]) < top_k < len(pools[key].tracks):
+            short[key].append(i)
+    for key, rows in short.items():
+        mat = np.vstack([e for i in rows if (e := embeddings[i]) is not None])
+        pool_hits.update(zip(rows, pools[key].top(mat, top_k), strict=True))
 
     out: list[list[str]] = []
     for i, (obs, key) in enumerate(zip(observations, obs_keys, strict=True)):
-        keys = compat.get(key, {key})
         group = pools[key]
         if len(group.tracks) <= top_k:
             out.append([t.track_id for t in group.tracks])  # (the pool's top k is all of it)
             continue
-        hits = [(tid, s) for tid, s in retrieved.get(i, []) if track_keys.get(tid, set()) & keys]
+        hits = pool_hits.get(i, [])
         confident = trusted and any(
             calibration.posterior(s, effective_looks(state.tracks[tid].looks, config.reid.appearance_rate)) >= 0.5
             for tid, s in hits

@@ -124,21 +124,16 @@ class ChromaRetriever:
         self.index = index
         self.env = env
 
-    def query(self, vectors: np.ndarray, k: int, labels: Sequence[str] | None = None) -> list[list[tuple[str, float]]]:
+    def query(self, vectors: np.ndarray, k: int) -> list[list[tuple[str, float]]]:
         col = self.index._collection(self.env)
         with _guard(self.index.where, f"querying the vectors of {self.env!r}"):
             n = col.count()
-            if n == 0 or len(vectors) == 0 or (labels is not None and not labels):
+            if n == 0 or len(vectors) == 0:
                 return [[] for _ in range(len(vectors))]
             # Ask for a few more than k: look-alikes tie, and which of them an approximate search returns
             # first varies between processes. Ranking by (similarity, track id) makes the cut reproducible.
-            # A label filter returns fewer where fewer tracks match.
-            where = None if labels is None else {"label": {"$in": list(labels)}}
             res = col.query(
-                query_embeddings=vectors.astype(np.float32),
-                n_results=min(k + TIE_SLACK, n),
-                where=where,
-                include=["distances"],
+                query_embeddings=vectors.astype(np.float32), n_results=min(k + TIE_SLACK, n), include=["distances"]
             )
         # cosine space: distance = 1 - cosine similarity
         out = []

@@ -291,3 +291,38 @@ def test_the_top_k_is_asked_of_the_observations_label_pool_not_of_every_track() 
     assert rec.track_id == first
     assert {e.type for e in out.events if e.track_id == first} == {EventType.MOVE}
     assert EventType.APPEAR not in {e.type for e in out.events}
+
+
+def test_a_label_pool_larger_than_k_is_searched_itself_when_the_index_top_k_holds_fewer_of_it() -> None:
+    # Eight tracks of other labels and one monitor (B) look nearest the sighting; monitor A, the right track, is
+    # sixth of every track but second of the six monitors. The index's top 5 holds one monitor: the pool is then
+    # searched itself, and A is a candidate (before, trusted appearance narrowed the candidates to B).
+    from ltmem.config import Config
+    from ltmem.memory.calibration import GRID, Calibration
+    from ltmem.memory.labels import LabelMatcher
+    from ltmem.memory.reid import ExactRetriever, _candidates
+    from ltmem.memory.state import TrackState
+    from ltmem.models import Observation, Status
+
+    basis = np.eye(32)
+
+    def at_cos(c: float, j: int) -> np.ndarray:
+        return c * basis[0] + np.sqrt(1 - c * c) * basis[j]
+
+    looks = {"B": at_cos(0.95, 1), "A": at_cos(0.5, 2), **{f"M{j}": at_cos(0.3, 3 + j) for j in range(4)}}
+    looks |= {f"O{j}": at_cos(0.9, 10 + j) for j in range(8)}
+    state = EnvironmentState("room")
+    for k, (tid, v) in enumerate(looks.items()):
+        label = "sofa" if tid.startswith("O") else "monitor"
+        state.tracks[tid] = TrackState(tid, label, 1, 0.5, 0.5, Status.PRESENT, (3.0 * k, 0, 0), 1, v, looks=1)
+    calibration = Calibration(
+        knots_cos=tuple(GRID), knots_posterior=tuple(0.98 if c > 0.8 else 0.02 for c in GRID), informativeness=0.9
+    )
+    sighting = Observation(id="s", label="monitor", centroid=(100.0, 0, 0))
+    compat = LabelMatcher().groups(["monitor", "sofa"])
+    retriever = ExactRetriever(list(state.tracks.values()))
+    assert "A" not in [tid for tid, _ in retriever.query(basis[:1], 5)[0]]
+    (cands,) = _candidates(state, [sighting], [basis[0]], Config(), retriever, compat, calibration)
+    assert "A" in cands and "B" in cands
+    assert not {t for t in cands if t.startswith("O")}
+    assert len(cands) == 5  # the pool's top k, not all six monitors
