@@ -96,27 +96,14 @@ class _LabelGroup:
                 owners.append(k)
         self.places = np.asarray(rows, dtype=np.float64).reshape(-1, 3)
         self.owners = np.asarray(owners, dtype=np.int64)
-        self._looks: tuple[list[str], np.ndarray] | None = None
+        self._search: ExactRetriever | None = None
 
     def top(self, vectors: np.ndarray, k: int) -> list[list[tuple[str, float]]]:
         """Per row of `vectors`, the k tracks of the group most like it (exact cosine search over their
         appearance)."""
-        if self._looks is None:
-            looks = [(t.track_id, t.appearance) for t in self.tracks if t.appearance is not None]
-            mat = np.vstack([a for _, a in looks]) if looks else np.zeros((0, vectors.shape[1]))
-            self._looks = ([tid for tid, _ in looks], mat.astype(np.float32))
-        ids, mat = self._looks
-        if not ids:
-            return [[] for _ in range(len(vectors))]
-        sims = vectors.astype(np.float32) @ mat.T
-        # A few beyond k, ranked by (similarity, track id): ties at the cut are broken by id, not by chance.
-        m = min(len(ids), k + 5)
-        heads = np.argpartition(-sims, m - 1, axis=1)[:, :m] if m < len(ids) else np.tile(np.arange(m), (len(sims), 1))
-        out = []
-        for row, head in zip(sims, heads, strict=True):
-            order = sorted(head.tolist(), key=lambda j: (-float(row[j]), ids[j]))[:k]
-            out.append([(ids[j], float(row[j])) for j in order])
-        return out
+        if self._search is None:
+            self._search = ExactRetriever(self.tracks)
+        return self._search.query(vectors, k)
 
     def near(self, point: Sequence[float], radius: float) -> list[str]:
         if not len(self.places):
