@@ -271,7 +271,9 @@ def _components(n_obs: int, edges: dict[tuple[int, str], float]) -> list[tuple[l
 
 
 def _assign(edges: dict[tuple[int, str], float], n_obs: int) -> dict[int, str]:
-    """Maximum-score one-to-one assignment within each connected group."""
+    """Maximum-score one-to-one assignment within each connected group. An observation may stay unassigned: a
+    pair that is no edge costs nothing, so one strong pair is never given up for two weak ones that would leave
+    nobody unassigned."""
     result: dict[int, str] = {}
     by_obs: dict[int, list[tuple[str, float]]] = defaultdict(list)
     for (i, tid), score in edges.items():
@@ -281,13 +283,13 @@ def _assign(edges: dict[tuple[int, str], float], n_obs: int) -> dict[int, str]:
             result[obs_ids[0]] = track_ids[0]
             continue
         col = {tid: c for c, tid in enumerate(track_ids)}
-        cost = np.full((len(obs_ids), len(track_ids)), 1e6)
+        cost = np.zeros((len(obs_ids), len(track_ids)))
         for r, i in enumerate(obs_ids):
             for tid, score in by_obs[i]:
                 cost[r, col[tid]] = -score
         rows, cols = linear_sum_assignment(cost)
         for r, c in zip(rows, cols, strict=True):
-            if cost[r, c] < 1e5:
+            if cost[r, c] < 0.0:
                 result[obs_ids[r]] = track_ids[c]
     return result
 

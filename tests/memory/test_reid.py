@@ -4,6 +4,7 @@ import numpy as np
 from support.scenes import look, obs, session
 
 from ltmem.memory.engine import process_session
+from ltmem.memory.reid import _assign
 from ltmem.memory.state import EnvironmentState
 from ltmem.models import EventType
 
@@ -244,6 +245,14 @@ def test_a_moved_object_seen_poorly_is_judged_as_if_alone_once_the_other_of_its_
     mine = {e.type for e in outs[4].events if e.track_id == track_of(outs[0], "a1")}
     assert mine == {e.type for e in alone[4].events if e.track_id == track_of(alone[0], "a1")}
     assert EventType.APPEAR not in {e.type for e in outs[4].events}
+
+
+def test_the_assignment_gives_up_two_weak_pairs_for_one_strong_one_and_not_the_reverse() -> None:
+    # Observation 0 fits track A well; fitting every observation would need 0 -> B and 1 -> A, two weak pairs of
+    # a smaller total. The maximum-score assignment keeps 0 -> A and leaves 1 unassigned (a new track)...
+    assert _assign({(0, "A"): 0.986, (0, "B"): 0.458, (1, "A"): 0.49}, 2) == {0: "A"}
+    # ...but where the two pairs together score more, it makes both.
+    assert _assign({(0, "A"): 0.9, (0, "B"): 0.6, (1, "A"): 0.7}, 2) == {0: "B", 1: "A"}
 
 
 def test_two_poor_sightings_left_for_one_track_are_not_a_lone_pair() -> None:
