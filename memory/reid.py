@@ -357,7 +357,7 @@ def associate(
     clear = {
         i: t
         for i, t in assigned.items()
-        if _clear(pair[(i, t)], edges[(i, t)], _margin(i, t, edges[(i, t)], row_best, col_best), rc)
+        if edges[(i, t)] >= rc.accept_score and _margin(i, t, edges[(i, t)], row_best, col_best) >= rc.clear_margin
     }
     later = {i: t for i, t in _lone_pairs(state, observations, compat, clear).items() if i not in lone}
     for i, tid in later.items():

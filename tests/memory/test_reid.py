@@ -217,9 +217,10 @@ def test_a_poor_sighting_in_the_objects_own_place_is_not_ruled_out_by_appearance
     assert {e.type for e in out.events if e.track_id == backpack} == {EventType.NONE}
 
 
-def chairs_history(fifth: list[dict], other: bool = True) -> tuple:  # type: ignore[type-arg]
+def chairs_history(fifth: list[dict], other: bool = True, other_cos: float = 0.97) -> tuple:  # type: ignore[type-arg]
     """A chair (with, if `other`, a second chair 3 m away) seen in sessions 1-3, gone in session 4 while the rest
-    is seen; then a fifth session. The context calibrates appearance."""
+    is seen; then a fifth session, the second chair in its place at cosine `other_cos` to its look. The context
+    calibrates appearance."""
     a, b = look(30), look(31)
 
     def seen(k: int, chair: bool = True) -> list[dict]:  # type: ignore[type-arg]
@@ -227,7 +228,7 @@ def chairs_history(fifth: list[dict], other: bool = True) -> tuple:  # type: ign
         second = [obs(f"b{k}", "chair", (3, 0, 0.4), look(300 + k, like=b, cos=0.97))] if other else []
         return [*first, *second, *context(k)]
 
-    fifth_b = [obs("b5", "chair", (3.02, 0, 0.4), look(305, like=b, cos=0.97))] if other else []
+    fifth_b = [obs("b5", "chair", (3.02, 0, 0.4), look(305, like=b, cos=other_cos))] if other else []
     sessions = [session(k, seen(k)) for k in (1, 2, 3)] + [session(4, seen(4, chair=False))]
     return run(*sessions, session(5, [*fifth, *fifth_b, *context(5)]))
 
@@ -244,6 +245,20 @@ def test_a_moved_object_seen_poorly_is_judged_as_if_alone_once_the_other_of_its_
     assert track_of(outs[4], "b5") == track_of(outs[0], "b1")
     mine = {e.type for e in outs[4].events if e.track_id == track_of(outs[0], "a1")}
     assert mine == {e.type for e in alone[4].events if e.track_id == track_of(alone[0], "a1")}
+    assert EventType.APPEAR not in {e.type for e in outs[4].events}
+
+
+def test_the_other_of_its_label_matched_in_place_in_a_poor_crop_also_leaves_a_moved_object_alone() -> None:
+    # Both chairs are seen poorly: the moved one 3 m away, the other in its own place at cosine 0.8 to its look,
+    # which appearance reads as more likely another chair (so the judge, not the hard rule, matches it). Its place
+    # and the lack of any rival still settle it, and the moved chair is judged as in a room with one chair.
+    back = [obs("a5", "chair", (0, 3, 0.4), look(205, like=look(30), cos=0.6))]
+    _, outs = chairs_history(back, other_cos=0.8)
+    _, alone = chairs_history(back, other=False)
+    b5 = next(o for o in outs[4].observations if o.observation_id == "b5")
+    assert b5.track_id == track_of(outs[0], "b1") and b5.evidence["rule"].startswith("judge")
+    assert track_of(outs[4], "a5") == track_of(outs[0], "a1")
+    assert track_of(alone[4], "a5") == track_of(alone[0], "a1")
     assert EventType.APPEAR not in {e.type for e in outs[4].events}
 
 
