@@ -6,7 +6,7 @@ paper's weight of appearance relative to the rest, w3 / (1 - w3)), are added to 
 score. An uncalibrated or ambiguous cosine (E3 = 0.5) or an uninformative embedder (informativeness 0) leaves
 the score exactly as label and geometry make it; a weighted sum would drag it toward 0.5 instead.
 A lone pair (the only compatible track for the only compatible observation, or the only ones left once the
-clear matches are made) starts from the prior odds `lone_pair_prior`: a different object of the same label
+settled matches are made) starts from the prior odds `lone_pair_prior`: a different object of the same label
 replacing the one that left is the rarer story.
 """
 

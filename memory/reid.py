@@ -9,10 +9,10 @@
    top k.
 2. Evidence E1..E5 and their weighted score per (observation, candidate) pair; E3 is the calibrated
    P(same | cosine) and weighs by the calibration's informativeness (ltmem.memory.calibration).
-3. A globally consistent one-to-one assignment per connected group of observations and tracks
-   (Hungarian method), never greedy first-come matching. An observation that the clear matches leave alone
-   with its labels, facing the only track of them left, is then scored as a lone pair, and the assignment
-   made again.
+3. A globally consistent one-to-one assignment of maximum total score per connected group of observations and
+   tracks (Hungarian method), never greedy first-come matching; an observation may stay unassigned. An
+   observation that the settled matches (score and margin) leave alone with its labels, facing the only track of
+   them left, is then scored as a lone pair, and the assignment made again.
 4. Hard rules settle the clear cases; the rest go to the judge (MATCH / NEW_TRACK / HOLD).
 """
 
@@ -187,7 +187,7 @@ def _lone_pairs(
     settled: dict[int, str] | None = None,
 ) -> dict[int, str]:
     """Observations that are the only one of their compatible labels (`compat`: label key -> compatible keys),
-    facing the only such track; with `settled` (clear matches, observation -> track), once those observations and
+    facing the only such track; with `settled` (settled matches, observation -> track), once those observations and
     tracks are set aside."""
     settled = settled or {}
     taken = set(settled.values())
@@ -351,15 +351,17 @@ def associate(
         for tid in tids:
             score(i, tid, lone.get(i) == tid)
     assigned = _assign(edges, len(observations))
-    # Once the clear matches are made, an observation left alone with its labels facing the only track left of
+    # Once the settled matches are made, an observation left alone with its labels facing the only track left of
     # them is a lone pair too: the other chair matched in its place says nothing against this chair having moved.
+    # A match settles by its score and margin; appearance alone is not asked again (it is in the score already,
+    # and a poor crop of the other chair in its own place, with no rival near, settles it as well).
     row_best, col_best = _competition(edges)
-    clear = {
+    settled = {
         i: t
         for i, t in assigned.items()
         if edges[(i, t)] >= rc.accept_score and _margin(i, t, edges[(i, t)], row_best, col_best) >= rc.clear_margin
     }
-    later = {i: t for i, t in _lone_pairs(state, observations, compat, clear).items() if i not in lone}
+    later = {i: t for i, t in _lone_pairs(state, observations, compat, settled).items() if i not in lone}
     for i, tid in later.items():
         if tid in cands[i]:
             score(i, tid, True)
