@@ -20,7 +20,7 @@ from __future__ import annotations
 
 from collections import Counter, defaultdict
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Protocol
 
 import numpy as np
@@ -437,7 +437,9 @@ def _relabel(
     one to one. The text model misses synonyms a detector uses (rucksack / backpack at 0.36, shelves / bookcase at
     0.60), and an object renamed in place would otherwise disappear while a twin appeared on its spot. Appearance
     is read against objects of other labels (`calibrations` are those): the other story is another object standing
-    there under its own name, not a look-alike of the track's label."""
+    there under its own name, not a look-alike of the track's label. A match that only the lone-pair prior made,
+    against appearance, is asked the same: the only track of its labels may stand metres away while the object's
+    own track, under the name it had last time, stands where it is."""
     taken = {a.track_id for a in result.assignments if a.track_id} | {
         a.held_track_id for a in result.assignments if a.held_track_id
     }
@@ -446,7 +448,7 @@ def _relabel(
     for i, a in enumerate(result.assignments):
         emb = embeddings[i]
         if (
-            a.decision != Decision.NEW_TRACK
+            not (a.decision == Decision.NEW_TRACK or _lone_against_look(i, a, result.pair_evidence, rc))
             or emb is None
             or calibrations[i].informativeness < rc.appearance_trusted_above
         ):
@@ -474,6 +476,16 @@ def _relabel(
                 "same place and look under another label",
                 evidence={**before.evidence, "relabelled": {"track_id": tid, **e.as_dict(rc)}},
             )
+
+
+def _lone_against_look(i: int, a: Assignment, pair: dict[tuple[int, str], ev.Evidence], rc: Any) -> bool:
+    """A match that only the lone-pair prior made (without it the judge would not match), while calibrated
+    appearance finds the pair more likely two objects: the only track of its labels is not the only story when a
+    track of another label stands here."""
+    e = pair.get((i, a.track_id)) if a.decision == Decision.MATCH and a.track_id else None
+    if e is None or not e.lone or e.e_feature is None or e.e_feature >= 0.5:
+        return False
+    return replace(e, lone=False).score(rc) < rc.judge_match_score
 
 
 def _explain(

@@ -149,6 +149,32 @@ def test_a_renamed_object_that_could_be_either_of_two_unseen_tracks_is_neither()
     assert track_of(outs[3], "rs4") not in {track_of(outs[0], "bp1"), track_of(outs[0], "sc1")}
 
 
+DISTINCT = ["printer", "sofa", "fridge", "desk", "shelf", "lamp", "plant", "whiteboard", "table", "microwave"]
+
+
+def test_a_renamed_object_is_its_own_track_not_the_far_lone_track_of_its_new_name() -> None:
+    # A backpack and a rucksack, the rucksack 5.8 m away; in session 4 the rucksack is gone and the backpack is seen
+    # in its place as "rucksack". The rucksack's track is the only one of that name, a lone pair whose prior would
+    # make the sighting a 5.8 m move against appearance (the room has no look-alikes yet, so no veto). The same
+    # place and look under the name it had is the better story: the backpack stays, the rucksack disappears.
+    def distinct(k: int) -> list[dict]:  # type: ignore[type-arg]
+        return [
+            obs(f"c{i}-{k}", n, (4.0 + 2 * i, 3.0, 0.5), look(100 + 17 * k + i, like=look(50 + i), cos=0.97))
+            for i, n in enumerate(DISTINCT)
+        ]
+
+    def seen(k: int) -> list[dict]:  # type: ignore[type-arg]
+        return [obs(f"bp{k}", "backpack", (1, 1, 0.2), look(20)), obs(f"rk{k}", "rucksack", (6, 4, 0.2), look(40))]
+
+    history = [session(k, [*seen(k), *distinct(k)]) for k in (1, 2, 3)]
+    renamed_bp = obs("rs4", "rucksack", (1.05, 1, 0.2), look(21, like=look(20), cos=0.97))
+    _, outs = run(*history, session(4, [renamed_bp, *distinct(4)]))
+    backpack, rucksack = track_of(outs[0], "bp1"), track_of(outs[0], "rk1")
+    assert track_of(outs[3], "rs4") == backpack
+    events = {(e.track_id, e.type) for e in outs[3].events if e.track_id in (backpack, rucksack)}
+    assert events == {(backpack, EventType.NONE), (rucksack, EventType.DISAPPEAR)}
+
+
 def test_without_embeddings_label_and_geometry_decide() -> None:
     _, (o1, o2) = run(
         session(1, [obs("a", "printer", (0, 0, 0)), obs("b", "plant", (2, 0, 0))]),
