@@ -31,7 +31,7 @@ from .anchor_noise import footprint, own_noise, size_prior
 from .calibration import Calibration, CalibrationSamples
 from .frame import vertical_axis
 from .geometry import Box6, as_vec3, unit
-from .integrity import IntegrityCheck, RigidCorrection, check
+from .integrity import IntegrityCheck, RigidCorrection, check, vouches
 from .judge import DeterministicJudge, Judge
 from .labels import LabelMatcher, LabelSimilarity, label_key
 from .policy import Policy, tolerance_m
@@ -216,7 +216,7 @@ def process_session(
     for track in new.tracks.values():
         if track.track_id not in seen:
             policy.missing(track, boxes, track.track_id in held_tracks)
-    if integrity.status == IntegrityStatus.UNVERIFIABLE and state.last_applied_session:
+    if not vouches(integrity.details(), config.alignment) and state.last_applied_session:
         new.unverified_sessions = new.unverified_sessions | {idx}
     new.last_applied_session = idx
     changed = {e.track_id for e in policy.events if e.track_id} | set(policy.actions)

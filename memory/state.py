@@ -105,8 +105,9 @@ class EnvironmentState:
     label_similarities: dict[tuple[str, str], float] = field(default_factory=dict)
     """Text-model similarities of label pairs already computed (a cache the store persists)."""
     unverified_sessions: frozenset[int] = frozenset()
-    """Applied sessions after the first whose frame the integrity check could not verify (the store reads them from
-    the sessions' recorded outcomes)."""
+    """Applied sessions after the first that do not vouch for their frame (`integrity.vouches`: unverifiable, or
+    verified with an estimated shift of tau_align or more); the store reads them from the sessions' recorded
+    outcomes."""
 
     def new_track_id(self) -> str:
         track_id = f"T{self.next_track_number:04d}"

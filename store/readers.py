@@ -14,6 +14,7 @@ from pydantic import BaseModel
 from ..config import Config, config_from_dict
 from ..errors import NotFoundError, StoreError
 from ..memory.calibration import Calibration, CalibrationSamples
+from ..memory.integrity import vouches
 from ..memory.state import EnvironmentState, PendingSession, TrackState
 from ..models import Decision, Event, EventType, Hypothesis, ObservationRecord, SessionRecord, Status, Vec3
 from .sql import Backend, named, named_one, unblob, vec_from_json
@@ -125,16 +126,18 @@ class Readers(Backend):
         return state
 
     def _unverified_sessions(self, env: str) -> frozenset[int]:
-        """Applied sessions after the first whose integrity check was `unverifiable` (EnvironmentState's field)."""
+        """Applied sessions after the first that do not vouch for their frame (EnvironmentState's field), by the
+        configuration the environment was last ingested with."""
         rows = named(
             self.conn.execute(
                 "SELECT idx, integrity_json FROM sessions WHERE environment = ? AND held = 0 ORDER BY idx", (env,)
             )
         )
+        alignment = (self.config(env) or Config()).alignment
         return frozenset(
             int(r["idx"])
             for k, r in enumerate(rows)
-            if k and r["integrity_json"] and json.loads(r["integrity_json"]).get("status") == "unverifiable"
+            if k and r["integrity_json"] and not vouches(json.loads(r["integrity_json"]), alignment)
         )
 
     def config(self, env: str) -> Config | None:

@@ -10,7 +10,7 @@ from ltmem.config import AlignmentConfig, Config
 from ltmem.memory.anchor_noise import anchor_noise
 from ltmem.memory.engine import process_session
 from ltmem.memory.frame import in_frame
-from ltmem.memory.integrity import RigidCorrection, check
+from ltmem.memory.integrity import RigidCorrection, check, vouches
 from ltmem.memory.labels import LabelMatcher
 from ltmem.memory.state import EnvironmentState, TrackState
 from ltmem.models import EventType, IntegrityStatus, Observation, Status
@@ -205,6 +205,27 @@ def test_places_set_once_by_an_unverifiable_session_are_not_anchors() -> None:
     for t in list(state.tracks.values())[:6]:
         t.support = 2
     assert run_check(healthy, state).held
+
+
+def test_a_session_verified_on_a_shift_it_could_not_show_does_not_vouch_for_its_places() -> None:
+    # Six anchors whose history shows ~40 cm of noise, seen 0.45 m off: the estimate reaches tau_align (0.3 m) but is
+    # not significant, so the session is verified without being shown aligned. Its places wait to be seen again.
+    state, places = room(6)
+    for t in state.tracks.values():
+        t.residuals_m = [0.6] * 8
+    config = AlignmentConfig()
+    unsure = run_check(observe(places, RigidCorrection(0.0, (0.45, 0.0, 0.0)), 0.2, 1), state).details()
+    assert unsure["status"] == "verified" and unsure["shift_m"] >= config.tau_align_m, unsure
+    assert not vouches(unsure, config)
+    healthy = run_check(observe(places, None, 0.05, 1), state).details()
+    assert healthy["status"] == "verified" and healthy["shift_m"] < config.tau_align_m
+    assert vouches(healthy, config)
+    # A held session sets no place; an unverifiable one vouches for nothing.
+    precise, places9 = room()
+    held = run_check(observe(places9, RigidCorrection(0.0, (1.0, 0.0, 0.0)), 0.05, 1), precise).details()
+    assert held["status"] == "held" and vouches(held, config)
+    few, places2 = room(n=2)
+    assert not vouches(run_check(observe(places2, None, 0.02, 5), few).details(), config)
 
 
 def test_too_few_anchors_is_unverifiable_and_passes() -> None:

@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 from support.backends import Backend
 from support.scenes import look, obs, session_doc
@@ -14,6 +15,9 @@ from ltmem.cli import main
 from ltmem.commands.shipped import Ingestor
 from ltmem.errors import ConflictError, InputError, NotFoundError
 from ltmem.ingestion.ingestor import load_all
+from ltmem.memory.engine import process_session
+from ltmem.memory.state import EnvironmentState
+from ltmem.models import SessionFile
 from ltmem.store.schema import SCHEMA_VERSION
 from ltmem.store.sqlite import SqliteStore
 from ltmem.store.vectors import ChromaIndex
@@ -55,6 +59,35 @@ def test_the_memory_remembers_which_sessions_no_integrity_check_could_verify(tmp
     assert [s.integrity["status"] for s in summaries] == ["unverifiable"] * 3
     with backend.open(read_only=True) as st:
         assert st.load_state("room").unverified_sessions == {2, 3}
+
+
+def noisy_room(shift_at: int, shift_m: float, sessions: int = 5, seed: int = 0) -> list[dict]:
+    """Five large objects whose places scatter ~25 cm per axis between sessions; one session is shifted."""
+    rng = np.random.default_rng(seed)
+    labels = ["fridge", "sofa", "printer", "shelf", "desk"]
+    places = np.column_stack([rng.uniform(0.5, 7.5, 5), rng.uniform(0.5, 5.5, 5), rng.uniform(0.2, 1.0, 5)])
+    docs = []
+    for idx in range(1, sessions + 1):
+        pts = places + rng.normal(0, 0.25, places.shape) + ([shift_m, 0.0, 0.0] if idx == shift_at else 0.0)
+        docs.append(session_doc(idx, [obs(f"{idx}/{n}", n, tuple(p)) for n, p in zip(labels, pts, strict=True)]))
+    return docs
+
+
+def test_a_session_verified_on_a_shift_it_could_not_show_is_remembered_as_not_vouching(
+    tmp_path: Path, backend: Backend
+) -> None:
+    # Session 4 is 0.5 m off, on five noisy anchors: verified, with an estimated shift above tau_align (0.3 m) that
+    # is not significant. The store reads back what the engine decided: its places are no anchors until seen again.
+    summaries = backend.ingest(write(tmp_path / "in", noisy_room(4, 0.5)))
+    fourth = summaries[3].integrity
+    assert fourth["status"] == "verified" and fourth["shift_m"] >= 0.3, fourth
+    with backend.open(read_only=True) as st:
+        unverified = st.load_state("room").unverified_sessions
+    assert 4 in unverified
+    state = EnvironmentState("room")
+    for doc in noisy_room(4, 0.5):
+        state = process_session(state, SessionFile.model_validate(doc)).state
+    assert state.unverified_sessions == unverified
 
 
 def test_ingest_writes_tri_memory_and_the_vector_index(tmp_path: Path, backend: Backend) -> None:
