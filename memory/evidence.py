@@ -53,12 +53,12 @@ class Evidence:
         return total / (w.spatial + w.temporal + w.motion + w.occlusion)
 
     def score(self, config: ReidConfig) -> float:
-        odds = _logit(self.geometric(config))
+        odds = logit(self.geometric(config))
         if self.e_feature is not None:
             w3 = config.weights.feature
-            odds += self.feature_factor * w3 / (1.0 - w3) * _logit(self.e_feature)
+            odds += self.feature_factor * w3 / (1.0 - w3) * logit(self.e_feature)
         if self.lone:
-            odds += _logit(config.lone_pair_prior)
+            odds += logit(config.lone_pair_prior)
         return 1.0 / (1.0 + math.exp(-odds))
 
     def as_dict(self, config: ReidConfig) -> dict[str, float | None]:
@@ -76,7 +76,7 @@ class Evidence:
         }
 
 
-def _logit(p: float) -> float:
+def logit(p: float) -> float:
     p = min(1.0 - 1e-6, max(1e-6, p))
     return math.log(p / (1.0 - p))
 

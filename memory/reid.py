@@ -9,8 +9,9 @@
    top k.
 2. Evidence E1..E5 and their weighted score per (observation, candidate) pair; E3 is the calibrated
    P(same | cosine) and weighs by the calibration's informativeness (ltmem.memory.calibration).
-3. A globally consistent one-to-one assignment of maximum total score per connected group of observations and
-   tracks (Hungarian method), never greedy first-come matching; an observation may stay unassigned. An
+3. A globally consistent one-to-one assignment per connected group of observations and tracks, the most likely
+   (maximum summed log-odds, Hungarian method), never greedy first-come matching; an observation may stay
+   unassigned. An
    observation that the settled matches (score and margin) leave alone with its labels, facing the only track of
    them left, is then scored as a lone pair, and the assignment made again.
 4. Hard rules settle the clear cases; the rest go to the judge (MATCH / NEW_TRACK / HOLD).
@@ -270,10 +271,13 @@ def _components(n_obs: int, edges: dict[tuple[int, str], float]) -> list[tuple[l
     return [(list(o), list(t)) for o, t in groups.values()]
 
 
-def _assign(edges: dict[tuple[int, str], float], n_obs: int) -> dict[int, str]:
-    """Maximum-score one-to-one assignment within each connected group. An observation may stay unassigned: a
-    pair that is no edge costs nothing, so one strong pair is never given up for two weak ones that would leave
-    nobody unassigned."""
+def _assign(edges: dict[tuple[int, str], float], n_obs: int, reject_score: float) -> dict[int, str]:
+    """The most likely one-to-one assignment within each connected group. A pair's score is the probability that
+    it is one object, so an assignment is weighed by its pairs' summed log-odds: summed scores made two pairs of
+    0.66 and 0.80 outweigh one of 0.95 (odds 2 and 4 against 19). Each pair's log-odds are counted above those of
+    `reject_score`, the weakest pair that may still match (a pair just below even odds reaches the judge when
+    nothing competes for it). An observation may stay unassigned: a pair that is no edge costs nothing, so one
+    strong pair is never given up for two weak ones that would leave nobody unassigned."""
     result: dict[int, str] = {}
     by_obs: dict[int, list[tuple[str, float]]] = defaultdict(list)
     for (i, tid), score in edges.items():
@@ -283,13 +287,16 @@ def _assign(edges: dict[tuple[int, str], float], n_obs: int) -> dict[int, str]:
             result[obs_ids[0]] = track_ids[0]
             continue
         col = {tid: c for c, tid in enumerate(track_ids)}
+        floor = ev.logit(reject_score)
         cost = np.zeros((len(obs_ids), len(track_ids)))
+        edge = np.zeros(cost.shape, dtype=bool)
         for r, i in enumerate(obs_ids):
             for tid, score in by_obs[i]:
-                cost[r, col[tid]] = -score
+                cost[r, col[tid]] = floor - ev.logit(score)
+                edge[r, col[tid]] = True
         rows, cols = linear_sum_assignment(cost)
         for r, c in zip(rows, cols, strict=True):
-            if cost[r, c] < 0.0:
+            if edge[r, c]:
                 result[obs_ids[r]] = track_ids[c]
     return result
 
@@ -350,7 +357,7 @@ def associate(
     for i, tids in enumerate(cands):
         for tid in tids:
             score(i, tid, lone.get(i) == tid)
-    assigned = _assign(edges, len(observations))
+    assigned = _assign(edges, len(observations), rc.reject_score)
     # Once the settled matches are made, an observation left alone with its labels facing the only track left of
     # them is a lone pair too: the other chair matched in its place says nothing against this chair having moved.
     # A match settles by its score and margin; appearance alone is not asked again (it is in the score already,
@@ -366,7 +373,7 @@ def associate(
         if tid in cands[i]:
             score(i, tid, True)
     if later:
-        assigned = _assign(edges, len(observations))
+        assigned = _assign(edges, len(observations), rc.reject_score)
         del row_best, col_best  # (one pair of these at a time: at 10,000 observations each holds every edge)
         row_best, col_best = _competition(edges)
 

@@ -291,9 +291,18 @@ def test_the_other_of_its_label_matched_in_place_in_a_poor_crop_also_leaves_a_mo
 def test_the_assignment_gives_up_two_weak_pairs_for_one_strong_one_and_not_the_reverse() -> None:
     # Observation 0 fits track A well; fitting every observation would need 0 -> B and 1 -> A, two weak pairs of
     # a smaller total. The maximum-score assignment keeps 0 -> A and leaves 1 unassigned (a new track)...
-    assert _assign({(0, "A"): 0.986, (0, "B"): 0.458, (1, "A"): 0.49}, 2) == {0: "A"}
-    # ...but where the two pairs together score more, it makes both.
-    assert _assign({(0, "A"): 0.9, (0, "B"): 0.6, (1, "A"): 0.7}, 2) == {0: "B", 1: "A"}
+    assert _assign({(0, "A"): 0.986, (0, "B"): 0.458, (1, "A"): 0.49}, 2, 0.45) == {0: "A"}
+    # ...but where the two pairs together are the likelier story, it makes both.
+    assert _assign({(0, "A"): 0.9, (0, "B"): 0.85, (1, "A"): 0.85}, 2, 0.45) == {0: "B", 1: "A"}
+
+
+def test_the_assignment_weighs_pairs_by_their_odds_not_their_scores() -> None:
+    # The authors' Lab-L, vacuum and white board both called 'vacuum': the vacuum's own pair scores 0.95, the swap
+    # 0.66 and 0.80. Summed scores (1.46 against 0.95) chose the swap; odds of 2 and 4 against 19 do not.
+    assert _assign({(0, "A"): 0.95, (0, "B"): 0.66, (1, "A"): 0.80}, 2, 0.45) == {0: "A"}
+    # A pair at reject_score itself (log-odds counted from there: nothing) is still an edge, assigned where
+    # nothing competes for it.
+    assert _assign({(0, "A"): 0.45, (0, "B"): 0.45, (1, "B"): 0.9}, 2, 0.45) == {0: "A", 1: "B"}
 
 
 def test_two_poor_sightings_left_for_one_track_are_not_a_lone_pair() -> None:
