@@ -233,11 +233,16 @@ def _margin(i: int, tid: str, s: float, rows: Rows, cols: Cols) -> float:
     return s - max(competitors) if competitors else s
 
 
+def _settles(s: float, margin: float, rc: Any) -> bool:
+    """A high score and a clear margin over every competitor: the pair sets its observation and track aside."""
+    return s >= rc.accept_score and margin >= rc.clear_margin
+
+
 def _clear(e: ev.Evidence, s: float, margin: float, rc: Any) -> bool:
-    """A hard-rule match: a high score, a clear margin, and calibrated appearance not saying "more likely another
+    """A hard-rule match: a settled pair whose calibrated appearance does not say "more likely another
     object"."""
     clear_look = e.e_feature is None or e.feature_factor == 0.0 or e.e_feature >= 0.5
-    return s >= rc.accept_score and margin >= rc.clear_margin and clear_look
+    return _settles(s, margin, rc) and clear_look
 
 
 def _vetoed(e: ev.Evidence, calibration: Calibration, rc: Any) -> bool:
@@ -366,7 +371,7 @@ def associate(
     settled = {
         i: t
         for i, t in assigned.items()
-        if edges[(i, t)] >= rc.accept_score and _margin(i, t, edges[(i, t)], row_best, col_best) >= rc.clear_margin
+        if _settles(edges[(i, t)], _margin(i, t, edges[(i, t)], row_best, col_best), rc)
     }
     later = {i: t for i, t in _lone_pairs(state, observations, compat, settled).items() if i not in lone}
     for i, tid in later.items():
