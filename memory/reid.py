@@ -11,9 +11,8 @@
    P(same | cosine) and weighs by the calibration's informativeness (ltmem.memory.calibration).
 3. A globally consistent one-to-one assignment per connected group of observations and tracks, the most likely
    (maximum summed log-odds, Hungarian method), never greedy first-come matching; an observation may stay
-   unassigned. An
-   observation that the settled matches (score and margin) leave alone with its labels, facing the only track of
-   them left, is then scored as a lone pair, and the assignment made again.
+   unassigned. An observation that the settled matches (score and margin) leave alone with its labels, facing
+   the only track of them left, is then scored as a lone pair, and the assignment made again.
 4. Hard rules settle the clear cases; the rest go to the judge (MATCH / NEW_TRACK / HOLD).
 """
 
@@ -284,6 +283,7 @@ def _assign(edges: dict[tuple[int, str], float], n_obs: int, reject_score: float
     nothing competes for it). An observation may stay unassigned: a pair that is no edge costs nothing, so one
     strong pair is never given up for two weak ones that would leave nobody unassigned."""
     result: dict[int, str] = {}
+    floor = ev.logit(reject_score)
     by_obs: dict[int, list[tuple[str, float]]] = defaultdict(list)
     for (i, tid), score in edges.items():
         by_obs[i].append((tid, score))
@@ -292,7 +292,6 @@ def _assign(edges: dict[tuple[int, str], float], n_obs: int, reject_score: float
             result[obs_ids[0]] = track_ids[0]
             continue
         col = {tid: c for c, tid in enumerate(track_ids)}
-        floor = ev.logit(reject_score)
         cost = np.zeros((len(obs_ids), len(track_ids)))
         edge = np.zeros(cost.shape, dtype=bool)
         for r, i in enumerate(obs_ids):
