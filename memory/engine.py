@@ -31,7 +31,7 @@ from .anchor_noise import footprint, own_noise, size_prior
 from .calibration import Calibration, CalibrationSamples
 from .frame import vertical_axis
 from .geometry import Box6, as_vec3, unit
-from .integrity import IntegrityCheck, RigidCorrection, check, vouches
+from .integrity import IntegrityCheck, RigidCorrection, check
 from .judge import DeterministicJudge, Judge
 from .labels import LabelMatcher, LabelSimilarity, label_key
 from .policy import Policy, tolerance_m
@@ -39,6 +39,7 @@ from .queries import environment_sigma_m
 from .reid import Assignment, AssociationResult, Retriever, associate
 from .samples import collect_samples
 from .state import EnvironmentState, TrackState
+from .vouching import vouches
 
 
 @dataclass

@@ -29,7 +29,7 @@ Correspondences come from label compatibility and geometry only (every compatibl
 Anchors that really moved are outliers of the fit; a third of them moving leaves the check intact. With fewer
 than `min_anchors` inliers the session is `unverifiable` and passes unchanged. The places such a session set, and
 those of a verified session whose estimated shift reached tau_align without being significant, anchor a later
-check only once seen again (`vouches`).
+check only once seen again (ltmem.memory.vouching).
 """
 
 from __future__ import annotations
@@ -122,16 +122,6 @@ class IntegrityCheck:
         if self.reason:
             out["reason"] = self.reason
         return out
-
-
-def vouches(details: dict[str, Any], config: AlignmentConfig) -> bool:
-    """Whether a session's recorded outcome (`IntegrityCheck.details`) vouches for the places it alone set: it was
-    checked, and, if verified, its estimated shift stays below tau_align. A verified session whose estimate reaches
-    tau was not shown misaligned, but neither was it shown aligned: too few or too noisy anchors for significance."""
-    status = details.get("status")
-    if status == IntegrityStatus.UNVERIFIABLE.value:
-        return False
-    return status != IntegrityStatus.VERIFIED.value or float(details.get("shift_m") or 0.0) < config.tau_align_m
 
 
 def _fit(p: np.ndarray, q: np.ndarray, w: np.ndarray | None = None) -> RigidCorrection:
@@ -265,7 +255,7 @@ def _cutoff(z: float) -> float:
 
 
 def _stable(state: EnvironmentState, config: AlignmentConfig) -> list[Any]:
-    # A place set by one sighting in a session that does not vouch for its frame (`vouches`) is not an anchor until
+    # A place set by one sighting in a session that does not vouch for its frame (`vouching`) is not an anchor until
     # seen again: had that session been misaligned, its places would make the healthy session after it look
     # misaligned instead.
     out = [

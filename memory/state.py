@@ -105,7 +105,7 @@ class EnvironmentState:
     label_similarities: dict[tuple[str, str], float] = field(default_factory=dict)
     """Text-model similarities of label pairs already computed (a cache the store persists)."""
     unverified_sessions: frozenset[int] = frozenset()
-    """Applied sessions after the first that do not vouch for their frame (`integrity.vouches`: unverifiable, or
+    """Applied sessions after the first that do not vouch for their frame (`vouching.vouches`: unverifiable, or
     verified with an estimated shift of tau_align or more); the store reads them from the sessions' recorded
     outcomes."""
 

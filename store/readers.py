@@ -14,8 +14,8 @@ from pydantic import BaseModel
 from ..config import Config, config_from_dict
 from ..errors import NotFoundError, StoreError
 from ..memory.calibration import Calibration, CalibrationSamples
-from ..memory.integrity import vouches
 from ..memory.state import EnvironmentState, PendingSession, TrackState
+from ..memory.vouching import vouches
 from ..models import Decision, Event, EventType, Hypothesis, ObservationRecord, SessionRecord, Status, Vec3
 from .sql import Backend, named, named_one, unblob, vec_from_json
 

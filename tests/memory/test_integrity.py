@@ -10,9 +10,10 @@ from ltmem.config import AlignmentConfig, Config
 from ltmem.memory.anchor_noise import anchor_noise
 from ltmem.memory.engine import process_session
 from ltmem.memory.frame import in_frame
-from ltmem.memory.integrity import RigidCorrection, check, vouches
+from ltmem.memory.integrity import RigidCorrection, check
 from ltmem.memory.labels import LabelMatcher
 from ltmem.memory.state import EnvironmentState, TrackState
+from ltmem.memory.vouching import vouches
 from ltmem.models import EventType, IntegrityStatus, Observation, Status
 
 LABELS = ["fridge", "sofa", "printer", "shelf", "desk", "cabinet", "white board", "sink", "oven"]
