@@ -267,6 +267,8 @@ CUES: dict[str, tuple[tuple[str, float], ...]] = {
         ("what changed", 2),
         ("anything happen", 2),
         ("what event", 2),
+        (" appear in ", 3),  # "did the scissors appear in S2" asks for its event there, not whether it moved
+        (" appear at ", 3),
     ),
     "moved_at": (
         ("elsewhere", 3),
@@ -448,6 +450,15 @@ CUES: dict[str, tuple[tuple[str, float], ...]] = {
         ("since", 3),
         ("what happened", 1),
         ("between", 1),
+        # A session's events with no object named ("what appeared in session 2", "everything that moved in S6"):
+        # without these, "appeared" and "everything" read as what was present then.
+        (" appeared in ", 3),
+        (" moved in ", 2),
+        (" that moved", 2),
+        ("anything appear", 3),
+        ("anything move", 3),
+        ("anything change", 3),
+        ("anything new", 3),
     ),
     "inventory": (
         ("how many objects", 4),

@@ -437,10 +437,15 @@ def test_reworded_questions_route_to_the_same_types(
         ("When was the printer most recently sighted?", "last_seen"),
         ("What has left the lab for good?", "missing_set"),
         ("Which objects never came back?", "missing_set"),
+        ("What appeared in session 2?", "session_diff"),
+        ("Did anything appear in session 3?", "session_diff"),
+        ("List everything that moved in session 6.", "session_diff"),
+        ("Did the scissors appear in session 2?", "event_at"),
     ],
 )
-def test_a_sighting_asked_by_its_verb_and_what_left_for_good(memory: Memory, question: str, qtype: str) -> None:
-    # "last" alone reads as the last move; "left for good" as an inventory of what is left.
+def test_questions_asked_by_their_verb_route_by_its_cues(memory: Memory, question: str, qtype: str) -> None:
+    # Without their cues "last" alone reads as the last move, "left for good" as an inventory of what is left,
+    # "appeared" and "everything" in a session as what was present then, and an object's "appear in" as a move.
     assert ask(memory, question, environment="lab").type == qtype
 
 
