@@ -17,10 +17,16 @@ No absolute cosine threshold fits both, so the memory learns the meaning from tw
 
 From the two samples (class-balanced), the ratio of their kernel densities (on Fisher's z = atanh(cos)), made
 monotone, gives P(same object | cosine) at even prior odds: that posterior is the E3 score. The samples' ROC AUC
-measures how informative appearance is here; its weight in the evidence combination is scaled by
-`informativeness` = (2 AUC - 1), shrunk while there are few positives. Where the distributions overlap,
-appearance's weight falls to zero by itself and re-identification rests on label and geometry alone; with one
-session only (no positives yet) it is zero.
+measures how informative appearance is here; its weight in the evidence combination is scaled by `informativeness` =
+(2 AUC - 1), shrunk while there are few positives. The reading against objects of other labels (what relabelling
+asks, `bounded`) takes instead the AUC one standard deviation below its mean, read as the share of n_pos trials the
+positives won (a Beta posterior from a uniform prior): it trusts a clear separation sooner (relabelling needs 0.5:
+the shrinkage reaches it at eleven well-separated positives, the bound at six or seven) and still distrusts a
+handful of positives that happen to sit above every negative. The shrinkage stays for the reading among look-alikes:
+trusted as early, the authors' real crops of moved objects, which sit lower than their first positives, split tracks
+in the look-alike replays (docs/evaluation.md). Where the distributions overlap, appearance's weight falls to zero
+by itself and re-identification rests on label and geometry alone; with one session only (no positives yet) it is
+zero.
 
 A track's running appearance blends its sightings, so it is less noisy the more often the track was seen: the
 same object's next sighting sits at a higher cosine to a track seen ten times than to one seen once, and so does a
@@ -115,8 +121,8 @@ class CalibrationSamples:
                 out.looks[kind] = [float(x) for x in values]
         return out
 
-    def fit(self) -> Calibration:
-        return Calibration.fit(self)
+    def fit(self, bounded: bool = False) -> Calibration:
+        return Calibration.fit(self, bounded)
 
 
 def effective_looks(looks: int, rate: float) -> float:
@@ -187,6 +193,14 @@ def _monotone(values: np.ndarray, weights: np.ndarray) -> np.ndarray:
     return np.concatenate([np.full(int(c), m) for m, _, c in blocks])
 
 
+def auc_lower_bound(auc: float, n_pos: int) -> float:
+    """The AUC one standard deviation below its mean, read as the share of `n_pos` trials the positives won (a
+    Beta posterior from a uniform prior): near the AUC with many positives, well below it with a few, even when
+    every one of them sits above every negative (where the usual standard errors of an AUC are zero)."""
+    a, b = auc * n_pos + 1.0, (1.0 - auc) * n_pos + 1.0
+    return a / (a + b) - math.sqrt(a * b / ((a + b) ** 2 * (a + b + 1.0)))
+
+
 def _auc(pos: np.ndarray, neg: np.ndarray, neg_w: np.ndarray) -> float:
     """P(positive cosine > negative cosine) with weighted negatives (ties count one half)."""
     order = np.argsort(neg)
@@ -216,7 +230,9 @@ class Calibration:
     correction)."""
 
     @classmethod
-    def fit(cls, samples: CalibrationSamples) -> Calibration:
+    def fit(cls, samples: CalibrationSamples, bounded: bool = False) -> Calibration:
+        """`bounded`: informativeness from the AUC's lower bound (`auc_lower_bound`) instead of the shrinkage."""
+
         def arr(values: list[float]) -> np.ndarray:
             return np.asarray(values, dtype=np.float64)
 
@@ -232,7 +248,10 @@ class Calibration:
         )
         neg = np.concatenate([neg_all, comp])
         auc = _auc(pos, neg, neg_w)
-        informativeness = max(0.0, 2.0 * auc - 1.0) * n_pos / (n_pos + POSITIVE_PRIOR)
+        if bounded:
+            informativeness = max(0.0, 2.0 * auc_lower_bound(auc, n_pos) - 1.0)
+        else:
+            informativeness = max(0.0, 2.0 * auc - 1.0) * n_pos / (n_pos + POSITIVE_PRIOR)
         # Class-balanced density ratio on Fisher's z = atanh(cos), smoothed by kernels (so that a cosine just
         # outside the few positives seen so far is uncertain, not impossible), then made monotone.
         zg = np.arctanh(np.clip(GRID, -Z_CLIP, Z_CLIP))

@@ -236,8 +236,9 @@ def process_session(
 
 
 def _fits(samples: CalibrationSamples) -> tuple[Calibration, Calibration]:
-    """The calibration, and the one against objects of other labels (what relabelling asks)."""
-    return samples.fit(), samples.of_other_labels().fit()
+    """The calibration, and the one against objects of other labels (what relabelling asks; its informativeness
+    from the AUC's lower bound, ltmem.memory.calibration)."""
+    return samples.fit(), samples.of_other_labels().fit(bounded=True)
 
 
 def _size_prior(

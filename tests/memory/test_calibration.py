@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from support.scenes import look, obs, session
 
-from ltmem.memory.calibration import MAX_POSITIVES, CalibrationSamples, effective_looks
+from ltmem.memory.calibration import MAX_POSITIVES, CalibrationSamples, auc_lower_bound, effective_looks
 from ltmem.memory.engine import process_session
 from ltmem.memory.state import EnvironmentState
 
@@ -37,6 +37,21 @@ def test_the_same_object_less_similar_than_other_objects_is_not_rewarded() -> No
     rng = np.random.default_rng(2)
     cal = samples(rng.normal(0.6, 0.05, 300), rng.normal(0.3, 0.1, 300), rng.normal(0.8, 0.03, 300)).fit()
     assert cal.informativeness == 0.0
+
+
+def test_the_bound_distrusts_a_handful_of_separated_positives_and_trusts_many() -> None:
+    # Every positive above every negative: the AUC is 1 however few they are; its lower bound is not.
+    bounds = [auc_lower_bound(1.0, n) for n in (1, 2, 6, 20, 200)]
+    assert bounds == sorted(bounds) and all(b < 1.0 for b in bounds)
+    assert 2 * bounds[1] - 1 < 0.15 and 2 * bounds[2] - 1 > 0.5 and 2 * bounds[4] - 1 > 0.97
+    assert auc_lower_bound(0.5, 1000) < 0.5
+    rng = np.random.default_rng(3)
+    few, many = (samples(rng.normal(0.9, 0.03, n), rng.normal(0.3, 0.1, 400)) for n in (2, 8))
+    assert few.fit(bounded=True).informativeness < 0.15
+    # Eight separated positives: the bound trusts them (relabelling needs 0.5), the shrinkage not yet.
+    assert many.fit().informativeness < 0.5 <= many.fit(bounded=True).informativeness
+    overlapping = samples(rng.uniform(0.6, 0.95, 300), rng.normal(0.78, 0.05, 600))
+    assert overlapping.fit(bounded=True).informativeness < 0.15
 
 
 def test_degenerate_samples_carry_no_information() -> None:

@@ -124,6 +124,29 @@ def test_an_object_renamed_in_place_keeps_its_track_when_its_look_says_so() -> N
     assert record.evidence["relabelled"]["track_id"] == backpack
 
 
+def test_an_object_renamed_in_the_second_session_keeps_its_track() -> None:
+    # One session of history: the second's eight objects in place are all the positives there are, well apart from
+    # objects of other labels. The AUC's lower bound trusts that separation (relabelling needs informativeness
+    # 0.5); a shrinkage by the number of positives waited for about eleven, and the backpack disappeared while a
+    # "rucksack" appeared on its spot.
+    things = ["printer", "sofa", "fridge", "desk", "shelf", "lamp", "plant", "bin"]
+
+    def room(k: int) -> list[dict]:  # type: ignore[type-arg]
+        return [
+            obs(f"{n}{k}", n, (4.0 + 2 * j, 3.0, 0.5), look(100 + 17 * k + j, like=look(50 + j), cos=0.97))
+            for j, n in enumerate(things)
+        ]
+
+    rucksack = obs("rs2", "rucksack", (1.05, 1, 0.2), look(21, like=look(20), cos=0.97))
+    state, outs = run(
+        session(1, [obs("bp1", "backpack", (1, 1, 0.2), look(20)), *room(1)]), session(2, [rucksack, *room(2)])
+    )
+    assert (
+        state.calibration.fit().informativeness < 0.5 <= state.calibration.of_other_labels().fit(True).informativeness
+    )
+    assert track_of(outs[1], "rs2") == track_of(outs[0], "bp1")
+
+
 def test_a_renamed_track_answers_to_its_other_name_in_later_sessions() -> None:
     # Once re-identified as "rucksack", the backpack is a candidate for rucksacks anywhere: carried 2.5 m off (far
     # beyond where a label that compatibility does not relate is considered), it is a move, not a new object.
