@@ -63,7 +63,14 @@ def export_memory(store: Readers, env: str | None = None) -> Export:
                         displacement_m=ev.displacement_m,
                     )
                 )
-            calibration.append({"environment": e, "appearance": store.calibration(e).summary()})
+            across = store.calibration(e, across_labels=True)
+            calibration.append(
+                {
+                    "environment": e,
+                    "appearance": store.calibration(e).summary(),
+                    "across_labels": {"auc": across.auc, "informativeness": across.informativeness},
+                }
+            )
             built_with = store.config(e)
             configs.append({"environment": e, "config": None if built_with is None else config_to_dict(built_with)})
     return Export(

@@ -408,6 +408,8 @@ class Readers(Backend):
         row = named_one(self.conn.execute("SELECT samples_json FROM calibration WHERE environment = ?", (env,)))
         return json.loads(row["samples_json"]) if row else None
 
-    def calibration(self, env: str) -> Calibration:
-        """The environment's appearance calibration as of its last session."""
-        return CalibrationSamples.from_json(self._calibration_samples(env)).fit()
+    def calibration(self, env: str, across_labels: bool = False) -> Calibration:
+        """The environment's appearance calibration as of its last session (`across_labels`: the reading against
+        objects of other labels that relabelling asks, its informativeness from the AUC's lower bound)."""
+        samples = CalibrationSamples.from_json(self._calibration_samples(env))
+        return samples.of_other_labels().fit(bounded=True) if across_labels else samples.fit()

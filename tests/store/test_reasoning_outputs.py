@@ -75,6 +75,9 @@ def test_a_label_variant_joins_its_track_and_is_recorded(ingested: tuple[Path, s
     (cal,) = doc["calibration"]
     assert cal["environment"] == "room" and cal["appearance"]["positives"] > 0
     assert 0.0 <= cal["appearance"]["informativeness"] <= 1.0
+    # The reading relabelling asks (appearance against objects of other labels only), trusted in this room.
+    across = cal["across_labels"]
+    assert across["auc"] > 0.5 and across["informativeness"] > max(0.5, cal["appearance"]["informativeness"])
 
 
 def test_session_tools_show_the_integrity_outcome(ingested: tuple[Path, str], capsys) -> None:  # type: ignore[no-untyped-def]
