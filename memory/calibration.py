@@ -124,6 +124,11 @@ class CalibrationSamples:
     def fit(self, bounded: bool = False) -> Calibration:
         return Calibration.fit(self, bounded)
 
+    def fit_across_labels(self) -> Calibration:
+        """The reading against objects of other labels that relabelling asks: without the label-compatible
+        negatives, its informativeness from the AUC's lower bound."""
+        return self.of_other_labels().fit(bounded=True)
+
 
 def effective_looks(looks: int, rate: float) -> float:
     """How many independent sightings a running appearance that blended `looks` embeddings, each moving it

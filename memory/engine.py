@@ -236,9 +236,8 @@ def process_session(
 
 
 def _fits(samples: CalibrationSamples) -> tuple[Calibration, Calibration]:
-    """The calibration, and the one against objects of other labels (what relabelling asks; its informativeness
-    from the AUC's lower bound, ltmem.memory.calibration)."""
-    return samples.fit(), samples.of_other_labels().fit(bounded=True)
+    """The calibration, and the one against objects of other labels (what relabelling asks)."""
+    return samples.fit(), samples.fit_across_labels()
 
 
 def _size_prior(

@@ -63,11 +63,12 @@ def export_memory(store: Readers, env: str | None = None) -> Export:
                         displacement_m=ev.displacement_m,
                     )
                 )
-            across = store.calibration(e, across_labels=True)
+            samples = store.calibration_samples(e)  # one read, two fits
+            across = samples.fit_across_labels()
             calibration.append(
                 {
                     "environment": e,
-                    "appearance": store.calibration(e).summary(),
+                    "appearance": samples.fit().summary(),
                     "across_labels": {"auc": across.auc, "informativeness": across.informativeness},
                 }
             )

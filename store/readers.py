@@ -13,7 +13,7 @@ from pydantic import BaseModel
 
 from ..config import Config, config_from_dict
 from ..errors import NotFoundError, StoreError
-from ..memory.calibration import Calibration, CalibrationSamples
+from ..memory.calibration import CalibrationSamples
 from ..memory.state import EnvironmentState, PendingSession, TrackState
 from ..memory.vouching import vouches
 from ..models import Decision, Event, EventType, Hypothesis, ObservationRecord, SessionRecord, Status, Vec3
@@ -102,7 +102,7 @@ class Readers(Backend):
         state.last_session = row["last_session"]
         state.last_applied_session = row["last_applied_session"]
         state.next_track_number = row["next_track_number"]
-        state.calibration = CalibrationSamples.from_json(self._calibration_samples(env))
+        state.calibration = self.calibration_samples(env)
         state.label_similarities = self.label_similarities()
         state.unverified_sessions = self._unverified_sessions(env)
         for r in named(
@@ -408,8 +408,7 @@ class Readers(Backend):
         row = named_one(self.conn.execute("SELECT samples_json FROM calibration WHERE environment = ?", (env,)))
         return json.loads(row["samples_json"]) if row else None
 
-    def calibration(self, env: str, across_labels: bool = False) -> Calibration:
-        """The environment's appearance calibration as of its last session (`across_labels`: the reading against
-        objects of other labels that relabelling asks, its informativeness from the AUC's lower bound)."""
-        samples = CalibrationSamples.from_json(self._calibration_samples(env))
-        return samples.of_other_labels().fit(bounded=True) if across_labels else samples.fit()
+    def calibration_samples(self, env: str) -> CalibrationSamples:
+        """The environment's appearance calibration samples as of its last session (`fit()` and
+        `fit_across_labels()` read them)."""
+        return CalibrationSamples.from_json(self._calibration_samples(env))

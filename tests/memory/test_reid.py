@@ -141,9 +141,7 @@ def test_an_object_renamed_in_the_second_session_keeps_its_track() -> None:
     state, outs = run(
         session(1, [obs("bp1", "backpack", (1, 1, 0.2), look(20)), *room(1)]), session(2, [rucksack, *room(2)])
     )
-    assert (
-        state.calibration.fit().informativeness < 0.5 <= state.calibration.of_other_labels().fit(True).informativeness
-    )
+    assert state.calibration.fit().informativeness < 0.5 <= state.calibration.fit_across_labels().informativeness
     assert track_of(outs[1], "rs2") == track_of(outs[0], "bp1")
 
 
